@@ -1,0 +1,40 @@
+# decoynet: `make run` (install if needed, run the paper scenario), `make test`.
+PY      ?= python3
+VENV    := .venv
+BIN     := $(VENV)/bin
+STAMP   := $(VENV)/.installed
+
+.PHONY: install run test lint typecheck pytest bench figures clean
+
+install: $(STAMP)
+
+$(STAMP): pyproject.toml
+	$(PY) -m venv $(VENV)
+	$(BIN)/pip install --quiet --upgrade pip
+	$(BIN)/pip install --quiet -e '.[dev]'
+	touch $(STAMP)
+
+run: $(STAMP)
+	$(BIN)/decoynet table --seeds 100 --json runs/table1.json
+
+figures: $(STAMP)
+	$(BIN)/decoynet figures --scenario behind --out docs/figures/behind
+	$(BIN)/decoynet figures --scenario front --out docs/figures/front
+	$(BIN)/decoynet figures --scenario curved --out docs/figures/curved
+
+bench: $(STAMP)
+	$(BIN)/decoynet bench --json runs/bench.json
+
+lint: $(STAMP)
+	$(BIN)/ruff check .
+
+typecheck: $(STAMP)
+	$(BIN)/mypy
+
+pytest: $(STAMP)
+	$(BIN)/pytest
+
+test: lint typecheck pytest
+
+clean:
+	rm -rf $(VENV) .mypy_cache .ruff_cache .pytest_cache runs

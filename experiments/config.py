@@ -1,0 +1,110 @@
+"""Experiment configuration: world + learner + seeding, from TOML or defaults.
+
+A TOML file mirrors :class:`ExperimentConfig`::
+
+    seed = 0
+    episodes = 1
+
+    [world]
+    scenario = "behind"
+    n_agents = 4
+
+    [learner]
+    rho = 0.95
+
+Unknown keys and out-of-range values are refused with an error that names the field.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from pathlib import Path
+from typing import Any
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+from agents.params import LearnerParams
+from experiments.errors import ConfigError
+from world.params import WorldParams
+
+#: The three schemes of Table 1, as overrides of the learner parameters.
+SCHEMES: dict[str, dict[str, Any]] = {
+    "non_cooperative": {"reward": "non_cooperative", "rho": None},
+    "rm_rho_1_over_t": {"reward": "cooperative", "rho": None},
+    "rm_rho_0.95": {"reward": "cooperative", "rho": 0.95},
+}
+
+#: The paper's Table 1: (reached, time mean, time std, miss mean, miss std, sep mean, sep std).
+PAPER_TABLE1: dict[str, dict[str, float | None]] = {
+    "non_cooperative": {
+        "time_mean": None, "time_std": None, "miss_mean": 843.5, "miss_std": 2.1,
+        "sep_mean": 481.6, "sep_std": 1.7,
+    },
+    "rm_rho_1_over_t": {
+        "time_mean": 44.5, "time_std": 0.8, "miss_mean": 461.9, "miss_std": 6.5,
+        "sep_mean": 81.3, "sep_std": 2.8,
+    },
+    "rm_rho_0.95": {
+        "time_mean": 42.7, "time_std": 0.7, "miss_mean": 470.6, "miss_std": 8.3,
+        "sep_mean": 98.3, "sep_std": 2.1,
+    },
+}
+
+
+class ExperimentConfig(BaseModel):
+    """One experiment: the world, the learners, the seed and the number of episodes."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    seed: int = Field(0, ge=0, description="root seed of the run")
+    episodes: int = Field(1, ge=1, le=100_000, description="episodes, seeds seed … seed+K−1")
+    world: WorldParams = Field(default_factory=WorldParams)
+    learner: LearnerParams = Field(default_factory=LearnerParams)
+
+    def with_scheme(self, scheme: str) -> ExperimentConfig:
+        """This config with the learner overridden by one of Table 1's schemes."""
+        if scheme not in SCHEMES:
+            raise ConfigError(f"unknown scheme {scheme!r}; choose one of {sorted(SCHEMES)}")
+        learner = self.learner.model_copy(update=SCHEMES[scheme])
+        return self.model_copy(update={"learner": LearnerParams(**learner.model_dump())})
+
+
+def format_validation_error(exc: ValidationError, source: str) -> str:
+    """One line per invalid field: its dotted path, the message and the bad value."""
+    lines = [f"invalid configuration in {source}:"]
+    for err in exc.errors():
+        path = ".".join(str(p) for p in err["loc"]) or "(top level)"
+        lines.append(f"  {path}: {err['msg']} (got {err.get('input')!r})")
+    return "\n".join(lines)
+
+
+def build_config(data: dict[str, Any], source: str = "<config>") -> ExperimentConfig:
+    """Validate a mapping into an :class:`ExperimentConfig`, or raise :class:`ConfigError`."""
+    try:
+        return ExperimentConfig.model_validate(data)
+    except ValidationError as exc:
+        raise ConfigError(format_validation_error(exc, source)) from exc
+
+
+def load_config(path: Path | None, overrides: dict[str, Any] | None = None) -> ExperimentConfig:
+    """Read a TOML config (or the defaults when ``path`` is None) and apply overrides.
+
+    ``overrides`` maps dotted field paths (``"world.scenario"``) to values.
+    """
+    data: dict[str, Any] = {}
+    source = "defaults"
+    if path is not None:
+        source = str(path)
+        try:
+            data = tomllib.loads(path.read_text(encoding="utf-8"))
+        except FileNotFoundError as exc:
+            raise ConfigError(f"config file not found: {path}") from exc
+        except tomllib.TOMLDecodeError as exc:
+            raise ConfigError(f"{path} is not valid TOML: {exc}") from exc
+    for dotted, value in (overrides or {}).items():
+        node = data
+        *parents, leaf = dotted.split(".")
+        for key in parents:
+            node = node.setdefault(key, {})
+        node[leaf] = value
+    return build_config(data, source)

@@ -1,0 +1,143 @@
+"""The in-process runner: many seeds of one scheme stepped together, no network.
+
+It runs the very learner code a decoy process runs (:mod:`agents.decoy`), batched over
+seeds and agents, so that a distributed run can be checked against it exactly.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from agents import decoy
+from agents.params import LearnerParams
+from agents.seeding import agent_draws, run_seeds
+from world import dynamics as dyn
+from world.params import WorldParams
+
+F64 = NDArray[np.float64]
+
+
+@dataclass(frozen=True, slots=True)
+class Trace:
+    """Per-tick record of ``B`` episodes, ticks ``0 … T`` (rewards for ticks ``1 … T``).
+
+    Attributes:
+        dt_s: the time step.
+        n_headings: size of the heading table.
+        seeds: the seed of each episode ``(B,)``.
+        end_tick: the tick at which each episode ended ``(B,)``.
+        ship, honeypot: ``(T+1, B, 2)``.
+        ft, attacker, decoy: ``(T+1, B, N, 2)``.
+        gamma: attacker headings ``(T+1, B, N)``.
+        heading: FT heading indices ``(T+1, B, N)``.
+        miss: miss distance under the learner's miss model ``(T+1, B, N)``.
+        gate: range-gate offsets ``D`` ``(T+1, B, N)``.
+        in_fov: HVA inside each attacker's FOV ``(T+1, B, N)``.
+        passed: attacker past its closest approach to its FT ``(T+1, B, N)``.
+        reward: reward received ``Uᵢ(a)`` at each tick ``(T+1, B, N)`` (NaN at tick 0).
+        max_regret: largest average regret over the action set ``(T+1, B, N)``.
+        fallback: policy is the argmin-|D| fallback ``(T+1, B, N)``.
+    """
+
+    dt_s: float
+    n_headings: int
+    seeds: NDArray[np.int64]
+    end_tick: NDArray[np.int64]
+    ship: F64
+    honeypot: F64
+    ft: F64
+    attacker: F64
+    decoy: F64
+    gamma: F64
+    heading: NDArray[np.int64]
+    miss: F64
+    gate: F64
+    in_fov: NDArray[np.bool_]
+    passed: NDArray[np.bool_]
+    reward: F64
+    max_regret: F64
+    fallback: NDArray[np.bool_]
+
+    @property
+    def ticks(self) -> int:
+        """Number of ticks ``T`` recorded after the initial state."""
+        return int(self.ft.shape[0]) - 1
+
+    @property
+    def time_s(self) -> F64:
+        """Time of each recorded tick ``(T+1,)``."""
+        return np.arange(self.ticks + 1, dtype=np.float64) * self.dt_s
+
+
+class _Recorder:
+    """Collects per-tick arrays; stacked once at the end."""
+
+    def __init__(self) -> None:
+        self.rows: dict[str, list[NDArray[np.generic]]] = {}
+
+    def add(self, **arrays: NDArray[np.generic]) -> None:
+        for key, value in arrays.items():
+            self.rows.setdefault(key, []).append(np.array(value, copy=True))
+
+    def stacked(self) -> dict[str, NDArray[np.generic]]:
+        return {key: np.stack(values) for key, values in self.rows.items()}
+
+
+def _observe(
+    world: WorldParams, learner: LearnerParams, state: dyn.WorldState
+) -> dict[str, NDArray[np.generic]]:
+    return {
+        "ship": state.ship,
+        "honeypot": state.honeypot,
+        "ft": state.ft,
+        "attacker": state.attacker,
+        "decoy": dyn.decoy_positions(world, state),
+        "gamma": state.gamma,
+        "heading": state.ft_heading,
+        "miss": dyn.miss(world, learner.miss_model, state),
+        "gate": dyn.gate(state),
+        "in_fov": dyn.ship_in_fov(world, state),
+        "passed": dyn.attackers_passed(world, state),
+    }
+
+
+def run_inprocess(world: WorldParams, learner: LearnerParams, seeds: Sequence[int]) -> Trace:
+    """Run one episode per seed, all seeds stepped together, and return the trace.
+
+    Episode ``b`` uses the randomness of ``run_seeds(seeds[b], N)``: agent i's Dirichlet
+    noise and its per-tick uniforms, exactly as a decoy process draws them.
+    """
+    n, k, t_max = world.n_agents, world.n_headings, world.max_ticks
+    seeds_arr = np.asarray(seeds, dtype=np.int64)
+    draws = [
+        [agent_draws(seq, k, t_max) for seq in run_seeds(int(s), n).agents] for s in seeds_arr
+    ]
+    noise = np.array([[d.initial_noise for d in row] for row in draws])
+    uniforms = np.array([[d.uniforms for d in row] for row in draws])  # (B, N, T)
+
+    agents = np.arange(n, dtype=np.int64)
+    state = dyn.initial(world, batch=len(seeds_arr))
+    memory = decoy.start(learner, world, state, agents, noise)
+    nan = np.full((len(seeds_arr), n), np.nan)
+    rec = _Recorder()
+    rec.add(**_observe(world, learner, state), reward=nan, max_regret=nan,
+            fallback=np.zeros_like(nan, dtype=bool))
+    end_tick = np.full(len(seeds_arr), t_max, dtype=np.int64)
+    done = np.zeros(len(seeds_arr), dtype=bool)
+    for tick in range(t_max):
+        headings = decoy.choose(memory, uniforms[:, :, tick])
+        state = dyn.step(world, state, headings)
+        memory, info = decoy.learn(learner, world, memory, headings, state)
+        rec.add(**_observe(world, learner, state), reward=info.reward,
+                max_regret=info.max_regret, fallback=info.fallback)
+        finished = dyn.attackers_passed(world, state).all(axis=1) & ~done
+        end_tick[finished] = tick + 1
+        done |= finished
+        if done.all():
+            break
+    arrays = rec.stacked()
+    return Trace(dt_s=world.dt_s, n_headings=k, seeds=seeds_arr, end_tick=end_tick, **arrays)  # type: ignore[arg-type]

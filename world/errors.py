@@ -1,0 +1,12 @@
+"""Errors of the world package.
+
+::
+
+    WorldError      a state or an action that the dynamics cannot take
+"""
+
+from __future__ import annotations
+
+
+class WorldError(ValueError):
+    """An invalid state or action was given to the dynamics."""
