@@ -127,11 +127,23 @@ def nearest_heading(params: WorldParams, angle_deg: float) -> int:
 def honeypot_bearing_deg(params: WorldParams) -> float:
     """Compass bearing of the honeypot from the ship at t = 0.
 
-    Diagonally behind the ship (South-East or South-West) on the side opposite the
-    attackers' East–West side (``honeypot_side = "opposite"``) or on the same side.
+    ``lateral`` (default): perpendicular to the attack axis, on the side behind the ship
+    (the more southerly of ``bearing ± 90°``; East on a tie). For the paper's attack from
+    the SW it is the SE, "diagonally behind, opposite the attackers"; for the attack from
+    the NE it is the SE too, where the FTs can reach it while the range gate holds them.
+    ``opposite`` / ``same``: SE or SW, on the East–West side opposite the attackers' or on
+    the same side (read literally, ``opposite`` puts the front scenario's honeypot on the
+    attack axis, which the range gate forbids approaching while the HVA is in the FOV).
     """
-    # An attack from due North or South counts as from the West: the honeypot goes East.
-    attackers_east = 1.0 if math.sin(math.radians(params.bearing_deg)) > 1e-12 else -1.0
+    if params.honeypot_bearing_deg is not None:
+        return params.honeypot_bearing_deg
+    b = params.bearing_deg
+    if params.honeypot_side == "lateral":
+        candidates = ((b + 90.0) % 360.0, (b - 90.0) % 360.0)
+        return min(candidates, key=lambda c: (round(math.cos(math.radians(c)), 12),
+                                              -math.sin(math.radians(c))))
+    # An attack from due North or South counts as from the West: "opposite" is East.
+    attackers_east = 1.0 if math.sin(math.radians(b)) > 1e-12 else -1.0
     side = -attackers_east if params.honeypot_side == "opposite" else attackers_east
     return 180.0 - 45.0 * side
 
@@ -252,7 +264,7 @@ def gate(state: WorldState) -> F64:
 
 def boresight(params: WorldParams, attacker: F64, gamma: F64, ft: F64) -> F64:
     """Seeker axes: the attacker's velocity, or its line of sight to its FT."""
-    if params.fov_boresight == "velocity":
+    if params.boresight == "velocity":
         return unit(gamma)
     return ft - attacker
 

@@ -60,8 +60,13 @@ class WorldParams(BaseModel):
     honeypot_distance_m: float = Field(300.0, gt=0.0)
     honeypot_diameter_m: float = Field(50.0, gt=0.0)
     honeypot_speed_factor: float = Field(0.5, ge=0.0, description="honeypot speed / v")
-    honeypot_side: Literal["opposite", "same"] = Field(
-        "opposite", description="honeypot on the side opposite the attackers, or the same"
+    honeypot_side: Literal["lateral", "opposite", "same"] = Field(
+        "lateral",
+        description="lateral: behind the ship, perpendicular to the attack axis; opposite / "
+        "same: SE or SW, on the East-West side opposite the attackers' or the same",
+    )
+    honeypot_bearing_deg: float | None = Field(
+        None, description="compass bearing of the honeypot at t = 0; None: from honeypot_side"
     )
 
     gate_m: float = Field(50.0, gt=0.0, description="range-gate threshold λ")
@@ -69,8 +74,11 @@ class WorldParams(BaseModel):
         "two_sided", description="two-sided |D| ≤ λ or one-sided D ≤ λ"
     )
     fov_half_angle_deg: float = Field(3.7, gt=0.0, lt=180.0, description="seeker FOV half-angle")
-    fov_boresight: Literal["velocity", "line_of_sight"] = Field(
-        "velocity", description="FOV axis: attacker velocity, or its line of sight to the FT"
+    fov_boresight: Literal["velocity", "line_of_sight"] | None = Field(
+        None,
+        description="FOV axis: the attacker's velocity, or its line of sight to its FT; None: "
+        "the scenario's (velocity; line of sight for 'curved', whose seekers track the FT "
+        "while the airframe curves)",
     )
 
     n_headings: int = Field(36, ge=4, le=3600, description="headings evenly spaced over 2π")
@@ -93,6 +101,13 @@ class WorldParams(BaseModel):
         if self.attack_bearing_deg is not None:
             return self.attack_bearing_deg
         return SCENARIO_BEARING_DEG[self.scenario]
+
+    @property
+    def boresight(self) -> Literal["velocity", "line_of_sight"]:
+        """The seeker axis, resolved from the scenario."""
+        if self.fov_boresight is not None:
+            return self.fov_boresight
+        return "line_of_sight" if self.scenario == "curved" else "velocity"
 
     @property
     def heading_step_rad(self) -> float:

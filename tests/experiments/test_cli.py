@@ -1,0 +1,79 @@
+"""The command line: help, errors that name the field, JSON and files written."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from experiments.cli import main
+from experiments.config import load_config
+from experiments.errors import ConfigError
+
+
+def test_help_lists_every_command(capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as exc:
+        main(["--help"])
+    assert exc.value.code == 0
+    out = capsys.readouterr().out
+    for cmd in ("table", "figures", "config", "bench"):
+        assert cmd in out
+
+
+def test_table_json(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    path = tmp_path / "t.json"
+    assert main(["table", "--seeds", "3", "--json", str(path)]) == 0
+    doc = json.loads(path.read_text())
+    assert doc["scenario"] == "behind" and doc["seeds"] == 3
+    assert set(doc["schemes"]) == {"non_cooperative", "rm_rho_1_over_t", "rm_rho_0.95"}
+    s = doc["schemes"]["rm_rho_0.95"]
+    assert set(s) >= {"reached_fraction", "time_to_honeypot_s", "worst_case_miss_m",
+                      "max_separation_m"}
+    assert set(s["time_to_honeypot_s"]) == {"mean", "std"}
+    assert doc["schemes"]["non_cooperative"]["time_to_honeypot_s"]["mean"] is None
+    assert "paper" in capsys.readouterr().out
+
+
+def test_figures_writes_pngs_and_a_csv_pandas_reads(tmp_path: Path) -> None:
+    assert main(["figures", "--seed", "1", "--out", str(tmp_path)]) == 0
+    names = {p.name for p in tmp_path.iterdir()}
+    for expected in ("fig3_trajectories_behind.png", "fig5_separation.png",
+                     "fig6_range_gate.png", "fig7_miss_distance.png", "fig8_reward.png",
+                     "regret_convergence.png", "series.csv"):
+        assert expected in names
+    df = pd.read_csv(tmp_path / "series.csv")
+    assert set(df["agent"]) == {0, 1, 2, 3}
+    assert (tmp_path / "fig5_separation.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_bad_config_names_the_field(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[world]\ngate_m = -5\n[learner]\nrho = 3\n")
+    assert main(["config", "--config", str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert "world.gate_m" in err and "learner.rho" in err
+
+
+def test_unknown_field_and_missing_file_are_clear(tmp_path: Path) -> None:
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[world]\nsenario = 'behind'\n")
+    with pytest.raises(ConfigError, match="world.senario"):
+        load_config(bad)
+    with pytest.raises(ConfigError, match="not found"):
+        load_config(tmp_path / "nope.toml")
+    broken = tmp_path / "broken.toml"
+    broken.write_text("[world\n")
+    with pytest.raises(ConfigError, match="not valid TOML"):
+        load_config(broken)
+
+
+def test_config_round_trips_through_toml(tmp_path: Path,
+                                         capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["config", "--scenario", "front", "--seed", "9"]) == 0
+    text = capsys.readouterr().out
+    path = tmp_path / "c.toml"
+    path.write_text(text)
+    cfg = load_config(path)
+    assert cfg.world.scenario == "front" and cfg.seed == 9
