@@ -202,8 +202,11 @@ def payoffs(
     d_all = miss(params, learner.miss_model, state_next)
     min_miss = np.minimum(own_miss, _others_min(d_all, agents)[..., None])
     excluded = agents[:, None] == np.arange(state_next.n_agents)[None, :]
-    to_others = norm(look.ft[:, :, :, None, :] - state_next.ft[:, None, None, :, :])
-    own_sep = np.where(excluded[None, :, None, :], 0.0, to_others).max(axis=-1)
+    # max of the squared distances, then one square root: exact (sqrt is monotone) and
+    # a fifth of the work of a norm per pair on this, the largest array of the step.
+    dx = look.ft[..., 0][..., None] - state_next.ft[:, None, None, :, 0]
+    dy = look.ft[..., 1][..., None] - state_next.ft[:, None, None, :, 1]
+    own_sep = np.sqrt(np.where(excluded[None, :, None, :], 0.0, dx * dx + dy * dy).max(axis=-1))
     max_sep = np.maximum(own_sep, _others_max_separation(state_next.ft, agents)[..., None])
     to_honeypot = norm(look.ft - state_next.honeypot[:, None, None, :])
     reward: F64 = min_miss - learner.w1 * max_sep - learner.w2 * to_honeypot

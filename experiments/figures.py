@@ -63,7 +63,7 @@ def plot_trajectories(world: WorldParams, trace: Trace, b: int, path: Path) -> P
             ax.plot(*trace.decoy[:end, b, i].T, "--", color=c, lw=0.8, label=f"decoy {i + 1}")
             ax.plot(*trace.attacker[:end, b, i].T, "-.", color=c, lw=0.8,
                     label=f"attacker {i + 1}")
-        ax.set_aspect("equal", adjustable="datalim")
+        ax.set_aspect("equal", adjustable="box" if ax is near else "datalim")
         ax.set_xlabel("East (m)")
         ax.set_ylabel("North (m)")
         ax.grid(alpha=0.3)

@@ -4,6 +4,7 @@ is an ε-CCE with ε ≤ 0.01 × payoff range after 20 000 steps (Hart & Mas-Col
 from __future__ import annotations
 
 import itertools
+from typing import Any
 
 import numpy as np
 import pytest
@@ -44,8 +45,9 @@ GAMES = {"rock-paper-scissors": _rps, "shapley": _shapley, "coordination": _coor
 
 def _own_first(payoffs: list[np.ndarray], i: int, joint: tuple[int, ...]) -> np.ndarray:
     """Player i's payoff for every own action, the others' actions as in ``joint``."""
-    others = tuple(a for j, a in enumerate(joint) if j != i)
-    return payoffs[i][(slice(None), *others)]
+    index: tuple[Any, ...] = (slice(None), *(a for j, a in enumerate(joint) if j != i))
+    result: np.ndarray = payoffs[i][index]
+    return result
 
 
 def cce_gap(payoffs: list[np.ndarray], z: dict[tuple[int, ...], float]) -> float:
@@ -60,7 +62,7 @@ def cce_gap(payoffs: list[np.ndarray], z: dict[tuple[int, ...], float]) -> float
     return gap
 
 
-def play(payoffs: list[np.ndarray], cls: type[RegretMatcher], seed: int) -> dict:
+def play(payoffs: list[np.ndarray], cls: type[RegretMatcher], seed: int) -> dict[str, Any]:
     players = [cls(p.shape[0], rho=None, seed=seed + i) for i, p in enumerate(payoffs)]
     counts: dict[tuple[int, ...], int] = {}
     for _ in range(STEPS):
@@ -92,6 +94,6 @@ def test_cce_gap_detects_a_non_equilibrium() -> None:
     # Miscoordinated (0, 1): player 2 gains 2 by switching to action 0.
     assert cce_gap(payoffs, {(0, 1): 1.0}) == pytest.approx(2.0)
     assert cce_gap(payoffs, {(1, 1): 1.0}) <= 0.0  # a pure Nash equilibrium
-    z = {a: 0.0 for a in itertools.product(range(2), range(2))}
+    z: dict[tuple[int, ...], float] = {a: 0.0 for a in itertools.product(range(2), range(2))}
     z[(0, 0)] = 1.0
     assert cce_gap(payoffs, z) <= 0.0

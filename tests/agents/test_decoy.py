@@ -27,7 +27,7 @@ def _advanced_state(ticks: int = 120, batch: int = 3) -> dyn.WorldState:
 
 @pytest.mark.parametrize("reward", ["cooperative", "non_cooperative"])
 def test_counterfactual_of_played_heading_is_the_received_reward(reward: str) -> None:
-    learner = LearnerParams(reward=reward)  # type: ignore[arg-type]
+    learner = LearnerParams.model_validate({"reward": reward})
     s = _advanced_state()
     agents = np.arange(4)
     mem = decoy.start(learner, WORLD, s, agents)
@@ -94,9 +94,9 @@ def test_feasible_set_respects_the_range_gate_in_the_fov() -> None:
     fov = dyn.ship_in_fov(WORLD, s)
     assert fov.any()
     assert np.all(aset <= turn)
-    assert np.all(aset.any(axis=-1))
+    assert np.all(np.any(aset, axis=-1))
     assert np.all(np.take_along_axis(aset, fallback[..., None], axis=-1))
-    some_ok = (turn & (np.abs(gate) <= WORLD.gate_m)).any(axis=-1)
+    some_ok = np.any(turn & (np.abs(gate) <= WORLD.gate_m), axis=-1)
     inside = fov[..., None] & some_ok[..., None] & aset
     assert np.all(np.abs(gate)[inside] <= WORLD.gate_m)
 
@@ -118,4 +118,4 @@ def test_learner_params_validate() -> None:
     with pytest.raises(ValueError, match="rho"):
         LearnerParams(rho=0.0)
     with pytest.raises(ValueError, match="reward"):
-        LearnerParams(reward="selfish")  # type: ignore[arg-type]
+        LearnerParams.model_validate({"reward": "selfish"})

@@ -49,7 +49,9 @@ def test_policy_is_proportional_to_positive_regret(data: tuple[np.ndarray, np.nd
 
 @given(hnp.arrays(np.float64, (5, 7), elements=st.floats(0.0, 10.0)),
        hnp.arrays(np.float64, 5, elements=st.floats(0.0, 0.999999)))
-def test_sample_picks_positive_weight_and_is_shape_independent(w: np.ndarray, u: np.ndarray) -> None:
+def test_sample_picks_positive_weight_and_is_shape_independent(
+    w: np.ndarray, u: np.ndarray
+) -> None:
     w[:, 3] += 1.0  # every row needs a positive weight
     batch = sample(w, u)
     rows = np.array([sample(w[i], u[i]) for i in range(5)])

@@ -59,7 +59,7 @@ def test_bad_config_names_the_field(tmp_path: Path, capsys: pytest.CaptureFixtur
 def test_unknown_field_and_missing_file_are_clear(tmp_path: Path) -> None:
     bad = tmp_path / "bad.toml"
     bad.write_text("[world]\nsenario = 'behind'\n")
-    with pytest.raises(ConfigError, match="world.senario"):
+    with pytest.raises(ConfigError, match=r"world\.senario"):
         load_config(bad)
     with pytest.raises(ConfigError, match="not found"):
         load_config(tmp_path / "nope.toml")

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import pytest
 
@@ -31,31 +33,32 @@ def test_a_seed_gives_the_same_episode_alone_or_in_a_batch() -> None:
 
 
 @pytest.fixture(scope="module")
-def table() -> dict[str, dict]:
+def table() -> dict[str, dict[str, Any]]:
     seeds = list(range(20))
-    out = {}
+    out: dict[str, dict[str, Any]] = {}
     for name in PAPER_TABLE1:
         c = CFG.with_scheme(name)
         out[name] = summarise(episode_metrics(c.world, run_inprocess(c.world, c.learner, seeds)))
     return out
 
 
-def test_non_cooperative_never_reaches(table: dict[str, dict]) -> None:
+def test_non_cooperative_never_reaches(table: dict[str, dict[str, Any]]) -> None:
     assert table["non_cooperative"]["reached_fraction"] == 0.0
 
 
 @pytest.mark.parametrize("scheme", ["rm_rho_1_over_t", "rm_rho_0.95"])
-def test_regret_matching_reaches_safely(table: dict[str, dict], scheme: str) -> None:
+def test_regret_matching_reaches_safely(table: dict[str, dict[str, Any]], scheme: str) -> None:
     s = table[scheme]
     assert s["reached_fraction"] == 1.0
     assert s["worst_case_miss_m"]["mean"] - 3 * s["worst_case_miss_m"]["std"] > 100.0
-    assert s["max_separation_m"]["mean"] < 0.6 * table["non_cooperative"]["max_separation_m"]["mean"]
+    noncoop = table["non_cooperative"]["max_separation_m"]["mean"]
+    assert s["max_separation_m"]["mean"] < 0.6 * noncoop
     paper = PAPER_TABLE1[scheme]
     assert s["time_to_honeypot_s"]["mean"] == pytest.approx(paper["time_mean"], rel=0.15)
     assert s["worst_case_miss_m"]["mean"] == pytest.approx(paper["miss_mean"], rel=0.15)
 
 
-def test_discount_reaches_sooner(table: dict[str, dict]) -> None:
+def test_discount_reaches_sooner(table: dict[str, dict[str, Any]]) -> None:
     """The paper's claim for ρ = 0.95 over ρ = 1/t: it completes the task sooner."""
     assert (table["rm_rho_0.95"]["time_to_honeypot_s"]["mean"]
             < table["rm_rho_1_over_t"]["time_to_honeypot_s"]["mean"])

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from world import dynamics as dyn
+from world.geometry import wrap
 from world.params import WorldParams
 
 
@@ -50,7 +51,7 @@ def test_lateral_honeypot_follows_the_attack_bearing() -> None:
 def test_curved_heading_error() -> None:
     p = WorldParams(scenario="curved")
     s = dyn.initial(p)
-    err = np.degrees(dyn.wrap(s.gamma[0] - s.los[0]))
+    err = np.degrees(wrap(s.gamma[0] - s.los[0]))
     np.testing.assert_allclose(err, np.linspace(30.0, 45.0, 4))
 
 
