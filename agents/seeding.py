@@ -1,10 +1,11 @@
 """Seeding: one ``SeedSequence`` per run, spawned per agent, so every run reproduces.
 
 The layout is fixed (a change is a breaking change of every recorded result):
-``SeedSequence(seed, spawn_key=(episode,)).spawn(3)``
-gives the world, the agents and the links; the agents'
-child is spawned once more per agent. An agent draws its Dirichlet initial-policy noise
-first, then one uniform per tick, from its own generator. Never the global ``np.random``.
+``SeedSequence(seed).spawn(3)`` gives the world, the agents and the links; the agents'
+child is spawned once more per agent. Episode ``e`` of a run with seed ``S`` is seeded
+``S + e``, so it is the same episode as seed ``S + e`` of ``decoynet table``. An agent
+draws its Dirichlet initial-policy noise first, then one uniform per tick, from its own
+generator. Never the global ``np.random``.
 """
 
 from __future__ import annotations
@@ -24,10 +25,9 @@ class RunSeeds:
     links: np.random.SeedSequence
 
 
-def run_seeds(seed: int, n_agents: int, episode: int = 0) -> RunSeeds:
-    """Spawn the seed sequences of one episode of a run from the run's seed."""
-    root = np.random.SeedSequence(seed, spawn_key=(episode,))
-    world, agents, links = root.spawn(3)
+def run_seeds(seed: int, n_agents: int) -> RunSeeds:
+    """Spawn the seed sequences of one episode from its seed."""
+    world, agents, links = np.random.SeedSequence(seed).spawn(3)
     return RunSeeds(world=world, agents=tuple(agents.spawn(n_agents)), links=links)
 
 
@@ -37,7 +37,7 @@ class AgentDraws:
 
     Attributes:
         initial_noise: Dirichlet(1) weights over the headings ``(K,)``.
-        uniforms: one uniform in [0, 1) per tick ``(T,)``, for action sampling.
+        uniforms: one uniform in [0, 1) per tick ``(T + 1,)``, for action sampling.
     """
 
     initial_noise: NDArray[np.float64]
@@ -45,7 +45,7 @@ class AgentDraws:
 
 
 def agent_draws(seq: np.random.SeedSequence, n_headings: int, max_ticks: int) -> AgentDraws:
-    """Draw an agent's randomness for one episode from its own generator."""
+    """Draw an agent's randomness for one episode (ticks ``0 … max_ticks``)."""
     rng = np.random.default_rng(seq)
     noise = rng.dirichlet(np.ones(n_headings))
-    return AgentDraws(initial_noise=noise, uniforms=rng.random(max_ticks))
+    return AgentDraws(initial_noise=noise, uniforms=rng.random(max_ticks + 1))

@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import argparse
+import asyncio
 import logging
 import sys
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from comms.errors import CommsError
 from experiments.config import SCHEMES, ExperimentConfig, load_config
 from experiments.errors import ExperimentError
 
@@ -19,10 +21,50 @@ decoynet: cooperative UAV decoys that learn by regret matching to lure networked
 attackers into a honeypot (Nguyen et al., IEEE Access 2019), in process or as separate
 processes over Zenoh.
 
-Quick start:  decoynet table           Table 1 over 100 seeds, beside the paper
+Quick start:  decoynet run             world + 4 decoy processes over Zenoh, metrics
+              decoynet table           Table 1 over 100 seeds, beside the paper
               decoynet figures         Figures 3-9 as PNG + the series as CSV
               decoynet config          the default configuration, as TOML
 """
+
+
+def _add_zenoh_args(p: argparse.ArgumentParser, mode: str = "peer") -> None:
+    g = p.add_argument_group("Zenoh session")
+    g.add_argument("--mode", choices=["peer", "client", "router"], default=mode,
+                   help=f"session mode (default {mode})")
+    g.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
+                   help="endpoint to connect to, e.g. tcp/192.0.2.1:7447 (repeatable)")
+    g.add_argument("--listen", action="append", default=[], metavar="ENDPOINT",
+                   help="endpoint to listen on, e.g. tcp/0.0.0.0:7447 (repeatable)")
+    g.add_argument("--multicast-scouting", action=argparse.BooleanOptionalAction,
+                   default=False, help="discover peers by UDP multicast (default off)")
+    g.add_argument("--zenoh-config", type=Path, metavar="FILE.json5",
+                   help="a Zenoh config file, applied before the flags above")
+
+
+def _session_from(args: argparse.Namespace) -> Any:
+    from pydantic import ValidationError
+
+    from comms.session import SessionConfig
+
+    try:
+        return SessionConfig(
+            mode=args.mode, listen=tuple(args.listen), connect=tuple(args.connect),
+            multicast_scouting=args.multicast_scouting, config_file=args.zenoh_config,
+        )
+    except ValidationError as exc:
+        from experiments.config import format_validation_error
+
+        raise ExperimentError(format_validation_error(exc, "the Zenoh flags")) from exc
+
+
+def _add_runtime_args(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("pacing")
+    g.add_argument("--realtime", action="store_true",
+                   help="tick on the wall clock (Δt / speed) instead of lock-step")
+    g.add_argument("--speed", type=float, metavar="X", help="real-time speed-up (default 1)")
+    g.add_argument("--deadline", type=float, metavar="S",
+                   help="lock-step: seconds the world waits for actions (default 1)")
 
 
 def _add_config_args(p: argparse.ArgumentParser) -> None:
@@ -47,6 +89,12 @@ def _config_from(args: argparse.Namespace) -> ExperimentConfig:
         overrides["seed"] = args.seed
     if getattr(args, "episodes", None) is not None:
         overrides["episodes"] = args.episodes
+    if getattr(args, "realtime", False):
+        overrides["runtime.realtime"] = True
+    if getattr(args, "speed", None) is not None:
+        overrides["runtime.speed"] = args.speed
+    if getattr(args, "deadline", None) is not None:
+        overrides["runtime.action_deadline_s"] = args.deadline
     return load_config(getattr(args, "config", None), overrides)
 
 
@@ -65,6 +113,51 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("-v", "--verbose", action="count", default=0, help="more logging")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    p = sub.add_parser("run", help="run the world and N decoy processes over Zenoh",
+                       description="Launch the world and one process per decoy (or several "
+                       "decoys per process), connected over Zenoh on this machine; write a "
+                       "run directory with the config, trace, metrics and processes.json.")
+    _add_config_args(p)
+    _add_runtime_args(p)
+    p.add_argument("--seed", type=int, help="root seed (episode e uses seed + e)")
+    p.add_argument("--episodes", type=_positive, help="number of episodes")
+    p.add_argument("--out", type=Path, help="run directory (default runs/<run id>)")
+    p.add_argument("--json", type=Path, metavar="PATH", help="write the metrics as JSON")
+    p.add_argument("--inprocess", action="store_true",
+                   help="run the same config in process instead, for comparison")
+    p.add_argument("--listen", metavar="ENDPOINT",
+                   help="expose the run on this endpoint (a router; `decoynet watch` there)")
+    p.add_argument("--agents-per-process", type=_positive, default=1, metavar="K",
+                   help="host K decoys per process as asyncio tasks (default 1)")
+    p.add_argument("--run-id", help="run id (default: time and random)")
+
+    p = sub.add_parser("world", help="run the world process of one run",
+                       description="Serve one run: wait for every decoy, step the dynamics, "
+                       "record the trace. Decoys join with `decoynet agent --id I`.")
+    _add_config_args(p)
+    _add_runtime_args(p)
+    p.add_argument("--seed", type=int, help="root seed")
+    p.add_argument("--episodes", type=_positive, help="number of episodes")
+    p.add_argument("--run-id", required=True, help="the run's id, shared by every process")
+    p.add_argument("--out", type=Path, help="write trace.csv and world.json here")
+    _add_zenoh_args(p)
+
+    p = sub.add_parser("agent", help="run one or several decoys of a run",
+                       description="Join run RUN as decoy I (or several, comma-separated); "
+                       "the configuration comes from the world.")
+    p.add_argument("--id", required=True, metavar="I[,J...]", help="decoy id(s), from 0")
+    p.add_argument("--run-id", required=True, help="the run's id")
+    _add_zenoh_args(p)
+
+    p = sub.add_parser("watch", help="watch a running run live",
+                       description="Connect to a run's endpoint and show tick, miss distance, "
+                       "FT separation and distance to the honeypot as they happen.")
+    p.add_argument("--connect", required=True, metavar="ENDPOINT", help="the run's endpoint")
+    p.add_argument("--run-id", default="*", help="only this run (default: any)")
+    p.add_argument("--every", type=float, default=0.5, metavar="S", help="refresh period")
+    p.add_argument("--for", dest="duration", type=float, metavar="S",
+                   help="stop after S seconds (default: when the run ends)")
 
     p = sub.add_parser("table", help="reproduce Table 1 (three schemes over many seeds)",
                        description="Run the three schemes of Table 1 in process, vectorised "
@@ -149,7 +242,111 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def _parse_ids(text: str) -> list[int]:
+    try:
+        ids = [int(x) for x in text.split(",") if x.strip()]
+    except ValueError as exc:
+        raise ExperimentError(f"--id must be integers separated by commas, got {text!r}") from exc
+    if not ids or min(ids) < 0:
+        raise ExperimentError(f"--id must name decoys 0, 1, ...; got {text!r}")
+    return ids
+
+
+def _cmd_world(args: argparse.Namespace) -> int:
+    from experiments.processes import until_signal, world_process
+
+    cfg = _config_from(args)
+    report = asyncio.run(until_signal(world_process(cfg, args.run_id, _session_from(args),
+                                                    args.out)))
+    return 0 if report.get("complete") else 1
+
+
+def _cmd_agent(args: argparse.Namespace) -> int:
+    from experiments.processes import agent_process, until_signal
+
+    ids = _parse_ids(args.id)
+    stats = asyncio.run(until_signal(agent_process(args.run_id, ids, _session_from(args))))
+    log.info("decoys %s done: %s", ids, stats)
+    return 0
+
+
+def _paper_row(cfg: ExperimentConfig) -> str | None:
+    from experiments.config import PAPER_TABLE1
+
+    lp = cfg.learner
+    if cfg.world.scenario != "behind" or cfg.world.n_agents != 4:
+        return None
+    name = ("non_cooperative" if lp.reward == "non_cooperative" else
+            "rm_rho_1_over_t" if lp.rho is None else "rm_rho_0.95" if lp.rho == 0.95 else None)
+    if name is None:
+        return None
+    p = PAPER_TABLE1[name]
+    t = "not reached" if p["time_mean"] is None else f"{p['time_mean']} ± {p['time_std']} s"
+    return (f"{'paper':>7} {name:>8}: time {t}, worst miss {p['miss_mean']} ± "
+            f"{p['miss_std']} m, max separation {p['sep_mean']} ± {p['sep_std']} m")
+
+
+def _print_metrics(episodes: list[Any], cfg: ExperimentConfig) -> None:
+    print(f"{'episode':>7} {'reached':>8} {'time to honeypot':>17} {'worst miss':>11} "
+          f"{'max separation':>15}")
+    for k, e in enumerate(episodes):
+        t = "not reached" if e.time_to_honeypot_s is None else f"{e.time_to_honeypot_s:.1f} s"
+        print(f"{k:>7} {e.reached!s:>8} {t:>17} {e.worst_case_miss_m:>9.1f} m "
+              f"{e.max_separation_m:>13.1f} m")
+    paper = _paper_row(cfg)
+    if paper:
+        print(paper)
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from experiments.inprocess import run_inprocess
+    from experiments.metrics import episode_metrics, summarise
+    from experiments.processes import LaunchOptions, launch, new_run_id, run_json, until_signal
+    from experiments.records import write_json
+
+    cfg = _config_from(args)
+    run_id = args.run_id or new_run_id()
+    seeds = list(range(cfg.seed, cfg.seed + cfg.episodes))
+    if args.inprocess:
+        trace = run_inprocess(cfg.world, cfg.learner, seeds)
+        episodes = episode_metrics(cfg.world, trace)
+        doc: dict[str, Any] = {"seed": cfg.seed, "inprocess": True,
+                               "episodes": [e.as_dict() for e in episodes]}
+        complete = True
+    else:
+        out = args.out or Path("runs") / run_id
+        opts = LaunchOptions(out=out, listen=args.listen, run_id=run_id,
+                             agents_per_process=args.agents_per_process, verbose=args.verbose,
+                             on_progress=lambda m: print(m, file=sys.stderr))
+        try:
+            result = asyncio.run(until_signal(launch(cfg, opts)))
+        except KeyboardInterrupt:
+            print(f"interrupted: what was recorded is in {out} (marked incomplete)",
+                  file=sys.stderr)
+            return 130
+        episodes, complete = result.episodes, result.complete
+        doc = run_json(cfg, result)
+        print(f"run directory: {out}", file=sys.stderr)
+    _print_metrics(episodes, cfg)
+    if len(episodes) > 1:
+        s = summarise(episodes)
+        print(f"mean over {len(episodes)} episodes: reached {s['reached_fraction']:.0%}")
+    if args.json:
+        write_json(args.json, doc)
+    return 0 if complete else 1
+
+
+def _cmd_watch(args: argparse.Namespace) -> int:
+    from experiments.watch import watch
+
+    return asyncio.run(watch(args.connect, args.run_id, args.every, args.duration))
+
+
 COMMANDS = {
+    "run": _cmd_run,
+    "world": _cmd_world,
+    "agent": _cmd_agent,
+    "watch": _cmd_watch,
     "table": _cmd_table,
     "figures": _cmd_figures,
     "config": _cmd_config,
@@ -167,12 +364,24 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     try:
         return COMMANDS[args.command](args)
-    except ExperimentError as exc:
+    except (ExperimentError, CommsError, ValueError) as exc:
         print(f"decoynet {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except ExceptionGroup as group:
+        for leaf in _leaves(group):
+            print(f"decoynet {args.command}: error: {type(leaf).__name__}: {leaf}",
+                  file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print(f"decoynet {args.command}: interrupted", file=sys.stderr)
         return 130
+
+
+def _leaves(group: BaseExceptionGroup[BaseException]) -> list[BaseException]:
+    out: list[BaseException] = []
+    for exc in group.exceptions:
+        out.extend(_leaves(exc) if isinstance(exc, BaseExceptionGroup) else [exc])
+    return out
 
 
 if __name__ == "__main__":

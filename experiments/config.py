@@ -24,6 +24,7 @@ from typing import Any
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from agents.params import LearnerParams
+from comms.params import RuntimeParams
 from experiments.errors import ConfigError
 from world.params import WorldParams
 
@@ -60,6 +61,7 @@ class ExperimentConfig(BaseModel):
     episodes: int = Field(1, ge=1, le=100_000, description="episodes, seeds seed … seed+K−1")
     world: WorldParams = Field(default_factory=WorldParams)
     learner: LearnerParams = Field(default_factory=LearnerParams)
+    runtime: RuntimeParams = Field(default_factory=RuntimeParams)
 
     def with_scheme(self, scheme: str) -> ExperimentConfig:
         """This config with the learner overridden by one of Table 1's schemes."""

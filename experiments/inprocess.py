@@ -87,9 +87,10 @@ class _Recorder:
         return {key: np.stack(values) for key, values in self.rows.items()}
 
 
-def _observe(
+def observe(
     world: WorldParams, learner: LearnerParams, state: dyn.WorldState
 ) -> dict[str, NDArray[np.generic]]:
+    """The recorded quantities of a state (any batch axis: seeds, or ticks of a trace)."""
     return {
         "ship": state.ship,
         "honeypot": state.honeypot,
@@ -124,7 +125,7 @@ def run_inprocess(world: WorldParams, learner: LearnerParams, seeds: Sequence[in
     memory = decoy.start(learner, world, state, agents, noise)
     nan = np.full((len(seeds_arr), n), np.nan)
     rec = _Recorder()
-    rec.add(**_observe(world, learner, state), reward=nan, max_regret=nan,
+    rec.add(**observe(world, learner, state), reward=nan, max_regret=nan,
             fallback=np.zeros_like(nan, dtype=bool))
     end_tick = np.full(len(seeds_arr), t_max, dtype=np.int64)
     done = np.zeros(len(seeds_arr), dtype=bool)
@@ -132,7 +133,7 @@ def run_inprocess(world: WorldParams, learner: LearnerParams, seeds: Sequence[in
         headings = decoy.choose(memory, uniforms[:, :, tick])
         state = dyn.step(world, state, headings)
         memory, info = decoy.learn(learner, world, memory, headings, state)
-        rec.add(**_observe(world, learner, state), reward=info.reward,
+        rec.add(**observe(world, learner, state), reward=info.reward,
                 max_regret=info.max_regret, fallback=info.fallback)
         finished = dyn.attackers_passed(world, state).all(axis=1) & ~done
         end_tick[finished] = tick + 1

@@ -17,8 +17,13 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
-from experiments.inprocess import Trace
+from agents.params import LearnerParams
+from experiments.inprocess import Trace, observe
+from world.dynamics import WorldState
+from world.params import WorldParams
+from world.recorder import TRACE_COLUMNS as RAW_COLUMNS
 
 TRACE_COLUMNS: tuple[str, ...] = (
     "tick", "time_s", "agent", "ship_x", "ship_y", "honeypot_x", "honeypot_y", "ft_x", "ft_y",
@@ -92,3 +97,79 @@ def trace_rows(trace: Trace, episode: int = 0) -> list[list[Any]]:
                 int(trace.fallback[t, b, i]),
             ])
     return rows
+
+
+def read_trace(
+    path: Path, world: WorldParams, learner: LearnerParams, first_seed: int = 0
+) -> tuple[Trace, list[int]]:
+    """Read a world process's ``trace.csv`` back into a :class:`Trace`, one row per episode.
+
+    Derived quantities are recomputed from the raw state with the same functions as the
+    in-process runner. A partial last line, or a last tick missing some agents' rows (a run
+    killed while writing), is dropped. Returns the trace and the episode numbers.
+    """
+    n = world.n_agents
+    index = {name: k for k, name in enumerate(RAW_COLUMNS)}
+    episodes: dict[int, dict[int, list[list[str]]]] = {}
+    with path.open(encoding="utf-8", newline="") as fh:
+        reader = csv.reader(fh)
+        header = next(reader, None)
+        if header is None or tuple(header) != RAW_COLUMNS:
+            raise ValueError(f"{path} is not a decoynet trace (header {header!r})")
+        for row in reader:
+            if len(row) != len(RAW_COLUMNS):
+                continue
+            e, t = int(row[0]), int(row[1])
+            episodes.setdefault(e, {}).setdefault(t, []).append(row)
+    if not episodes:
+        raise ValueError(f"{path} holds no complete tick")
+    per_episode: list[dict[str, NDArray[np.generic]]] = []
+    ends: list[int] = []
+    for e in sorted(episodes):
+        ticks = sorted(t for t, rows in episodes[e].items() if len(rows) == n)
+        ticks = [t for k, t in enumerate(ticks) if t == k]  # contiguous from 0
+        rows = [sorted(episodes[e][t], key=lambda r: int(r[2])) for t in ticks]
+        table = np.array(rows, dtype=object)  # (T+1, N, columns)
+
+        def col(name: str, dtype: type = np.float64, table: Any = table) -> NDArray[Any]:
+            raw = table[:, :, index[name]]
+            if dtype is np.float64:
+                return np.array([[float(x) if x != "" else np.nan for x in r] for r in raw])
+            return np.array(raw.astype(np.int64), dtype=dtype)
+
+        state = WorldState(
+            tick=0,
+            ship=np.stack([col("ship_x")[:, 0], col("ship_y")[:, 0]], axis=-1),
+            honeypot=np.stack([col("honeypot_x")[:, 0], col("honeypot_y")[:, 0]], axis=-1),
+            ft=np.stack([col("ft_x"), col("ft_y")], axis=-1),
+            ft_heading=col("ft_heading", np.int64),
+            attacker=np.stack([col("attacker_x"), col("attacker_y")], axis=-1),
+            gamma=col("gamma"),
+            los=col("los"),
+        )
+        arrays = observe(world, learner, state)  # the ticks act as the batch axis
+        arrays["reward"] = col("reward")
+        arrays["reward"][0] = np.nan
+        arrays["max_regret"] = col("max_regret")
+        arrays["max_regret"][0] = np.nan
+        arrays["fallback"] = col("fallback", np.int64).astype(bool)
+        arrays["action"] = col("action", np.int64)
+        per_episode.append(arrays)
+        ends.append(len(ticks) - 1)
+    t_max = max(ends)
+    stacked: dict[str, NDArray[Any]] = {}
+    for key in per_episode[0]:
+        padded = []
+        for arrays, end in zip(per_episode, ends, strict=True):
+            a = arrays[key]
+            pad = np.repeat(a[-1:], t_max - end, axis=0)
+            padded.append(np.concatenate([a, pad]) if t_max > end else a)
+        stacked[key] = np.stack(padded, axis=1)
+    stacked.pop("action")
+    trace = Trace(
+        dt_s=world.dt_s, n_headings=world.n_headings,
+        seeds=first_seed + np.array(sorted(episodes), dtype=np.int64),
+        end_tick=np.array(ends, dtype=np.int64),
+        **stacked,
+    )
+    return trace, sorted(episodes)

@@ -1,0 +1,285 @@
+"""The decoy process: a thin asyncio shell around :mod:`agents.decoy`.
+
+A process hosts one decoy or several (as asyncio tasks sharing one session). Each decoy
+hears from the world only what it senses, shares its own state with the other decoys,
+waits for theirs (up to a deadline), learns from the step just taken exactly as the
+in-process runner does, and sends its next heading to the world.
+
+Handshake: subscribe, declare ``alive/agent/<i>``; on the world's ``Info`` (which it sends
+to every decoy that appears) learn the run's configuration; once every other decoy's
+``alive`` token is seen, declare ``ready/agent/<i>``.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+from collections import Counter
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from agents import decoy
+from agents.params import LearnerParams
+from agents.seeding import agent_draws, run_seeds
+from comms.codec import decode, encode
+from comms.errors import MalformedMessage
+from comms.keys import Keys
+from comms.messages import (
+    Action,
+    AgentState,
+    EpisodeEnd,
+    Info,
+    Message,
+    Observation,
+    Shutdown,
+    Start,
+)
+from comms.transport import Subscription, Transport
+from world import dynamics as dyn
+from world.params import WorldParams
+
+log = logging.getLogger(__name__)
+
+
+class WorldGone(RuntimeError):
+    """The world process disappeared before the run ended."""
+
+
+class BadAssignment(ValueError):
+    """This process was asked to host a decoy the run does not have."""
+
+
+@dataclass
+class TeamView:
+    """What a process knows of every decoy: the freshest state of each, and by tick."""
+
+    n: int
+    freshest: dict[int, AgentState] = field(default_factory=dict)
+    by_tick: dict[tuple[int, int], dict[int, AgentState]] = field(default_factory=dict)
+    changed: asyncio.Condition = field(default_factory=asyncio.Condition)
+
+    def add(self, msg: AgentState) -> None:
+        prev = self.freshest.get(msg.agent)
+        if prev is None or (msg.episode, msg.tick) >= (prev.episode, prev.tick):
+            self.freshest[msg.agent] = msg
+        self.by_tick.setdefault((msg.episode, msg.tick), {})[msg.agent] = msg
+
+    def forget_before(self, episode: int, tick: int) -> None:
+        for key in [k for k in self.by_tick if k < (episode, tick)]:
+            del self.by_tick[key]
+
+
+@dataclass
+class AgentStats:
+    """Counters of one process, reported at exit."""
+
+    rejected: Counter[str] = field(default_factory=Counter)
+    stale_peer_ticks: int = 0
+    episodes: int = 0
+
+
+class AgentProcess:
+    """Hosts the decoys ``ids`` of run ``run`` on ``transport``."""
+
+    def __init__(self, transport: Transport, run: str, ids: Sequence[int]) -> None:
+        if not ids:
+            raise BadAssignment("a decoy process needs at least one decoy id")
+        self.t = transport
+        self.keys = Keys(run)
+        self.ids = sorted(set(ids))
+        self.stats = AgentStats()
+        self.info: Info | None = None
+        self.world: WorldParams | None = None
+        self.learner: LearnerParams | None = None
+        self.team: TeamView | None = None
+        self._info_ready = asyncio.Event()
+        self._obs: dict[int, asyncio.Queue[Observation]] = {i: asyncio.Queue() for i in self.ids}
+        self._done = asyncio.Event()
+
+    def _decode(self, payload: bytes, key: str) -> Message | None:
+        try:
+            return decode(payload, key)
+        except MalformedMessage as exc:
+            self.stats.rejected[exc.reason] += 1
+            log.warning("%s", exc)
+            return None
+
+    async def serve(self) -> AgentStats:
+        """Join the run, play every episode, leave on the world's shutdown."""
+        world_sub = self.t.subscribe(self.keys.world_all)
+        states = self.t.subscribe(self.keys.states)
+        world_token = self.t.watch_tokens(self.keys.alive_world)
+        alive = self.t.watch_tokens(self.keys.alive_agents)
+        for i in self.ids:
+            self.t.declare_token(self.keys.alive_agent(i))
+        async with asyncio.TaskGroup() as tg:
+            tasks = [
+                tg.create_task(self._read_world(world_sub), name="agent-world-reader"),
+                tg.create_task(self._read_states(states), name="agent-state-reader"),
+                tg.create_task(self._watch_world(world_token), name="agent-world-watch"),
+                tg.create_task(self._get_ready(alive), name="agent-ready"),
+            ]
+            decoys = [tg.create_task(self._play(i), name=f"decoy-{i}") for i in self.ids]
+            await self._done.wait()
+            for task in [*tasks, *decoys]:
+                task.cancel()
+        return self.stats
+
+    async def _read_world(self, sub: Subscription) -> None:
+        async for d in sub:
+            msg = self._decode(d.payload, d.key)
+            if isinstance(msg, Info):
+                self._set_info(msg)
+            elif isinstance(msg, Observation):
+                if msg.agent in self._obs and self.keys.agent_of(d.key) == msg.agent:
+                    self._obs[msg.agent].put_nowait(msg)
+            elif isinstance(msg, Shutdown):
+                log.info("world shut the run down (complete=%s)", msg.complete)
+                self._done.set()
+            elif isinstance(msg, Start | EpisodeEnd):
+                log.debug("%s", msg)
+            elif msg is not None:
+                self.stats.rejected["wrong_kind"] += 1
+
+    def _set_info(self, msg: Info) -> None:
+        if self.info is not None:
+            return
+        bad = [i for i in self.ids if i >= msg.n_agents]
+        if bad:
+            raise BadAssignment(f"decoys {bad} requested, but the run has {msg.n_agents} "
+                                f"(ids 0..{msg.n_agents - 1})")
+        self.world = WorldParams.model_validate(msg.world)
+        self.learner = LearnerParams.model_validate(msg.learner)
+        self.team = TeamView(n=msg.n_agents)
+        self.info = msg
+        self._info_ready.set()
+
+    async def _read_states(self, sub: Subscription) -> None:
+        await self._info_ready.wait()
+        assert self.team is not None
+        async for d in sub:
+            msg = self._decode(d.payload, d.key)
+            if not isinstance(msg, AgentState):
+                if msg is not None:
+                    self.stats.rejected["wrong_kind"] += 1
+                continue
+            if self.keys.agent_of(d.key) != msg.agent or msg.agent >= self.team.n:
+                self.stats.rejected["wrong_key"] += 1
+                continue
+            async with self.team.changed:
+                self.team.add(msg)
+                self.team.changed.notify_all()
+
+    async def _watch_world(self, sub: Subscription) -> None:
+        seen = False
+        async for d in sub:
+            if d.alive:
+                seen = True
+            elif seen and not self._done.is_set():
+                raise WorldGone("the world process left the run before it ended")
+
+    async def _get_ready(self, alive: Subscription) -> None:
+        await self._info_ready.wait()
+        assert self.info is not None
+        n = self.info.n_agents
+        present: set[int] = set()
+        while not set(range(n)) <= present:
+            d = await alive.get()
+            idx = self.keys.agent_of(d.key)
+            if idx is not None and d.alive:
+                present.add(idx)
+        for i in self.ids:
+            self.t.declare_token(self.keys.ready_agent(i))
+        log.info("decoys %s ready", self.ids)
+
+    def _team_state(self, obs: Observation) -> dyn.WorldState:
+        """The team state as decoy ``obs.agent`` knows it: its own from the world, the
+        others' freshest from the others."""
+        assert self.team is not None and self.world is not None
+        n = self.team.n
+        init = dyn.initial(self.world, batch=1)
+        ft, att = init.ft.copy(), init.attacker.copy()
+        heading, gamma, los = init.ft_heading.copy(), init.gamma.copy(), init.los.copy()
+        exact = self.team.by_tick.get((obs.episode, obs.tick), {})
+        for j in range(n):
+            s = exact.get(j)
+            if s is None:
+                fresh = self.team.freshest.get(j)
+                s = fresh if fresh is not None and fresh.episode == obs.episode else None
+            if s is None:
+                continue
+            ft[0, j], att[0, j] = s.ft, s.attacker
+            heading[0, j], gamma[0, j], los[0, j] = s.heading, s.gamma, s.los
+        i = obs.agent
+        ft[0, i], att[0, i] = obs.ft, obs.attacker
+        heading[0, i], gamma[0, i], los[0, i] = obs.heading, obs.gamma, obs.los
+        return dyn.WorldState(
+            tick=obs.tick, ship=obs.ship[None].copy(), honeypot=obs.honeypot[None].copy(),
+            ft=ft, ft_heading=heading, attacker=att, gamma=gamma, los=los,
+        )
+
+    async def _wait_peers(self, obs: Observation) -> int:
+        """Wait for the other decoys' states of this tick; return how many are missing."""
+        assert self.team is not None and self.info is not None
+        team, key = self.team, (obs.episode, obs.tick)
+        others = self.team.n - 1
+
+        def complete() -> bool:
+            return len(team.by_tick.get(key, {})) - (obs.agent in team.by_tick.get(key, {})) \
+                >= others
+
+        try:
+            async with asyncio.timeout(self.info.peer_deadline_s):
+                async with team.changed:
+                    await team.changed.wait_for(complete)
+        except TimeoutError:
+            pass
+        got = team.by_tick.get(key, {})
+        return others - (len(got) - (obs.agent in got))
+
+    async def _play(self, i: int) -> None:
+        await self._info_ready.wait()
+        assert self.world is not None and self.learner is not None and self.info is not None
+        w, lp = self.world, self.learner
+        me = np.array([i], dtype=np.int64)
+        episode = -1
+        memory: decoy.DecoyMemory | None = None
+        uniforms = np.zeros(0)
+        noise = np.zeros(0)
+        queue = self._obs[i]
+        while True:
+            obs = await queue.get()
+            if obs.episode != episode:
+                episode = obs.episode
+                draws = agent_draws(run_seeds(self.info.seed + episode, self.info.n_agents)
+                                    .agents[i], w.n_headings, w.max_ticks)
+                uniforms, noise = draws.uniforms, draws.initial_noise
+                memory = None
+                self.stats.episodes += 1
+            self.t.publish(self.keys.state(i), encode(AgentState(
+                episode=obs.episode, tick=obs.tick, agent=i, ft=obs.ft, heading=obs.heading,
+                attacker=obs.attacker, gamma=obs.gamma, los=obs.los,
+            )))
+            missing = await self._wait_peers(obs) if self.info.n_agents > 1 else 0
+            self.stats.stale_peer_ticks += missing > 0
+            state = self._team_state(obs)
+            reward = max_regret = None
+            fallback = False
+            if memory is None or obs.tick == 0:
+                memory = decoy.start(lp, w, state, me, noise[None, None, :])
+            else:
+                played = state.ft_heading[:, me]
+                memory, info = decoy.learn(lp, w, memory, played, state)
+                reward = float(info.reward[0, 0])
+                max_regret = float(info.max_regret[0, 0])
+                fallback = bool(info.fallback[0, 0])
+            u = uniforms[min(obs.tick, uniforms.size - 1)]
+            heading = int(decoy.choose(memory, np.array([[u]]))[0, 0])
+            self.t.publish(self.keys.action(i), encode(Action(
+                episode=obs.episode, tick=obs.tick, agent=i, heading=heading, reward=reward,
+                max_regret=max_regret, fallback=fallback, stale_peers=missing,
+            )))
+            if self.team is not None and obs.tick % 64 == 0:
+                self.team.forget_before(obs.episode, obs.tick - 64)

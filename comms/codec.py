@@ -1,0 +1,47 @@
+"""Pure codec: messages to msgpack bytes and back, with errors that say what was wrong."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import msgpack
+from pydantic import ValidationError
+
+from comms.errors import MalformedMessage
+from comms.messages import KINDS, MESSAGE_ADAPTER, SCHEMA_VERSION, Message
+
+#: Payloads larger than this are refused before decoding.
+MAX_PAYLOAD_BYTES = 1 << 20
+
+
+def encode(message: Message) -> bytes:
+    """A message as msgpack bytes."""
+    packed: bytes = msgpack.packb(message.model_dump(mode="python"), use_bin_type=True)
+    return packed
+
+
+def decode(payload: bytes, key: str = "") -> Message:
+    """Decode and validate one message.
+
+    Raises:
+        MalformedMessage: with ``reason`` one of ``oversized``, ``msgpack``, ``not_a_map``,
+            ``kind``, ``version``, ``schema``.
+    """
+    if len(payload) > MAX_PAYLOAD_BYTES:
+        raise MalformedMessage(key, "oversized", f"{len(payload)} bytes")
+    try:
+        data: Any = msgpack.unpackb(payload, raw=False, strict_map_key=True)
+    except Exception as exc:  # msgpack raises several unrelated types
+        raise MalformedMessage(key, "msgpack", str(exc)) from exc
+    if not isinstance(data, dict):
+        raise MalformedMessage(key, "not_a_map", type(data).__name__)
+    if data.get("kind") not in KINDS:
+        raise MalformedMessage(key, "kind", repr(data.get("kind"))[:80])
+    if data.get("v") != SCHEMA_VERSION:
+        raise MalformedMessage(key, "version", repr(data.get("v"))[:80])
+    try:
+        return MESSAGE_ADAPTER.validate_python(data)
+    except ValidationError as exc:
+        first = exc.errors()[0]
+        where = ".".join(str(p) for p in first["loc"])
+        raise MalformedMessage(key, "schema", f"{where}: {first['msg']}") from exc

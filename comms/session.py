@@ -1,0 +1,45 @@
+"""Session settings shared by every process: mode, endpoints, scouting, a config file."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field, field_validator
+
+_ENDPOINT = re.compile(r"^(tcp|udp|tls|quic|ws|unixsock-stream)/\S+$")
+
+
+class SessionConfig(BaseModel):
+    """How a process joins the Zenoh network.
+
+    Attributes:
+        mode: ``peer`` (default), ``client`` (through a router) or ``router``.
+        listen: endpoints to listen on, such as ``tcp/127.0.0.1:7447``.
+        connect: endpoints to connect to.
+        multicast_scouting: discover peers by UDP multicast (off: explicit endpoints only).
+        config_file: a Zenoh JSON5 config file, applied first; the fields above that are
+            set override it.
+    """
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    mode: Literal["peer", "client", "router"] = "peer"
+    listen: tuple[str, ...] = ()
+    connect: tuple[str, ...] = ()
+    multicast_scouting: bool = False
+    config_file: Path | None = None
+    lease_ms: int | None = Field(
+        None, gt=0, description="link lease: how soon a frozen peer is dropped"
+    )
+
+    @field_validator("listen", "connect")
+    @classmethod
+    def _endpoints(cls, value: tuple[str, ...]) -> tuple[str, ...]:
+        for ep in value:
+            if not _ENDPOINT.match(ep):
+                raise ValueError(
+                    f"endpoint {ep!r} is not PROTOCOL/ADDRESS, e.g. tcp/127.0.0.1:7447"
+                )
+        return value

@@ -1,0 +1,106 @@
+"""The transport interface, and the subscription queue that bridges callbacks to asyncio.
+
+A transport publishes bytes on keys, delivers what matches a key expression into a
+bounded :class:`Subscription` (drops counted, never blocking the sender's thread), and
+offers liveliness tokens for membership. :mod:`comms.zenoh_transport` implements it
+over Zenoh, :mod:`comms.memory` in memory for fast tests.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+from collections.abc import AsyncIterator
+from dataclasses import dataclass
+from typing import Protocol
+
+DEFAULT_QUEUE = 4096
+
+
+@dataclass(frozen=True, slots=True)
+class Delivery:
+    """One received sample: its key, its payload, and for token watches whether alive."""
+
+    key: str
+    payload: bytes = b""
+    alive: bool = True
+
+
+class Subscription:
+    """A bounded queue of deliveries, fed from any thread.
+
+    The feeding side (a Zenoh callback thread) only schedules the hand-off on the event
+    loop and returns; a full queue drops the delivery and counts it.
+    """
+
+    def __init__(self, loop: asyncio.AbstractEventLoop, maxsize: int = DEFAULT_QUEUE) -> None:
+        self._loop = loop
+        self._queue: asyncio.Queue[Delivery] = asyncio.Queue(maxsize)
+        self.dropped = 0
+        self.received = 0
+        self._closers: list[object] = []
+        self.closed = False
+
+    def push_threadsafe(self, item: Delivery) -> None:
+        """Hand ``item`` to the event loop from any thread (a no-op once closed)."""
+        if self.closed:
+            return
+        with contextlib.suppress(RuntimeError):  # the loop is closing
+            self._loop.call_soon_threadsafe(self.push, item)
+
+    def push(self, item: Delivery) -> None:
+        """Enqueue from the event loop's thread, or count a drop."""
+        if self.closed:
+            return
+        try:
+            self._queue.put_nowait(item)
+            self.received += 1
+        except asyncio.QueueFull:
+            self.dropped += 1
+
+    async def get(self) -> Delivery:
+        """The next delivery."""
+        return await self._queue.get()
+
+    def get_nowait(self) -> Delivery | None:
+        """The next delivery if one is waiting."""
+        try:
+            return self._queue.get_nowait()
+        except asyncio.QueueEmpty:
+            return None
+
+    def pending(self) -> int:
+        """Deliveries waiting."""
+        return self._queue.qsize()
+
+    def __aiter__(self) -> AsyncIterator[Delivery]:
+        return self._iterate()
+
+    async def _iterate(self) -> AsyncIterator[Delivery]:
+        while True:
+            yield await self.get()
+
+
+class Token(Protocol):
+    """A liveliness token; closing it withdraws it."""
+
+    def close(self) -> None: ...
+
+
+class Transport(Protocol):
+    """What the world and the decoys need from a network."""
+
+    def publish(self, key: str, payload: bytes) -> None:
+        """Send ``payload`` on ``key``."""
+
+    def subscribe(self, key_expr: str, maxsize: int = DEFAULT_QUEUE) -> Subscription:
+        """Deliver every payload published on a key matching ``key_expr``."""
+
+    def declare_token(self, key: str) -> Token:
+        """Announce a liveliness token on ``key``."""
+
+    def watch_tokens(self, key_expr: str, maxsize: int = DEFAULT_QUEUE) -> Subscription:
+        """Deliver token appearances (``alive``) and disappearances, the present ones first."""
+
+    def close(self) -> None:
+        """Undeclare everything and leave the network."""

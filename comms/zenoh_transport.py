@@ -1,0 +1,167 @@
+"""The Zenoh transport: the one module of decoynet that imports ``zenoh``.
+
+zenoh-python is synchronous and calls back on its own threads. Each callback does one
+thing: hand the bytes to the event loop and return (a slow callback stalls the whole
+link). Publishers are declared once per key and reused; every subscriber, token and the
+session itself are undeclared on every exit path, since a callable subscriber left alive
+at interpreter exit hangs the process.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import json
+import logging
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
+from typing import Any
+
+import zenoh
+
+from comms.errors import TransportError
+from comms.session import SessionConfig
+from comms.transport import DEFAULT_QUEUE, Delivery, Subscription
+
+log = logging.getLogger(__name__)
+
+
+def zenoh_config(cfg: SessionConfig) -> Any:
+    """A ``zenoh.Config`` from decoynet's session settings."""
+    try:
+        conf = zenoh.Config.from_file(str(cfg.config_file)) if cfg.config_file else zenoh.Config()
+        conf.insert_json5("mode", json.dumps(cfg.mode))
+        if cfg.listen or not cfg.config_file:
+            conf.insert_json5("listen/endpoints", json.dumps(list(cfg.listen)))
+        if cfg.connect or not cfg.config_file:
+            conf.insert_json5("connect/endpoints", json.dumps(list(cfg.connect)))
+        conf.insert_json5("scouting/multicast/enabled", json.dumps(cfg.multicast_scouting))
+        if cfg.lease_ms is not None:
+            conf.insert_json5("transport/link/tx/lease", json.dumps(cfg.lease_ms))
+    except zenoh.ZError as exc:
+        raise TransportError(f"invalid Zenoh configuration: {exc}") from exc
+    return conf
+
+
+class _ZenohToken:
+    def __init__(self, token: Any) -> None:
+        self._token: Any = token
+
+    def close(self) -> None:
+        if self._token is not None:
+            token, self._token = self._token, None
+            with contextlib.suppress(zenoh.ZError):  # the session is already closed
+                token.undeclare()
+
+
+class ZenohTransport:
+    """A :class:`~comms.transport.Transport` over one Zenoh session.
+
+    Open it with :meth:`open`, an async context manager that closes everything it made.
+    """
+
+    def __init__(self, session: Any, loop: asyncio.AbstractEventLoop) -> None:
+        self._session: Any = session
+        self._loop = loop
+        self._publishers: dict[str, Any] = {}
+        self._declared: list[Any] = []
+        self._subs: list[Subscription] = []
+        self._tokens: list[_ZenohToken] = []
+        self.published = 0
+
+    @classmethod
+    @asynccontextmanager
+    async def open(cls, cfg: SessionConfig) -> AsyncIterator[ZenohTransport]:
+        """Open a session with ``cfg``; close it and everything declared on exit."""
+        conf = zenoh_config(cfg)
+        try:
+            session = await asyncio.to_thread(zenoh.open, conf)
+        except zenoh.ZError as exc:
+            raise TransportError(f"cannot open a Zenoh session ({cfg.mode}, listen="
+                                 f"{list(cfg.listen)}, connect={list(cfg.connect)}): {exc}"
+                                 ) from exc
+        transport = cls(session, asyncio.get_running_loop())
+        try:
+            yield transport
+        finally:
+            transport.close()
+
+    @property
+    def zid(self) -> str:
+        """This session's Zenoh id."""
+        return str(self._session.zid())
+
+    def publish(self, key: str, payload: bytes) -> None:
+        """Put ``payload`` on ``key`` (reliable, blocking on congestion, not batched)."""
+        pub = self._publishers.get(key)
+        try:
+            if pub is None:
+                pub = self._session.declare_publisher(
+                    key, congestion_control=zenoh.CongestionControl.BLOCK, express=True
+                )
+                self._publishers[key] = pub
+            pub.put(payload)
+        except zenoh.ZError as exc:
+            raise TransportError(f"cannot publish on {key}: {exc}") from exc
+        self.published += 1
+
+    def subscribe(self, key_expr: str, maxsize: int = DEFAULT_QUEUE) -> Subscription:
+        """Deliver every sample on keys matching ``key_expr`` to a bounded queue."""
+        sub = Subscription(self._loop, maxsize)
+
+        def on_sample(sample: Any) -> None:
+            sub.push_threadsafe(Delivery(str(sample.key_expr), sample.payload.to_bytes()))
+
+        try:
+            self._declared.append(self._session.declare_subscriber(key_expr, on_sample))
+        except zenoh.ZError as exc:
+            raise TransportError(f"cannot subscribe to {key_expr}: {exc}") from exc
+        self._subs.append(sub)
+        return sub
+
+    def declare_token(self, key: str) -> _ZenohToken:
+        """Declare a liveliness token on ``key``."""
+        try:
+            token = _ZenohToken(self._session.liveliness().declare_token(key))
+        except zenoh.ZError as exc:
+            raise TransportError(f"cannot declare token {key}: {exc}") from exc
+        self._tokens.append(token)
+        return token
+
+    def watch_tokens(self, key_expr: str, maxsize: int = DEFAULT_QUEUE) -> Subscription:
+        """Deliver liveliness changes on ``key_expr``, present tokens first."""
+        sub = Subscription(self._loop, maxsize)
+
+        def on_change(sample: Any) -> None:
+            alive = sample.kind != zenoh.SampleKind.DELETE
+            sub.push_threadsafe(Delivery(str(sample.key_expr), b"", alive))
+
+        try:
+            self._declared.append(
+                self._session.liveliness().declare_subscriber(key_expr, on_change, history=True)
+            )
+        except zenoh.ZError as exc:
+            raise TransportError(f"cannot watch tokens {key_expr}: {exc}") from exc
+        self._subs.append(sub)
+        return sub
+
+    def close(self) -> None:
+        """Undeclare every subscriber, token and publisher, then close the session."""
+        if self._session is None:
+            return
+        for sub in self._subs:
+            sub.closed = True
+        for token in self._tokens:
+            token.close()
+        for entity in [*self._declared, *self._publishers.values()]:
+            try:
+                entity.undeclare()
+            except zenoh.ZError as exc:
+                log.debug("undeclare failed: %s", exc)
+        self._declared.clear()
+        self._publishers.clear()
+        session, self._session = self._session, None
+        try:
+            session.close()
+        except zenoh.ZError as exc:
+            log.debug("session close failed: %s", exc)

@@ -1,0 +1,298 @@
+"""Process entry points (``decoynet world``, ``decoynet agent``) and the launcher.
+
+The launcher (``decoynet run``) opens a Zenoh router on one endpoint (which also lets
+anyone watch the run), starts the world and the decoy processes in a process group of
+their own, connected to it as peers that then link to each other directly, waits for
+them, and writes the run directory:
+
+=================  ==========================================================
+``config.toml``    the resolved configuration
+``run.json``       run id, seed, command line, versions, status (complete or not)
+``processes.json`` role → pid, written as soon as the children start
+``trace.csv``      every state, action and reward, per (episode, tick, agent)
+``world.json``     the world's report: late actions and rejected messages
+``metrics.json``   Table 1's metrics per episode
+``logs/``          each child's output
+=================  ==========================================================
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import json
+import logging
+import os
+import platform
+import secrets
+import signal
+import socket
+import sys
+import time
+from collections.abc import Awaitable, Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, TypeVar
+
+from agents.node import AgentProcess
+from comms.session import SessionConfig
+from comms.zenoh_transport import ZenohTransport
+from experiments.config import ExperimentConfig, load_config
+from experiments.errors import ExperimentError
+from experiments.metrics import EpisodeMetrics, episode_metrics
+from experiments.records import read_trace, write_json
+from experiments.toml_out import to_toml
+from world.node import WorldNode
+from world.recorder import TraceWriter
+
+log = logging.getLogger(__name__)
+T = TypeVar("T")
+
+
+class ChildFailed(ExperimentError):
+    """A child process exited with an error; the message carries its last output."""
+
+
+def new_run_id() -> str:
+    """A fresh run id: time and randomness, valid as a key chunk."""
+    return time.strftime("%Y%m%d-%H%M%S") + "-" + secrets.token_hex(3)
+
+
+def free_port(host: str = "127.0.0.1") -> int:
+    """A TCP port that was free a moment ago on ``host``."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind((host, 0))
+        port: int = s.getsockname()[1]
+        return port
+
+
+async def until_signal(coro: Awaitable[T]) -> T:
+    """Run ``coro``; SIGINT or SIGTERM cancels it (so its cleanup runs) and re-raises."""
+    loop = asyncio.get_running_loop()
+    task = asyncio.ensure_future(coro)
+    received: list[int] = []
+
+    def stop(signum: int) -> None:
+        received.append(signum)
+        task.cancel()
+
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        loop.add_signal_handler(sig, stop, sig)
+    try:
+        return await task
+    except asyncio.CancelledError:
+        if received:
+            raise KeyboardInterrupt(signal.Signals(received[0]).name) from None
+        raise
+    finally:
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            loop.remove_signal_handler(sig)
+
+
+async def world_process(
+    cfg: ExperimentConfig, run: str, session: SessionConfig, out: Path | None
+) -> dict[str, Any]:
+    """``decoynet world``: serve one run; write ``trace.csv`` and ``world.json`` in ``out``."""
+    trace = TraceWriter(out / "trace.csv") if out is not None else None
+    node: WorldNode | None = None
+    try:
+        async with ZenohTransport.open(session) as transport:
+            node = WorldNode(transport, run, cfg.world, cfg.learner.model_dump(mode="json"),
+                             cfg.seed, cfg.episodes, cfg.runtime, trace)
+            report = await node.serve()
+            return report.as_dict()
+    finally:
+        if trace is not None:
+            trace.close()
+        if out is not None and node is not None:
+            write_json(out / "world.json", node.report.as_dict())
+
+
+async def agent_process(run: str, ids: Sequence[int], session: SessionConfig) -> dict[str, Any]:
+    """``decoynet agent``: host decoys ``ids`` until the world shuts the run down."""
+    async with ZenohTransport.open(session) as transport:
+        stats = await AgentProcess(transport, run, ids).serve()
+    return {"rejected": dict(stats.rejected), "stale_peer_ticks": stats.stale_peer_ticks,
+            "episodes": stats.episodes}
+
+
+@dataclass
+class LaunchOptions:
+    """How ``decoynet run`` lays out its processes."""
+
+    out: Path
+    listen: str | None = None
+    agents_per_process: int = 1
+    run_id: str | None = None
+    verbose: int = 0
+    child_grace_s: float = 5.0
+    on_progress: Callable[[str], None] | None = None
+
+
+@dataclass
+class LaunchResult:
+    """What a launched run produced."""
+
+    run_id: str
+    out: Path
+    complete: bool
+    episodes: list[EpisodeMetrics] = field(default_factory=list)
+    world: dict[str, Any] = field(default_factory=dict)
+    endpoint: str = ""
+
+
+def _child(role: str, args: list[str]) -> tuple[str, list[str]]:
+    return role, [sys.executable, "-m", "experiments.cli", *args]
+
+
+def _tail(path: Path, lines: int = 15) -> str:
+    try:
+        text = path.read_text(encoding="utf-8", errors="replace").splitlines()
+    except OSError:
+        return ""
+    return "\n".join(text[-lines:])
+
+
+async def launch(cfg: ExperimentConfig, opts: LaunchOptions) -> LaunchResult:
+    """Run ``cfg`` as a world process and decoy processes over Zenoh on this machine."""
+    run_id = opts.run_id or new_run_id()
+    out = opts.out
+    (out / "logs").mkdir(parents=True, exist_ok=True)
+    config_path = out / "config.toml"
+    write_json(out / "run.json", _run_record(run_id, cfg, "running"))
+    from experiments.records import write_atomic
+
+    write_atomic(config_path, to_toml(cfg.model_dump(mode="json")))
+    endpoint = opts.listen or f"tcp/127.0.0.1:{free_port()}"
+    child_session = ["--connect", endpoint, "--listen", "tcp/127.0.0.1:0"]
+    verbose = ["-v"] * opts.verbose
+    n = cfg.world.n_agents
+    k = max(1, opts.agents_per_process)
+    groups = [list(range(s, min(s + k, n))) for s in range(0, n, k)]
+    specs = [_child("world", [*verbose, "world", "--run-id", run_id, "--config",
+                              str(config_path), "--out", str(out), *child_session])]
+    for ids in groups:
+        role = "agent-" + "-".join(map(str, ids)) if len(ids) > 1 else f"agent-{ids[0]}"
+        specs.append(_child(role, [*verbose, "agent", "--run-id", run_id, "--id",
+                                   ",".join(map(str, ids)), *child_session]))
+    result = LaunchResult(run_id=run_id, out=out, complete=False, endpoint=endpoint)
+    procs: dict[str, asyncio.subprocess.Process] = {}
+    logs: dict[str, Path] = {}
+    pgid: int | None = None
+    status = "failed"
+    try:
+        async with ZenohTransport.open(SessionConfig(mode="router", listen=(endpoint,))):
+            env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+            for role, argv in specs:
+                logs[role] = out / "logs" / f"{role}.log"
+                with logs[role].open("wb") as fh:
+                    proc = await asyncio.create_subprocess_exec(
+                        *argv, stdin=asyncio.subprocess.DEVNULL, stdout=fh,
+                        stderr=asyncio.subprocess.STDOUT, env=env,
+                        process_group=0 if pgid is None else pgid,
+                    )
+                pgid = proc.pid if pgid is None else pgid
+                procs[role] = proc
+            write_json(out / "processes.json",
+                       {"launcher": os.getpid(), **{r: p.pid for r, p in procs.items()}})
+            if opts.on_progress:
+                opts.on_progress(f"run {run_id}: world + {len(groups)} decoy process(es) "
+                                 f"on {endpoint}")
+            await _supervise(procs, logs, opts.child_grace_s)
+            status = "complete"
+    except (asyncio.CancelledError, KeyboardInterrupt):
+        status = "interrupted"
+        raise
+    finally:
+        await _stop_all(procs, pgid, opts.child_grace_s)
+        world_json = out / "world.json"
+        if world_json.exists():
+            with contextlib.suppress(ValueError, OSError):
+                result.world = json.loads(world_json.read_text(encoding="utf-8"))
+        if status == "complete" and not result.world.get("complete", False):
+            status = "incomplete"
+        result.complete = status == "complete"
+        _collect(cfg, result, out)
+        write_json(out / "run.json", _run_record(run_id, cfg, status))
+    return result
+
+
+async def _supervise(procs: dict[str, asyncio.subprocess.Process], logs: dict[str, Path],
+                     grace_s: float) -> None:
+    waits = {asyncio.ensure_future(p.wait()): role for role, p in procs.items()}
+    pending = set(waits)
+    world_done = False
+    while pending:
+        timeout = grace_s if world_done else None
+        done, pending = await asyncio.wait(pending, timeout=timeout,
+                                           return_when=asyncio.FIRST_COMPLETED)
+        if not done:  # the world finished but some decoys linger
+            log.warning("decoy processes still running %.1f s after the world ended", grace_s)
+            break
+        for fut in done:
+            role, rc = waits[fut], fut.result()
+            if rc != 0:
+                for other in pending:
+                    other.cancel()
+                raise ChildFailed(f"{role} exited with status {rc}:\n{_tail(logs[role])}")
+            world_done |= role == "world"
+
+
+async def _stop_all(procs: dict[str, asyncio.subprocess.Process], pgid: int | None,
+                    grace_s: float) -> None:
+    live = [p for p in procs.values() if p.returncode is None]
+    if not live:
+        return
+    for p in live:
+        with contextlib.suppress(ProcessLookupError):
+            p.send_signal(signal.SIGTERM)
+    try:
+        async with asyncio.timeout(grace_s):
+            await asyncio.gather(*(p.wait() for p in live))
+    except TimeoutError:
+        if pgid is not None:
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(pgid, signal.SIGKILL)
+        await asyncio.gather(*(p.wait() for p in live))
+
+
+def _collect(cfg: ExperimentConfig, result: LaunchResult, out: Path) -> LaunchResult:
+    trace_path = out / "trace.csv"
+    if trace_path.exists():
+        try:
+            trace, _ = read_trace(trace_path, cfg.world, cfg.learner, cfg.seed)
+        except ValueError as exc:
+            log.warning("no metrics: %s", exc)
+            return result
+        result.episodes = episode_metrics(cfg.world, trace)
+        write_json(out / "metrics.json", run_json(cfg, result))
+    return result
+
+
+def run_json(cfg: ExperimentConfig, result: LaunchResult) -> dict[str, Any]:
+    """The ``--json`` document of a run."""
+    late = sum(e.get("late_actions", 0) for e in result.world.get("episodes", []))
+    return {
+        "seed": cfg.seed,
+        "run_id": result.run_id,
+        "complete": result.complete,
+        "episodes": [e.as_dict() for e in result.episodes],
+        "late_actions": late,
+        "rejected": result.world.get("rejected", {}),
+    }
+
+
+def _run_record(run_id: str, cfg: ExperimentConfig, status: str) -> dict[str, Any]:
+    import numpy as np
+
+    return {
+        "run_id": run_id, "seed": cfg.seed, "episodes": cfg.episodes, "status": status,
+        "argv": sys.argv, "time": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+        "python": platform.python_version(), "numpy": np.__version__,
+        "host": platform.node(),
+    }
+
+
+def load_run_config(path: Path) -> ExperimentConfig:
+    """The resolved config a launcher wrote for its children."""
+    return load_config(path)

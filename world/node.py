@@ -1,0 +1,245 @@
+"""The world process: a thin asyncio shell around :mod:`world.dynamics`.
+
+It tells each decoy only what that decoy senses (the HVA, the honeypot, its own FT and
+its own attacker), collects every decoy's heading, steps the dynamics and records the
+trace. Readiness is a handshake of liveliness tokens: the world announces the run's
+configuration to every decoy that appears, and starts when every decoy says it is ready.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+from collections import Counter
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from comms.codec import decode, encode
+from comms.errors import MalformedMessage
+from comms.keys import Keys
+from comms.messages import Action, EpisodeEnd, Info, Observation, Shutdown, Start
+from comms.params import RuntimeParams
+from comms.transport import Subscription, Transport
+from world import dynamics as dyn
+from world.params import WorldParams
+from world.recorder import TraceWriter
+
+log = logging.getLogger(__name__)
+
+
+class NotReady(TimeoutError):
+    """Not every decoy became ready in time."""
+
+
+@dataclass
+class EpisodeReport:
+    """What happened in one episode, beside the trace."""
+
+    episode: int
+    seed: int
+    ticks: int = 0
+    late_actions: int = 0
+    late_by_agent: list[int] = field(default_factory=list)
+    max_tick_jitter_ms: float = 0.0
+
+
+@dataclass
+class WorldReport:
+    """What the world process reports at the end of a run."""
+
+    episodes: list[EpisodeReport] = field(default_factory=list)
+    rejected: Counter[str] = field(default_factory=Counter)
+    complete: bool = False
+    tick_jitter_ms: list[float] = field(default_factory=list)
+
+    def as_dict(self) -> dict[str, Any]:
+        """A JSON-ready summary."""
+        return {
+            "complete": self.complete,
+            "episodes": [vars(e) for e in self.episodes],
+            "rejected": dict(self.rejected),
+        }
+
+
+class WorldNode:
+    """Serves one run: handshake, episodes, shutdown."""
+
+    def __init__(
+        self,
+        transport: Transport,
+        run: str,
+        world: WorldParams,
+        learner: dict[str, Any],
+        seed: int,
+        episodes: int,
+        runtime: RuntimeParams,
+        trace: TraceWriter | None = None,
+    ) -> None:
+        self.t = transport
+        self.keys = Keys(run)
+        self.world = world
+        self.runtime = runtime
+        self.trace = trace
+        self.seed = seed
+        self.n_episodes = episodes
+        self.report = WorldReport()
+        self.info = encode(Info(
+            run=run, n_agents=world.n_agents, episodes=episodes, seed=seed,
+            world=world.model_dump(mode="json"), learner=learner, realtime=runtime.realtime,
+            peer_deadline_s=runtime.peer_deadline_s,
+        ))
+        self._actions: Subscription | None = None
+        self._present: set[int] = set()
+        self._all_left = asyncio.Event()
+
+    async def serve(self) -> WorldReport:
+        """Run the handshake and every episode; publish the shutdown on every exit path.
+
+        After the shutdown the world waits (briefly) for the decoys to leave, so that none
+        of them sees the world go before it has heard that the run is over.
+        """
+        n = self.world.n_agents
+        self._actions = self.t.subscribe(self.keys.actions)
+        alive = self.t.watch_tokens(self.keys.alive_agents)
+        ready = self.t.watch_tokens(self.keys.ready_agents)
+        self.t.declare_token(self.keys.alive_world)
+        async with asyncio.TaskGroup() as tg:
+            announcer = tg.create_task(self._announce(alive), name="world-announce")
+            try:
+                await self._wait_ready(ready, n)
+                for e in range(self.n_episodes):
+                    await self._episode(e)
+                self.report.complete = True
+            finally:
+                self.t.publish(self.keys.control, encode(Shutdown(
+                    complete=self.report.complete,
+                    reason="" if self.report.complete else "interrupted",
+                )))
+                if self.report.complete:
+                    with contextlib.suppress(TimeoutError):
+                        async with asyncio.timeout(self.runtime.leave_timeout_s):
+                            await self._all_left.wait()
+                announcer.cancel()
+        return self.report
+
+    async def _announce(self, alive: Subscription) -> None:
+        async for d in alive:
+            idx = self.keys.agent_of(d.key)
+            if idx is None:
+                continue
+            if d.alive:
+                log.info("decoy token %s: announcing the run", d.key)
+                self._present.add(idx)
+                self._all_left.clear()
+                self.t.publish(self.keys.info, self.info)
+            else:
+                self._present.discard(idx)
+                if not self._present:
+                    self._all_left.set()
+
+    async def _wait_ready(self, ready: Subscription, n: int) -> None:
+        seen: set[int] = set()
+        try:
+            async with asyncio.timeout(self.runtime.ready_timeout_s):
+                while len(seen) < n:
+                    d = await ready.get()
+                    idx = self.keys.agent_of(d.key)
+                    if idx is not None and idx < n:
+                        (seen.add if d.alive else seen.discard)(idx)
+        except TimeoutError as exc:
+            missing = sorted(set(range(n)) - seen)
+            raise NotReady(f"decoys {missing} not ready after "
+                           f"{self.runtime.ready_timeout_s} s") from exc
+        log.info("all %d decoys ready", n)
+
+    def _accept(self, payload: bytes, key: str, episode: int, tick: int) -> Action | None:
+        try:
+            msg = decode(payload, key)
+        except MalformedMessage as exc:
+            self.report.rejected[exc.reason] += 1
+            log.warning("%s", exc)
+            return None
+        if not isinstance(msg, Action):
+            self.report.rejected["wrong_kind"] += 1
+            return None
+        if self.keys.agent_of(key) != msg.agent:
+            self.report.rejected["wrong_key"] += 1
+            return None
+        if msg.agent >= self.world.n_agents or msg.heading >= self.world.n_headings:
+            self.report.rejected["out_of_range"] += 1
+            return None
+        if msg.episode != episode or msg.tick != tick:
+            self.report.rejected["stale"] += 1
+            return None
+        return msg
+
+    async def _collect(self, episode: int, tick: int, deadline: float,
+                       until_deadline: bool) -> dict[int, Action]:
+        assert self._actions is not None
+        got: dict[int, Action] = {}
+        n = self.world.n_agents
+        try:
+            async with asyncio.timeout_at(deadline):
+                while until_deadline or len(got) < n:
+                    d = await self._actions.get()
+                    msg = self._accept(d.payload, d.key, episode, tick)
+                    if msg is not None:
+                        got[msg.agent] = msg
+        except TimeoutError:
+            pass
+        return got
+
+    def _observe(self, episode: int, state: dyn.WorldState) -> None:
+        ship, hp = state.ship[0], state.honeypot[0]
+        for i in range(self.world.n_agents):
+            self.t.publish(self.keys.obs(i), encode(Observation(
+                episode=episode, tick=state.tick, agent=i, ship=ship, honeypot=hp,
+                ft=state.ft[0, i], heading=int(state.ft_heading[0, i]),
+                attacker=state.attacker[0, i], gamma=float(state.gamma[0, i]),
+                los=float(state.los[0, i]),
+            )))
+
+    async def _episode(self, episode: int) -> None:
+        w, n = self.world, self.world.n_agents
+        seed = self.seed + episode
+        rep = EpisodeReport(episode=episode, seed=seed, late_by_agent=[0] * n)
+        self.report.episodes.append(rep)
+        self.t.publish(self.keys.control, encode(Start(episode=episode, seed=seed)))
+        loop = asyncio.get_running_loop()
+        period = w.dt_s / self.runtime.speed
+        t0 = loop.time()
+        state = dyn.initial(w, batch=1)
+        for tick in range(w.max_ticks + 1):
+            if self.runtime.realtime:
+                jitter = (loop.time() - (t0 + tick * period)) * 1e3
+                self.report.tick_jitter_ms.append(jitter)
+                rep.max_tick_jitter_ms = max(rep.max_tick_jitter_ms, jitter)
+            self._observe(episode, state)
+            if self.runtime.realtime:
+                got = await self._collect(episode, tick, t0 + (tick + 1) * period, True)
+            else:
+                deadline = loop.time() + self.runtime.action_deadline_s
+                got = await self._collect(episode, tick, deadline, False)
+            late = [i not in got for i in range(n)]
+            for i in range(n):
+                rep.late_by_agent[i] += late[i]
+            rep.late_actions += sum(late)
+            if self.trace is not None:
+                self.trace.write_tick(episode, state, [got.get(i) for i in range(n)], late)
+            rep.ticks = tick
+            if tick == w.max_ticks or dyn.attackers_passed(w, state).all():
+                break
+            headings = state.ft_heading.copy()
+            for i, act in got.items():
+                headings[0, i] = act.heading
+            state = dyn.step(w, state, np.asarray(headings))
+            if self.runtime.realtime:
+                wake = t0 + (tick + 1) * period
+                if wake > loop.time():
+                    await asyncio.sleep(wake - loop.time())
+        self.t.publish(self.keys.control, encode(EpisodeEnd(episode=episode, ticks=rep.ticks)))
+        log.info("episode %d ended after %d ticks (%d late actions)", episode, rep.ticks,
+                 rep.late_actions)
