@@ -4,7 +4,7 @@ VENV    := .venv
 BIN     := $(VENV)/bin
 STAMP   := $(VENV)/.installed
 
-.PHONY: install run test lint typecheck pytest bench figures clean
+.PHONY: install run table test lint typecheck pytest bench figures clean
 
 install: $(STAMP)
 
@@ -14,7 +14,12 @@ $(STAMP): pyproject.toml
 	$(BIN)/pip install --quiet -e '.[dev]'
 	touch $(STAMP)
 
+# The paper scenario as world + 4 decoy processes over Zenoh on loopback, then Table 1.
 run: $(STAMP)
+	$(BIN)/decoynet run --seed 0 --out runs/paper --json runs/paper/result.json
+	$(BIN)/decoynet table --seeds 100 --json runs/table1.json
+
+table: $(STAMP)
 	$(BIN)/decoynet table --seeds 100 --json runs/table1.json
 
 figures: $(STAMP)

@@ -36,7 +36,7 @@ from comms.messages import (
     Shutdown,
     Start,
 )
-from comms.transport import Subscription, Transport
+from comms.transport import Subscription, Token, Transport
 from world import dynamics as dyn
 from world.params import WorldParams
 
@@ -97,6 +97,7 @@ class AgentProcess:
         self._info_ready = asyncio.Event()
         self._obs: dict[int, asyncio.Queue[Observation]] = {i: asyncio.Queue() for i in self.ids}
         self._done = asyncio.Event()
+        self._tokens: list[Token] = []
 
     def _decode(self, payload: bytes, key: str) -> Message | None:
         try:
@@ -112,19 +113,22 @@ class AgentProcess:
         states = self.t.subscribe(self.keys.states)
         world_token = self.t.watch_tokens(self.keys.alive_world)
         alive = self.t.watch_tokens(self.keys.alive_agents)
-        for i in self.ids:
-            self.t.declare_token(self.keys.alive_agent(i))
-        async with asyncio.TaskGroup() as tg:
-            tasks = [
-                tg.create_task(self._read_world(world_sub), name="agent-world-reader"),
-                tg.create_task(self._read_states(states), name="agent-state-reader"),
-                tg.create_task(self._watch_world(world_token), name="agent-world-watch"),
-                tg.create_task(self._get_ready(alive), name="agent-ready"),
-            ]
-            decoys = [tg.create_task(self._play(i), name=f"decoy-{i}") for i in self.ids]
-            await self._done.wait()
-            for task in [*tasks, *decoys]:
-                task.cancel()
+        self._tokens = [self.t.declare_token(self.keys.alive_agent(i)) for i in self.ids]
+        try:
+            async with asyncio.TaskGroup() as tg:
+                tasks = [
+                    tg.create_task(self._read_world(world_sub), name="agent-world-reader"),
+                    tg.create_task(self._read_states(states), name="agent-state-reader"),
+                    tg.create_task(self._watch_world(world_token), name="agent-world-watch"),
+                    tg.create_task(self._get_ready(alive), name="agent-ready"),
+                ]
+                decoys = [tg.create_task(self._play(i), name=f"decoy-{i}") for i in self.ids]
+                await self._done.wait()
+                for task in [*tasks, *decoys]:
+                    task.cancel()
+        finally:
+            for token in self._tokens:  # leave the run: the world waits for this
+                token.close()
         return self.stats
 
     async def _read_world(self, sub: Subscription) -> None:
@@ -190,8 +194,7 @@ class AgentProcess:
             idx = self.keys.agent_of(d.key)
             if idx is not None and d.alive:
                 present.add(idx)
-        for i in self.ids:
-            self.t.declare_token(self.keys.ready_agent(i))
+        self._tokens += [self.t.declare_token(self.keys.ready_agent(i)) for i in self.ids]
         log.info("decoys %s ready", self.ids)
 
     def _team_state(self, obs: Observation) -> dyn.WorldState:

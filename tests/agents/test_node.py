@@ -1,0 +1,53 @@
+"""The decoy process: bad assignments and a world that disappears are clear errors."""
+
+from __future__ import annotations
+
+import asyncio
+
+import pytest
+
+from agents.node import AgentProcess, BadAssignment, WorldGone
+from comms.codec import encode
+from comms.keys import Keys
+from comms.memory import MemoryHub, MemoryTransport
+from comms.messages import Info
+from world.params import WorldParams
+
+
+def _info(run: str, n: int = 4) -> bytes:
+    return encode(Info(run=run, n_agents=n, episodes=1, seed=0,
+                       world=WorldParams(n_agents=n).model_dump(mode="json"), learner={}))
+
+
+async def test_an_id_the_run_lacks_is_refused(run_id: str) -> None:
+    hub = MemoryHub()
+    world = MemoryTransport(hub)
+    proc = AgentProcess(MemoryTransport(hub), run_id, [7])
+    task = asyncio.ensure_future(proc.serve())
+    await asyncio.sleep(0.01)
+    world.publish(Keys(run_id).info, _info(run_id))
+    with pytest.raises(ExceptionGroup) as exc:
+        await asyncio.wait_for(task, 5)
+    assert exc.group_contains(BadAssignment, match=r"decoys \[7\] requested, but the run has 4")
+
+
+async def test_world_leaving_mid_run_stops_the_decoy(run_id: str) -> None:
+    hub = MemoryHub()
+    world = MemoryTransport(hub)
+    token = world.declare_token(Keys(run_id).alive_world)
+    proc = AgentProcess(MemoryTransport(hub), run_id, [0])
+    task = asyncio.ensure_future(proc.serve())
+    await asyncio.sleep(0.01)
+    world.publish(Keys(run_id).info, _info(run_id))
+    await asyncio.sleep(0.01)
+    token.close()
+    with pytest.raises(ExceptionGroup) as exc:
+        await asyncio.wait_for(task, 5)
+    assert exc.group_contains(WorldGone)
+    # The decoy withdrew its tokens on the way out.
+    assert not any(k.startswith(Keys(run_id).root + "/alive/agent") for k in hub.tokens)
+
+
+def test_a_process_needs_a_decoy() -> None:
+    with pytest.raises(BadAssignment):
+        AgentProcess(MemoryTransport(MemoryHub()), "r", [])

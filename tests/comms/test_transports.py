@@ -1,0 +1,121 @@
+"""Both transports behind one interface: the in-memory twin and real Zenoh on loopback."""
+
+from __future__ import annotations
+
+import asyncio
+from collections.abc import AsyncIterator, Callable
+from contextlib import AsyncExitStack, asynccontextmanager
+from typing import Any
+
+import pytest
+
+from comms.memory import MemoryHub, MemoryTransport
+from comms.session import SessionConfig
+from comms.transport import Delivery, Subscription, Transport
+from comms.zenoh_transport import ZenohTransport
+
+Pair = Callable[[], Any]
+
+
+@asynccontextmanager
+async def memory_pair(endpoint: str) -> AsyncIterator[tuple[Transport, Transport]]:
+    hub = MemoryHub()
+    a, b = MemoryTransport(hub), MemoryTransport(hub)
+    try:
+        yield a, b
+    finally:
+        a.close()
+        b.close()
+
+
+@asynccontextmanager
+async def zenoh_pair(endpoint: str) -> AsyncIterator[tuple[Transport, Transport]]:
+    async with AsyncExitStack() as stack:
+        a = await stack.enter_async_context(
+            ZenohTransport.open(SessionConfig(listen=(endpoint,))))
+        b = await stack.enter_async_context(
+            ZenohTransport.open(SessionConfig(connect=(endpoint,))))
+        yield a, b
+
+
+PAIRS = {"memory": memory_pair, "zenoh": zenoh_pair}
+
+
+async def _next(sub: Subscription, timeout: float = 5.0) -> Delivery:
+    return await asyncio.wait_for(sub.get(), timeout)
+
+
+async def _settle(pub: Transport, key: str, sub: Subscription) -> None:
+    """Publish until the first sample arrives: a subscription's declaration travels too."""
+    for _ in range(200):
+        pub.publish(key, b"probe")
+        await asyncio.sleep(0.01)
+        if sub.pending():
+            await asyncio.sleep(0.1)  # let probes still in flight land, then drop them
+            while sub.get_nowait() is not None:
+                pass
+            return
+    raise AssertionError("subscription never matched")
+
+
+@pytest.mark.parametrize("kind", sorted(PAIRS))
+async def test_publish_subscribe_in_order(kind: str, free_endpoint: str, run_id: str) -> None:
+    async with PAIRS[kind](free_endpoint) as (a, b):
+        sub = b.subscribe(f"{run_id}/**")
+        await _settle(a, f"{run_id}/probe", sub)
+        for k in range(100):
+            a.publish(f"{run_id}/x/{k % 3}", k.to_bytes(2, "big"))
+        got = [await _next(sub) for _ in range(100)]
+        assert [int.from_bytes(d.payload, "big") for d in got] == list(range(100))
+        assert got[4].key == f"{run_id}/x/1"
+        other = b.subscribe(f"{run_id}-other/**")
+        a.publish(f"{run_id}/x/0", b"z")
+        await _next(sub)
+        assert other.pending() == 0
+
+
+@pytest.mark.parametrize("kind", sorted(PAIRS))
+async def test_full_queue_counts_drops(kind: str, free_endpoint: str, run_id: str) -> None:
+    async with PAIRS[kind](free_endpoint) as (a, b):
+        sub = b.subscribe(f"{run_id}/**", maxsize=10)
+        await _settle(a, f"{run_id}/probe", sub)
+        base = sub.received
+        for k in range(50):
+            a.publish(f"{run_id}/k", bytes([k]))
+        for _ in range(500):
+            if sub.received - base + sub.dropped >= 50:
+                break
+            await asyncio.sleep(0.01)
+        assert sub.received - base == 10
+        assert sub.dropped == 40
+        assert [(await _next(sub)).payload for _ in range(10)] == [bytes([k]) for k in range(10)]
+
+
+@pytest.mark.parametrize("kind", sorted(PAIRS))
+async def test_tokens_appear_and_disappear(kind: str, free_endpoint: str, run_id: str) -> None:
+    async with PAIRS[kind](free_endpoint) as (a, b):
+        early = a.declare_token(f"{run_id}/alive/early")
+        watch = b.watch_tokens(f"{run_id}/alive/*")
+        first = await _next(watch)
+        assert (first.key, first.alive) == (f"{run_id}/alive/early", True)
+        late = a.declare_token(f"{run_id}/alive/late")
+        d = await _next(watch)
+        assert (d.key, d.alive) == (f"{run_id}/alive/late", True)
+        early.close()
+        d = await _next(watch)
+        assert (d.key, d.alive) == (f"{run_id}/alive/early", False)
+        late.close()
+
+
+async def test_closing_a_session_withdraws_its_tokens(free_endpoint: str, run_id: str) -> None:
+    async with ZenohTransport.open(SessionConfig(listen=(free_endpoint,))) as a:
+        watch = a.watch_tokens(f"{run_id}/alive/*")
+        async with ZenohTransport.open(SessionConfig(connect=(free_endpoint,))) as b:
+            b.declare_token(f"{run_id}/alive/b")
+            assert (await _next(watch)).alive
+        assert not (await _next(watch)).alive
+
+
+def test_bad_endpoints_are_refused() -> None:
+    with pytest.raises(ValueError, match="PROTOCOL/ADDRESS"):
+        SessionConfig(connect=("127.0.0.1:7447",))

@@ -1,0 +1,116 @@
+"""Real OS processes over real Zenoh on loopback: the launcher, signals and failures."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from experiments.config import ExperimentConfig
+from experiments.inprocess import run_inprocess
+from experiments.processes import LaunchOptions, launch
+from experiments.records import read_trace
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    # A zombie still answers kill(0); it is dead for our purpose.
+    try:
+        with open(f"/proc/{pid}/stat") as fh:
+            return fh.read().split()[2] != "Z"
+    except OSError:
+        return False
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(180)
+async def test_full_episode_over_processes_equals_in_process(tmp_path: Path, run_id: str) -> None:
+    """The paper scenario, world + 4 decoy processes, equals the in-process runner exactly."""
+    cfg = ExperimentConfig.model_validate({"seed": 21})
+    result = await launch(cfg, LaunchOptions(out=tmp_path, run_id=run_id))
+    assert result.complete
+    trace, _ = read_trace(tmp_path / "trace.csv", cfg.world, cfg.learner, 21)
+    ref = run_inprocess(cfg.world, cfg.learner, [21])
+    for name in ("ft", "attacker", "gamma", "heading", "reward", "max_regret", "end_tick"):
+        assert np.array_equal(getattr(trace, name), getattr(ref, name), equal_nan=True), name
+    metrics = json.loads((tmp_path / "metrics.json").read_text())
+    assert metrics["seed"] == 21 and metrics["complete"] is True
+    assert metrics["episodes"][0]["reached"] is True
+    procs = json.loads((tmp_path / "processes.json").read_text())
+    assert set(procs) == {"launcher", "world", "agent-0", "agent-1", "agent-2", "agent-3"}
+    assert not any(_alive(pid) for role, pid in procs.items() if role != "launcher")
+    df = pd.read_csv(tmp_path / "trace.csv")
+    assert len(df) == 4 * (int(ref.end_tick[0]) + 1)
+    assert json.loads((tmp_path / "run.json").read_text())["status"] == "complete"
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(120)
+async def test_tasks_mode_hosts_several_decoys_per_process(tmp_path: Path, run_id: str) -> None:
+    cfg = ExperimentConfig.model_validate({"seed": 4, "world": {"max_time_s": 2.0}})
+    result = await launch(cfg, LaunchOptions(out=tmp_path, run_id=run_id, agents_per_process=3))
+    assert result.complete
+    procs = json.loads((tmp_path / "processes.json").read_text())
+    assert set(procs) == {"launcher", "world", "agent-0-1-2", "agent-3"}
+    trace, _ = read_trace(tmp_path / "trace.csv", cfg.world, cfg.learner, 4)
+    assert np.array_equal(trace.ft, run_inprocess(cfg.world, cfg.learner, [4]).ft)
+
+
+def _start_run(tmp_path: Path, *args: str) -> subprocess.Popen[bytes]:
+    return subprocess.Popen(
+        [sys.executable, "-m", "experiments.cli", "run", "--out", str(tmp_path), *args],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+    )
+
+
+def _wait_for_rows(path: Path, rows: int, timeout_s: float = 60.0) -> None:
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout_s:
+        if path.exists() and len(path.read_text().splitlines()) > rows:
+            return
+        time.sleep(0.05)
+    raise AssertionError(f"{path} never reached {rows} rows")
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(120)
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_signal_stops_every_child_and_keeps_the_record(tmp_path: Path, sig: int) -> None:
+    proc = _start_run(tmp_path, "--realtime", "--seed", "1")
+    _wait_for_rows(tmp_path / "trace.csv", 40)
+    procs = json.loads((tmp_path / "processes.json").read_text())
+    t0 = time.monotonic()
+    proc.send_signal(sig)
+    out, _ = proc.communicate(timeout=30)
+    assert time.monotonic() - t0 < 10.0
+    assert proc.returncode == 130, out.decode()
+    assert not any(_alive(pid) for pid in procs.values())
+    run = json.loads((tmp_path / "run.json").read_text())
+    assert run["status"] == "interrupted"
+    df = pd.read_csv(tmp_path / "trace.csv")
+    assert len(df) >= 40
+    assert json.loads((tmp_path / "world.json").read_text())["complete"] is False
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(120)
+def test_a_failing_child_fails_the_run_with_its_error(tmp_path: Path) -> None:
+    proc = _start_run(tmp_path, "--realtime", "--seed", "1")
+    _wait_for_rows(tmp_path / "trace.csv", 20)
+    procs = json.loads((tmp_path / "processes.json").read_text())
+    os.kill(procs["agent-2"], signal.SIGKILL)
+    out, _ = proc.communicate(timeout=30)
+    assert proc.returncode != 0
+    assert "agent-2 exited with status -9" in out.decode()
+    assert not any(_alive(pid) for pid in procs.values())

@@ -1,0 +1,44 @@
+"""Helpers that run a world node and decoy processes together in one event loop."""
+
+from __future__ import annotations
+
+import asyncio
+from collections.abc import Sequence
+from pathlib import Path
+
+from agents.node import AgentProcess
+from comms.transport import Transport
+from experiments.config import ExperimentConfig
+from experiments.inprocess import Trace
+from experiments.records import read_trace
+from world.node import WorldNode, WorldReport
+from world.recorder import TraceWriter
+
+
+async def run_nodes(
+    cfg: ExperimentConfig,
+    run: str,
+    world_t: Transport,
+    agent_ts: Sequence[Transport],
+    groups: Sequence[Sequence[int]],
+    out: Path,
+    agents_first: bool = True,
+) -> tuple[WorldReport, Trace]:
+    """Serve one run: a world node on ``world_t``, decoy group k on ``agent_ts[k]``."""
+    writer = TraceWriter(out / "trace.csv")
+    world = WorldNode(world_t, run, cfg.world, cfg.learner.model_dump(mode="json"), cfg.seed,
+                      cfg.episodes, cfg.runtime, writer)
+    procs = [AgentProcess(t, run, ids) for t, ids in zip(agent_ts, groups, strict=True)]
+    async with asyncio.timeout(120), asyncio.TaskGroup() as tg:
+        if agents_first:
+            for p in procs:
+                tg.create_task(p.serve())
+            await asyncio.sleep(0)
+        report_task = tg.create_task(world.serve())
+        if not agents_first:
+            await asyncio.sleep(0.05)
+            for p in procs:
+                tg.create_task(p.serve())
+    writer.close()
+    trace, _ = read_trace(out / "trace.csv", cfg.world, cfg.learner, cfg.seed)
+    return report_task.result(), trace

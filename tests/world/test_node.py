@@ -1,0 +1,153 @@
+"""The world node with real decoy learners, over the in-memory transport and over Zenoh."""
+
+from __future__ import annotations
+
+import asyncio
+from contextlib import AsyncExitStack
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from comms.codec import encode
+from comms.keys import Keys
+from comms.memory import MemoryHub, MemoryTransport
+from comms.messages import Action
+from comms.session import SessionConfig
+from comms.zenoh_transport import ZenohTransport
+from experiments.config import ExperimentConfig
+from experiments.inprocess import run_inprocess
+from tests.nodes import run_nodes
+from world.node import NotReady, WorldNode
+
+SHORT = {"world": {"max_time_s": 3.0}}
+
+
+def _assert_same(a: object, b: object, fields: tuple[str, ...]) -> None:
+    for name in fields:
+        x, y = getattr(a, name), getattr(b, name)
+        assert np.array_equal(x, y, equal_nan=True), name
+
+
+FIELDS = ("ft", "attacker", "gamma", "heading", "ship", "honeypot", "miss", "gate", "reward",
+          "max_regret", "fallback", "end_tick")
+
+
+@pytest.mark.parametrize("agents_first", [True, False])
+async def test_lockstep_over_memory_equals_in_process(tmp_path: Path, run_id: str,
+                                                      agents_first: bool) -> None:
+    cfg = ExperimentConfig.model_validate({"seed": 11, **SHORT})
+    hub = MemoryHub()
+    report, trace = await run_nodes(cfg, run_id, MemoryTransport(hub),
+                                    [MemoryTransport(hub) for _ in range(4)],
+                                    [[0], [1], [2], [3]], tmp_path, agents_first)
+    assert report.complete
+    assert report.episodes[0].late_actions == 0
+    _assert_same(trace, run_inprocess(cfg.world, cfg.learner, [11]), FIELDS)
+
+
+async def test_several_decoys_per_process_and_episodes(tmp_path: Path, run_id: str) -> None:
+    cfg = ExperimentConfig.model_validate({"seed": 5, "episodes": 2, **SHORT,
+                                           "learner": {"rho": 0.95}})
+    hub = MemoryHub()
+    report, trace = await run_nodes(cfg, run_id, MemoryTransport(hub),
+                                    [MemoryTransport(hub), MemoryTransport(hub)],
+                                    [[0, 1, 2], [3]], tmp_path)
+    assert [e.seed for e in report.episodes] == [5, 6]
+    _assert_same(trace, run_inprocess(cfg.world, cfg.learner, [5, 6]), FIELDS)
+
+
+class _SilentDecoy:
+    """Joins the run like a decoy, then never acts."""
+
+    def __init__(self, t: MemoryTransport, run: str, agent: int) -> None:
+        keys = Keys(run)
+        t.declare_token(keys.alive_agent(agent))
+        t.declare_token(keys.ready_agent(agent))
+        self.t = t
+
+
+async def test_missed_deadline_keeps_heading_and_is_counted(tmp_path: Path, run_id: str) -> None:
+    cfg = ExperimentConfig.model_validate({
+        **SHORT, "runtime": {"action_deadline_s": 0.05, "peer_deadline_s": 0.005,
+                             "leave_timeout_s": 0.05}})
+    hub = MemoryHub()
+    silent = _SilentDecoy(MemoryTransport(hub), run_id, 3)
+    report, trace = await run_nodes(cfg, run_id, MemoryTransport(hub),
+                                    [MemoryTransport(hub) for _ in range(3)],
+                                    [[0], [1], [2]], tmp_path)
+    del silent
+    ep = report.episodes[0]
+    assert ep.late_by_agent == [0, 0, 0, ep.ticks + 1]
+    assert np.all(trace.heading[:, 0, 3] == 9)  # FT 3 keeps its initial heading North
+    assert not np.all(trace.heading[:, 0, 0] == 9)
+
+
+async def test_late_and_forged_actions_are_counted_not_applied(tmp_path: Path,
+                                                               run_id: str) -> None:
+    cfg = ExperimentConfig.model_validate(SHORT)
+    hub = MemoryHub()
+    rogue = MemoryTransport(hub)
+    keys = Keys(run_id)
+    hub_world = MemoryTransport(hub)
+
+    async def forge() -> None:
+        for _ in range(200):
+            rogue.publish(keys.action(1), encode(Action(episode=0, tick=10_000, agent=1,
+                                                        heading=0)))
+            rogue.publish(keys.action(1), encode(Action(episode=0, tick=0, agent=2, heading=0)))
+            rogue.publish(keys.action(1), b"\x00garbage")
+            await asyncio.sleep(0.001)
+
+    task = asyncio.ensure_future(forge())
+    report, trace = await run_nodes(cfg, run_id, hub_world,
+                                    [MemoryTransport(hub) for _ in range(4)],
+                                    [[0], [1], [2], [3]], tmp_path)
+    await task
+    assert report.rejected["stale"] > 0
+    assert report.rejected["wrong_key"] > 0
+    assert report.rejected["msgpack"] + report.rejected["kind"] > 0
+    clean = run_inprocess(cfg.world, cfg.learner, [0])
+    _assert_same(trace, clean, FIELDS)
+
+
+async def test_realtime_ticks_on_the_wall_clock(tmp_path: Path, run_id: str) -> None:
+    cfg = ExperimentConfig.model_validate({
+        **SHORT, "runtime": {"realtime": True, "speed": 10.0, "peer_deadline_s": 0.005}})
+    hub = MemoryHub()
+    loop = asyncio.get_running_loop()
+    t0 = loop.time()
+    report, _ = await run_nodes(cfg, run_id, MemoryTransport(hub),
+                                [MemoryTransport(hub) for _ in range(4)],
+                                [[0], [1], [2], [3]], tmp_path)
+    elapsed = loop.time() - t0
+    ticks = report.episodes[0].ticks
+    period = cfg.world.dt_s / 10.0
+    assert ticks == cfg.world.max_ticks
+    # Deadlines come from the loop clock: no drift over the episode.
+    assert elapsed == pytest.approx((ticks + 1) * period, abs=0.25)
+    assert max(report.tick_jitter_ms) < 50.0
+
+
+async def test_world_gives_up_when_decoys_never_come(run_id: str) -> None:
+    cfg = ExperimentConfig.model_validate({"runtime": {"ready_timeout_s": 0.1}})
+    world = WorldNode(MemoryTransport(MemoryHub()), run_id, cfg.world, {}, 0, 1, cfg.runtime)
+    with pytest.raises(ExceptionGroup) as exc:
+        await world.serve()
+    assert exc.group_contains(NotReady, match=r"decoys \[0, 1, 2, 3\] not ready")
+
+
+async def test_lockstep_over_real_zenoh_sessions(tmp_path: Path, free_endpoint: str,
+                                                 run_id: str) -> None:
+    """World and four decoys, each its own Zenoh session in peer mode on loopback."""
+    cfg = ExperimentConfig.model_validate({"seed": 2, **SHORT})
+    async with AsyncExitStack() as stack:
+        world_t = await stack.enter_async_context(
+            ZenohTransport.open(SessionConfig(listen=(free_endpoint,))))
+        agents = [await stack.enter_async_context(ZenohTransport.open(
+            SessionConfig(connect=(free_endpoint,), listen=("tcp/127.0.0.1:0",))))
+            for _ in range(4)]
+        report, trace = await run_nodes(cfg, run_id, world_t, agents, [[0], [1], [2], [3]],
+                                        tmp_path)
+    assert report.complete and report.episodes[0].late_actions == 0
+    _assert_same(trace, run_inprocess(cfg.world, cfg.learner, [2]), FIELDS)
