@@ -98,6 +98,7 @@ class AgentProcess:
         self._obs: dict[int, asyncio.Queue[Observation]] = {i: asyncio.Queue() for i in self.ids}
         self._done = asyncio.Event()
         self._tokens: list[Token] = []
+        self._initial: dyn.WorldState | None = None
 
     def _decode(self, payload: bytes, key: str) -> Message | None:
         try:
@@ -109,7 +110,9 @@ class AgentProcess:
 
     async def serve(self) -> AgentStats:
         """Join the run, play every episode, leave on the world's shutdown."""
-        world_sub = self.t.subscribe(self.keys.world_all)
+        # Only this process's own observations: never every decoy's.
+        world_subs = [self.t.subscribe(self.keys.info), self.t.subscribe(self.keys.control),
+                      *(self.t.subscribe(self.keys.obs(i)) for i in self.ids)]
         states = self.t.subscribe(self.keys.states)
         world_token = self.t.watch_tokens(self.keys.alive_world)
         alive = self.t.watch_tokens(self.keys.alive_agents)
@@ -117,7 +120,8 @@ class AgentProcess:
         try:
             async with asyncio.TaskGroup() as tg:
                 tasks = [
-                    tg.create_task(self._read_world(world_sub), name="agent-world-reader"),
+                    *(tg.create_task(self._read_world(sub), name=f"agent-world-reader-{k}")
+                      for k, sub in enumerate(world_subs)),
                     tg.create_task(self._read_states(states), name="agent-state-reader"),
                     tg.create_task(self._watch_world(world_token), name="agent-world-watch"),
                     tg.create_task(self._get_ready(alive), name="agent-ready"),
@@ -157,6 +161,7 @@ class AgentProcess:
         self.world = WorldParams.model_validate(msg.world)
         self.learner = LearnerParams.model_validate(msg.learner)
         self.team = TeamView(n=msg.n_agents)
+        self._initial = dyn.initial(self.world, batch=1)
         self.info = msg
         self._info_ready.set()
 
@@ -200,9 +205,9 @@ class AgentProcess:
     def _team_state(self, obs: Observation) -> dyn.WorldState:
         """The team state as decoy ``obs.agent`` knows it: its own from the world, the
         others' freshest from the others."""
-        assert self.team is not None and self.world is not None
+        assert self.team is not None and self._initial is not None
         n = self.team.n
-        init = dyn.initial(self.world, batch=1)
+        init = self._initial
         ft, att = init.ft.copy(), init.attacker.copy()
         heading, gamma, los = init.ft_heading.copy(), init.gamma.copy(), init.los.copy()
         exact = self.team.by_tick.get((obs.episode, obs.tick), {})
@@ -252,19 +257,23 @@ class AgentProcess:
         uniforms = np.zeros(0)
         noise = np.zeros(0)
         queue = self._obs[i]
+        predicted: AgentState | None = None
         while True:
             obs = await queue.get()
             if obs.episode != episode:
+                predicted = None
                 episode = obs.episode
                 draws = agent_draws(run_seeds(self.info.seed + episode, self.info.n_agents)
                                     .agents[i], w.n_headings, w.max_ticks)
                 uniforms, noise = draws.uniforms, draws.initial_noise
                 memory = None
                 self.stats.episodes += 1
-            self.t.publish(self.keys.state(i), encode(AgentState(
+            sensed = AgentState(
                 episode=obs.episode, tick=obs.tick, agent=i, ft=obs.ft, heading=obs.heading,
                 attacker=obs.attacker, gamma=obs.gamma, los=obs.los,
-            )))
+            )
+            if predicted is None or not _same_state(predicted, sensed):
+                self.t.publish(self.keys.state(i), encode(sensed))
             missing = await self._wait_peers(obs) if self.info.n_agents > 1 else 0
             self.stats.stale_peer_ticks += missing > 0
             state = self._team_state(obs)
@@ -284,5 +293,27 @@ class AgentProcess:
                 episode=obs.episode, tick=obs.tick, agent=i, heading=heading, reward=reward,
                 max_regret=max_regret, fallback=fallback, stale_peers=missing,
             )))
+            # Share the next state now: the FT moves as this decoy steers it and its attacker
+            # answers by PN, exactly as the look-ahead computed (bit for bit). The other
+            # decoys then have it while the world steps, one network hop sooner; should the
+            # world not apply this heading, the sensed state is sent when it differs.
+            predicted = _predicted_state(memory, obs, heading)
+            self.t.publish(self.keys.state(i), encode(predicted))
             if self.team is not None and obs.tick % 64 == 0:
                 self.team.forget_before(obs.episode, obs.tick - 64)
+
+
+def _predicted_state(memory: decoy.DecoyMemory, obs: Observation, heading: int) -> AgentState:
+    """This decoy's state one tick after ``obs`` if the world applies ``heading``."""
+    look = memory.lookahead
+    return AgentState(
+        episode=obs.episode, tick=obs.tick + 1, agent=obs.agent, ft=look.ft[0, 0, heading],
+        heading=heading, attacker=look.attacker[0, 0, heading],
+        gamma=float(look.gamma[0, 0, heading]), los=float(look.los[0, 0, heading]),
+    )
+
+
+def _same_state(a: AgentState, b: AgentState) -> bool:
+    return (a.episode, a.tick, a.heading, a.gamma, a.los) == (
+        b.episode, b.tick, b.heading, b.gamma, b.los
+    ) and bool(np.array_equal(a.ft, b.ft) and np.array_equal(a.attacker, b.attacker))

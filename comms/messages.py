@@ -8,6 +8,8 @@ them. A breaking change of a model is a new version, never an edit in place.
 
 from __future__ import annotations
 
+import math
+import struct
 from typing import Annotated, Any, Literal
 
 import numpy as np
@@ -18,34 +20,36 @@ SCHEMA_VERSION = 1
 MAX_AGENTS = 4096
 
 
+_VEC2 = struct.Struct("<2d")
+
+
 def _to_vec2(value: Any) -> NDArray[np.float64]:
-    if isinstance(value, np.ndarray):
-        arr = value
-    elif isinstance(value, dict):
-        if set(value) != {"dtype", "shape", "data"}:
+    if isinstance(value, dict):  # the wire form, first: it is the hot path
+        if value.keys() != {"dtype", "shape", "data"}:
             raise ValueError("an array is a map of exactly dtype, shape and data")
-        if value["dtype"] != "<f8" or list(value["shape"]) != [2]:
+        if value["dtype"] != "<f8" or value["shape"] != [2]:
             raise ValueError(f"expected a <f8 array of shape [2], got {value['dtype']!r} "
                              f"{value['shape']!r}")
         data = value["data"]
-        if not isinstance(data, bytes) or len(data) != 16:
+        if not isinstance(data, bytes) or len(data) != _VEC2.size:
             raise ValueError("array data must be 16 raw bytes")
-        arr = np.frombuffer(data, dtype="<f8")
-    elif isinstance(value, list | tuple):
+        x, y = _VEC2.unpack(data)
+    elif isinstance(value, np.ndarray | list | tuple):
         arr = np.asarray(value, dtype=np.float64)
+        if arr.shape != (2,):
+            raise ValueError(f"expected shape (2,), got {arr.shape}")
+        x, y = float(arr[0]), float(arr[1])
     else:
         raise ValueError(f"not an array: {type(value).__name__}")
-    if arr.shape != (2,):
-        raise ValueError(f"expected shape (2,), got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
+    if not (math.isfinite(x) and math.isfinite(y)):
         raise ValueError("array holds NaN or infinity")
-    out = np.array(arr, dtype=np.float64)
+    out = np.array((x, y))
     out.setflags(write=False)
     return out
 
 
 def _from_vec2(arr: NDArray[np.float64]) -> dict[str, Any]:
-    return {"dtype": "<f8", "shape": [2], "data": np.asarray(arr, dtype="<f8").tobytes()}
+    return {"dtype": "<f8", "shape": [2], "data": _VEC2.pack(float(arr[0]), float(arr[1]))}
 
 
 #: A finite 2-vector (a position), float64 on the wire as dtype/shape/bytes.

@@ -44,6 +44,12 @@ class EpisodeReport:
     late_actions: int = 0
     late_by_agent: list[int] = field(default_factory=list)
     max_tick_jitter_ms: float = 0.0
+    wall_s: float = 0.0
+
+    @property
+    def ticks_per_s(self) -> float:
+        """Ticks per second of wall clock."""
+        return (self.ticks + 1) / self.wall_s if self.wall_s > 0 else 0.0
 
 
 @dataclass
@@ -61,6 +67,7 @@ class WorldReport:
             "complete": self.complete,
             "episodes": [vars(e) for e in self.episodes],
             "rejected": dict(self.rejected),
+            "tick_jitter_ms": self.tick_jitter_ms,
         }
 
 
@@ -240,6 +247,7 @@ class WorldNode:
                 wake = t0 + (tick + 1) * period
                 if wake > loop.time():
                     await asyncio.sleep(wake - loop.time())
+        rep.wall_s = loop.time() - t0
         self.t.publish(self.keys.control, encode(EpisodeEnd(episode=episode, ticks=rep.ticks)))
         log.info("episode %d ended after %d ticks (%d late actions)", episode, rep.ticks,
                  rep.late_actions)
