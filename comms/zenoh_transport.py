@@ -113,7 +113,8 @@ class ZenohTransport:
             sub.push_threadsafe(Delivery(str(sample.key_expr), sample.payload.to_bytes()))
 
         try:
-            self._declared.append(self._session.declare_subscriber(key_expr, on_sample))
+            self._declared.append(self._session.declare_subscriber(
+                key_expr, zenoh.handlers.Callback(on_sample, indirect=False)))
         except zenoh.ZError as exc:
             raise TransportError(f"cannot subscribe to {key_expr}: {exc}") from exc
         self._subs.append(sub)
