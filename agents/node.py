@@ -21,21 +21,27 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from agents import decoy
+from agents.inbox import Inbox
 from agents.params import LearnerParams
 from agents.seeding import agent_draws, run_seeds
 from comms.codec import decode, encode
 from comms.errors import MalformedMessage
 from comms.keys import Keys
+from comms.links import UnreliableLinks
 from comms.messages import (
     Action,
     AgentState,
     EpisodeEnd,
     Info,
+    LinkReport,
     Message,
     Observation,
+    PeerState,
     Shutdown,
     Start,
 )
+from comms.params import NetworkParams
+from comms.topology import Adjacency, adjacency
 from comms.transport import Subscription, Token, Transport
 from world import dynamics as dyn
 from world.params import WorldParams
@@ -49,26 +55,6 @@ class WorldGone(RuntimeError):
 
 class BadAssignment(ValueError):
     """This process was asked to host a decoy the run does not have."""
-
-
-@dataclass
-class TeamView:
-    """What a process knows of every decoy: the freshest state of each, and by tick."""
-
-    n: int
-    freshest: dict[int, AgentState] = field(default_factory=dict)
-    by_tick: dict[tuple[int, int], dict[int, AgentState]] = field(default_factory=dict)
-    changed: asyncio.Condition = field(default_factory=asyncio.Condition)
-
-    def add(self, msg: AgentState) -> None:
-        prev = self.freshest.get(msg.agent)
-        if prev is None or (msg.episode, msg.tick) >= (prev.episode, prev.tick):
-            self.freshest[msg.agent] = msg
-        self.by_tick.setdefault((msg.episode, msg.tick), {})[msg.agent] = msg
-
-    def forget_before(self, episode: int, tick: int) -> None:
-        for key in [k for k in self.by_tick if k < (episode, tick)]:
-            del self.by_tick[key]
 
 
 @dataclass
@@ -93,7 +79,10 @@ class AgentProcess:
         self.info: Info | None = None
         self.world: WorldParams | None = None
         self.learner: LearnerParams | None = None
-        self.team: TeamView | None = None
+        self.network = NetworkParams()
+        self._adjacency: tuple[Adjacency, dict[tuple[int, int], dict[str, object]]] | None = None
+        self._inboxes: dict[tuple[int, int], Inbox] = {}
+        self._changed = asyncio.Condition()
         self._info_ready = asyncio.Event()
         self._obs: dict[int, asyncio.Queue[Observation]] = {i: asyncio.Queue() for i in self.ids}
         self._done = asyncio.Event()
@@ -146,7 +135,9 @@ class AgentProcess:
             elif isinstance(msg, Shutdown):
                 log.info("world shut the run down (complete=%s)", msg.complete)
                 self._done.set()
-            elif isinstance(msg, Start | EpisodeEnd):
+            elif isinstance(msg, EpisodeEnd):
+                self._report_links(msg.episode)
+            elif isinstance(msg, Start):
                 log.debug("%s", msg)
             elif msg is not None:
                 self.stats.rejected["wrong_kind"] += 1
@@ -160,26 +151,58 @@ class AgentProcess:
                                 f"(ids 0..{msg.n_agents - 1})")
         self.world = WorldParams.model_validate(msg.world)
         self.learner = LearnerParams.model_validate(msg.learner)
-        self.team = TeamView(n=msg.n_agents)
+        self.network = NetworkParams.model_validate(msg.network)
+        if not self.network.ideal:
+            self._adjacency = adjacency(self.network.topology, msg.n_agents, msg.seed)
         self._initial = dyn.initial(self.world, batch=1)
         self.info = msg
         self._info_ready.set()
 
+    def _inbox(self, i: int, episode: int) -> Inbox:
+        box = self._inboxes.get((i, episode))
+        if box is None:
+            assert self.info is not None and self.world is not None
+            links = None
+            if self._adjacency is not None:
+                seq = run_seeds(self.info.seed + episode, self.info.n_agents).links
+                seed = int(seq.generate_state(1, dtype=np.uint64)[0] >> np.uint64(1))
+                adj, settings = self._adjacency
+                links = UnreliableLinks(self.network.faults, adj, settings, seed,
+                                        self.world.dt_s)
+            box = Inbox(me=i, n=self.info.n_agents, world=self.world, network=self.network,
+                        links=links)
+            self._inboxes[(i, episode)] = box
+        return box
+
+    def _report_links(self, episode: int) -> None:
+        for i in self.ids:
+            box = self._inboxes.pop((i, episode), None)
+            if box is None:
+                continue
+            rows = tuple(c.row(src) for src, c in sorted(box.counts.items()))
+            self.t.publish(self.keys.links(i), encode(LinkReport(episode=episode, agent=i,
+                                                                 rows=rows)))
+
     async def _read_states(self, sub: Subscription) -> None:
         await self._info_ready.wait()
-        assert self.team is not None
+        assert self.info is not None
+        n = self.info.n_agents
         async for d in sub:
             msg = self._decode(d.payload, d.key)
             if not isinstance(msg, AgentState):
                 if msg is not None:
                     self.stats.rejected["wrong_kind"] += 1
                 continue
-            if self.keys.agent_of(d.key) != msg.agent or msg.agent >= self.team.n:
+            if self.keys.agent_of(d.key) != msg.agent or msg.agent >= n:
                 self.stats.rejected["wrong_key"] += 1
                 continue
-            async with self.team.changed:
-                self.team.add(msg)
-                self.team.changed.notify_all()
+            delivered = False
+            for i in self.ids:
+                if i != msg.agent:
+                    delivered |= self._inbox(i, msg.episode).arrive(msg)
+            if delivered:
+                async with self._changed:
+                    self._changed.notify_all()
 
     async def _watch_world(self, sub: Subscription) -> None:
         seen = False
@@ -202,24 +225,17 @@ class AgentProcess:
         self._tokens += [self.t.declare_token(self.keys.ready_agent(i)) for i in self.ids]
         log.info("decoys %s ready", self.ids)
 
-    def _team_state(self, obs: Observation) -> dyn.WorldState:
+    def _team_state(self, obs: Observation, box: Inbox) -> dyn.WorldState:
         """The team state as decoy ``obs.agent`` knows it: its own from the world, the
-        others' freshest from the others."""
-        assert self.team is not None and self._initial is not None
-        n = self.team.n
+        others' as last heard (or dead-reckoned) from the others."""
+        assert self._initial is not None
         init = self._initial
         ft, att = init.ft.copy(), init.attacker.copy()
         heading, gamma, los = init.ft_heading.copy(), init.gamma.copy(), init.los.copy()
-        exact = self.team.by_tick.get((obs.episode, obs.tick), {})
-        for j in range(n):
-            s = exact.get(j)
-            if s is None:
-                fresh = self.team.freshest.get(j)
-                s = fresh if fresh is not None and fresh.episode == obs.episode else None
-            if s is None:
-                continue
-            ft[0, j], att[0, j] = s.ft, s.attacker
-            heading[0, j], gamma[0, j], los[0, j] = s.heading, s.gamma, s.los
+        for j in range(box.n):
+            est = box.estimate(j, obs.tick) if j != obs.agent else None
+            if est is not None:
+                ft[0, j], heading[0, j], att[0, j], gamma[0, j], los[0, j] = est
         i = obs.agent
         ft[0, i], att[0, i] = obs.ft, obs.attacker
         heading[0, i], gamma[0, i], los[0, i] = obs.heading, obs.gamma, obs.los
@@ -228,24 +244,18 @@ class AgentProcess:
             ft=ft, ft_heading=heading, attacker=att, gamma=gamma, los=los,
         )
 
-    async def _wait_peers(self, obs: Observation) -> int:
-        """Wait for the other decoys' states of this tick; return how many are missing."""
-        assert self.team is not None and self.info is not None
-        team, key = self.team, (obs.episode, obs.tick)
-        others = self.team.n - 1
-
-        def complete() -> bool:
-            return len(team.by_tick.get(key, {})) - (obs.agent in team.by_tick.get(key, {})) \
-                >= others
-
+    async def _wait_peers(self, box: Inbox, tick: int) -> int:
+        """Wait for the messages the links deliver at ``tick``; return how many are missing."""
+        assert self.info is not None
+        expected = box.expected(tick)
+        if box.missing(tick, expected) == 0:
+            return 0
         try:
-            async with asyncio.timeout(self.info.peer_deadline_s):
-                async with team.changed:
-                    await team.changed.wait_for(complete)
+            async with asyncio.timeout(self.info.peer_deadline_s), self._changed:
+                await self._changed.wait_for(lambda: box.missing(tick, expected) == 0)
         except TimeoutError:
             pass
-        got = team.by_tick.get(key, {})
-        return others - (len(got) - (obs.agent in got))
+        return box.missing(tick, expected)
 
     async def _play(self, i: int) -> None:
         await self._info_ready.wait()
@@ -268,15 +278,19 @@ class AgentProcess:
                 uniforms, noise = draws.uniforms, draws.initial_noise
                 memory = None
                 self.stats.episodes += 1
+            box = self._inbox(i, obs.episode)
+            box.advance(obs.tick)
             sensed = AgentState(
                 episode=obs.episode, tick=obs.tick, agent=i, ft=obs.ft, heading=obs.heading,
                 attacker=obs.attacker, gamma=obs.gamma, los=obs.los,
+                relayed=self._relayed(box, obs.tick),
             )
+            box.own = sensed
             if predicted is None or not _same_state(predicted, sensed):
                 self.t.publish(self.keys.state(i), encode(sensed))
-            missing = await self._wait_peers(obs) if self.info.n_agents > 1 else 0
+            missing = await self._wait_peers(box, obs.tick) if self.info.n_agents > 1 else 0
             self.stats.stale_peer_ticks += missing > 0
-            state = self._team_state(obs)
+            state = self._team_state(obs, box)
             reward = max_regret = None
             fallback = False
             if memory is None or obs.tick == 0:
@@ -292,24 +306,42 @@ class AgentProcess:
             self.t.publish(self.keys.action(i), encode(Action(
                 episode=obs.episode, tick=obs.tick, agent=i, heading=heading, reward=reward,
                 max_regret=max_regret, fallback=fallback, stale_peers=missing,
+                ages=box.ages(obs.tick) if not self.network.ideal else (),
+                link_events=box.take_events(),
             )))
             # Share the next state now: the FT moves as this decoy steers it and its attacker
             # answers by PN, exactly as the look-ahead computed (bit for bit). The other
             # decoys then have it while the world steps, one network hop sooner; should the
             # world not apply this heading, the sensed state is sent when it differs.
-            predicted = _predicted_state(memory, obs, heading)
+            predicted = _predicted_state(memory, obs, heading, self._relayed(box, obs.tick))
             self.t.publish(self.keys.state(i), encode(predicted))
-            if self.team is not None and obs.tick % 64 == 0:
-                self.team.forget_before(obs.episode, obs.tick - 64)
+            if obs.tick % 64 == 0:
+                box.forget(obs.tick - 64)
+                for key in [k for k in self._inboxes if k[0] == i and k[1] < obs.episode]:
+                    del self._inboxes[key]
+
+    def _relayed(self, box: Inbox, tick: int) -> tuple[PeerState, ...]:
+        if not self.network.relay:
+            return ()
+        out = []
+        for j in range(box.n):
+            heard = box.latest(j, tick) if j != box.me else None
+            if heard is not None:
+                out.append(PeerState(tick=heard.tick, agent=j, ft=heard.ft,
+                                     heading=heard.heading, attacker=heard.attacker,
+                                     gamma=heard.gamma, los=heard.los))
+        return tuple(out)
 
 
-def _predicted_state(memory: decoy.DecoyMemory, obs: Observation, heading: int) -> AgentState:
+def _predicted_state(memory: decoy.DecoyMemory, obs: Observation, heading: int,
+                     relayed: tuple[PeerState, ...]) -> AgentState:
     """This decoy's state one tick after ``obs`` if the world applies ``heading``."""
     look = memory.lookahead
     return AgentState(
         episode=obs.episode, tick=obs.tick + 1, agent=obs.agent, ft=look.ft[0, 0, heading],
         heading=heading, attacker=look.attacker[0, 0, heading],
         gamma=float(look.gamma[0, 0, heading]), los=float(look.los[0, 0, heading]),
+        relayed=relayed,
     )
 
 

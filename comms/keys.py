@@ -85,6 +85,13 @@ class Keys:
     def actions(self) -> str:
         return f"{self.root}/agent/*/action"
 
+    def links(self, agent: int) -> str:
+        return f"{self.root}/agent/{agent}/links"
+
+    @property
+    def all_links(self) -> str:
+        return f"{self.root}/agent/*/links"
+
     @property
     def alive_world(self) -> str:
         return f"{self.root}/alive/world"

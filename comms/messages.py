@@ -79,6 +79,7 @@ class Info(_Message):
     learner: dict[str, Any]
     realtime: bool = False
     peer_deadline_s: Annotated[float, Field(gt=0.0)] = 1.0
+    network: dict[str, Any] = Field(default_factory=dict)
 
 
 class Start(_Message):
@@ -105,8 +106,25 @@ class Observation(_Message):
     los: Finite
 
 
+class PeerState(_Message):
+    """A decoy's state at ``tick`` as another decoy relays it."""
+
+    kind: Literal["peer"] = "peer"
+    tick: Tick
+    agent: AgentId
+    ft: Vec2
+    heading: Annotated[int, Field(ge=0)]
+    attacker: Vec2
+    gamma: Finite
+    los: Finite
+
+
 class AgentState(_Message):
-    """Decoy ``agent``'s own state at ``tick``, shared with the other decoys."""
+    """Decoy ``agent``'s own state at ``tick``, shared with the other decoys.
+
+    ``relayed`` holds the freshest states the sender knows of other decoys (multi-hop
+    relay; empty unless the run relays).
+    """
 
     kind: Literal["state"] = "state"
     episode: Annotated[int, Field(ge=0)]
@@ -117,6 +135,7 @@ class AgentState(_Message):
     attacker: Vec2
     gamma: Finite
     los: Finite
+    relayed: tuple[PeerState, ...] = ()
 
 
 class Action(_Message):
@@ -131,6 +150,20 @@ class Action(_Message):
     max_regret: float | None = None
     fallback: bool = False
     stale_peers: Annotated[int, Field(ge=0)] = 0
+    ages: tuple[int, ...] = ()
+    link_events: tuple[tuple[int, int, str, int], ...] = ()
+
+
+class LinkReport(_Message):
+    """Decoy ``agent``'s counts of its incoming links for one episode.
+
+    ``rows``: ``(src, sent, delivered, dropped, duplicated, delayed)`` per link.
+    """
+
+    kind: Literal["links"] = "links"
+    episode: Annotated[int, Field(ge=0)]
+    agent: AgentId
+    rows: tuple[tuple[int, int, int, int, int, int], ...]
 
 
 class EpisodeEnd(_Message):
@@ -150,10 +183,10 @@ class Shutdown(_Message):
 
 
 Message = Annotated[
-    Info | Start | Observation | AgentState | Action | EpisodeEnd | Shutdown,
+    Info | Start | Observation | AgentState | Action | EpisodeEnd | Shutdown | LinkReport,
     Field(discriminator="kind"),
 ]
 MESSAGE_ADAPTER: TypeAdapter[Message] = TypeAdapter(Message)
 KINDS: frozenset[str] = frozenset(
-    ("info", "start", "obs", "state", "action", "end", "shutdown")
+    ("info", "start", "obs", "state", "action", "end", "shutdown", "links")
 )

@@ -2,7 +2,12 @@
 
 from __future__ import annotations
 
+from typing import Literal
+
 from pydantic import BaseModel, ConfigDict, Field
+
+from comms.links import FaultParams
+from comms.topology import TopologyParams
 
 
 class RuntimeParams(BaseModel):
@@ -30,3 +35,23 @@ class RuntimeParams(BaseModel):
     ready_timeout_s: float = Field(
         60.0, gt=0.0, description="how long the world waits for every decoy to be ready"
     )
+
+
+class NetworkParams(BaseModel):
+    """The agent-to-agent network: its topology, its faults, and what a decoy does with
+    what it does not hear."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    topology: TopologyParams = Field(default_factory=TopologyParams)
+    faults: FaultParams = Field(default_factory=FaultParams)
+    peer_estimate: Literal["last", "dead_reckoning"] = Field(
+        "last", description="a silent peer: its last state as heard, or extrapolated along "
+        "its last heading and speed"
+    )
+    relay: bool = Field(False, description="decoys forward the freshest states they hold")
+
+    @property
+    def ideal(self) -> bool:
+        """The paper's network: complete, instant, lossless."""
+        return self.topology.name == "complete" and self.faults == FaultParams()

@@ -58,6 +58,48 @@ def _session_from(args: argparse.Namespace) -> Any:
         raise ExperimentError(format_validation_error(exc, "the Zenoh flags")) from exc
 
 
+def _add_network_args(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("agent-to-agent network (every link; see [network] in the config)")
+    g.add_argument("--topology", choices=["complete", "ring", "line", "star", "grid",
+                                          "k_regular", "erdos_renyi", "range"],
+                   help="communication topology (default complete, the paper's)")
+    g.add_argument("--drop", type=float, metavar="P", help="independent loss probability")
+    g.add_argument("--latency-ticks", type=int, metavar="K", help="lock-step delay in ticks")
+    g.add_argument("--latency-ms", type=float, metavar="MS", help="real-time delay")
+    g.add_argument("--jitter-ms", type=float, metavar="MS", help="real-time jitter")
+    g.add_argument("--gilbert-elliott", metavar="p,r,1-h,1-k",
+                   help="bursty loss, as netem's gemodel (fractions)")
+    g.add_argument("--relay", action="store_true", help="decoys relay what they heard")
+    g.add_argument("--dead-reckoning", action="store_true",
+                   help="extrapolate silent peers along their last heading")
+
+
+def _network_overrides(args: argparse.Namespace) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    if getattr(args, "topology", None):
+        out["network.topology.name"] = args.topology
+    for flag, field in (("drop", "drop_p"), ("latency_ticks", "latency_ticks"),
+                        ("latency_ms", "latency_ms"), ("jitter_ms", "jitter_ms")):
+        if getattr(args, flag, None) is not None:
+            out[f"network.faults.default.{field}"] = getattr(args, flag)
+    ge = getattr(args, "gilbert_elliott", None)
+    if ge:
+        try:
+            values = [float(x) for x in ge.split(",")]
+        except ValueError as exc:
+            raise ExperimentError(f"--gilbert-elliott takes four numbers p,r,1-h,1-k; got "
+                                  f"{ge!r}") from exc
+        if len(values) != 4:
+            raise ExperimentError(f"--gilbert-elliott takes four numbers p,r,1-h,1-k; got "
+                                  f"{ge!r}")
+        out["network.faults.default.gilbert_elliott"] = values
+    if getattr(args, "relay", False):
+        out["network.relay"] = True
+    if getattr(args, "dead_reckoning", False):
+        out["network.peer_estimate"] = "dead_reckoning"
+    return out
+
+
 def _add_runtime_args(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("pacing")
     g.add_argument("--realtime", action="store_true",
@@ -95,6 +137,7 @@ def _config_from(args: argparse.Namespace) -> ExperimentConfig:
         overrides["runtime.speed"] = args.speed
     if getattr(args, "deadline", None) is not None:
         overrides["runtime.action_deadline_s"] = args.deadline
+    overrides.update(_network_overrides(args))
     return load_config(getattr(args, "config", None), overrides)
 
 
@@ -120,6 +163,7 @@ def build_parser() -> argparse.ArgumentParser:
                        "run directory with the config, trace, metrics and processes.json.")
     _add_config_args(p)
     _add_runtime_args(p)
+    _add_network_args(p)
     p.add_argument("--seed", type=int, help="root seed (episode e uses seed + e)")
     p.add_argument("--episodes", type=_positive, help="number of episodes")
     p.add_argument("--out", type=Path, help="run directory (default runs/<run id>)")
@@ -137,6 +181,7 @@ def build_parser() -> argparse.ArgumentParser:
                        "record the trace. Decoys join with `decoynet agent --id I`.")
     _add_config_args(p)
     _add_runtime_args(p)
+    _add_network_args(p)
     p.add_argument("--seed", type=int, help="root seed")
     p.add_argument("--episodes", type=_positive, help="number of episodes")
     p.add_argument("--run-id", required=True, help="the run's id, shared by every process")

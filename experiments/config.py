@@ -24,7 +24,7 @@ from typing import Any
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from agents.params import LearnerParams
-from comms.params import RuntimeParams
+from comms.params import NetworkParams, RuntimeParams
 from experiments.errors import ConfigError
 from world.params import WorldParams
 
@@ -62,6 +62,7 @@ class ExperimentConfig(BaseModel):
     world: WorldParams = Field(default_factory=WorldParams)
     learner: LearnerParams = Field(default_factory=LearnerParams)
     runtime: RuntimeParams = Field(default_factory=RuntimeParams)
+    network: NetworkParams = Field(default_factory=NetworkParams)
 
     def with_scheme(self, scheme: str) -> ExperimentConfig:
         """This config with the learner overridden by one of Table 1's schemes."""

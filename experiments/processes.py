@@ -94,11 +94,15 @@ async def world_process(
 ) -> dict[str, Any]:
     """``decoynet world``: serve one run; write ``trace.csv`` and ``world.json`` in ``out``."""
     trace = TraceWriter(out / "trace.csv") if out is not None else None
+    if trace is not None and out is not None and not cfg.network.ideal:
+        trace.log_links(out / "links.csv")
     node: WorldNode | None = None
+    network = cfg.network.model_copy(update={"topology": cfg.network.topology.inlined()})
     try:
         async with ZenohTransport.open(session) as transport:
             node = WorldNode(transport, run, cfg.world, cfg.learner.model_dump(mode="json"),
-                             cfg.seed, cfg.episodes, cfg.runtime, trace)
+                             cfg.seed, cfg.episodes, cfg.runtime, trace,
+                             network.model_dump(mode="json"))
             report = await node.serve()
             return report.as_dict()
     finally:
@@ -279,6 +283,7 @@ def run_json(cfg: ExperimentConfig, result: LaunchResult) -> dict[str, Any]:
         "episodes": [e.as_dict() for e in result.episodes],
         "late_actions": late,
         "rejected": result.world.get("rejected", {}),
+        "links": result.world.get("links", {}),
     }
 
 

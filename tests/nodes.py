@@ -26,8 +26,11 @@ async def run_nodes(
 ) -> tuple[WorldReport, Trace]:
     """Serve one run: a world node on ``world_t``, decoy group k on ``agent_ts[k]``."""
     writer = TraceWriter(out / "trace.csv")
+    if not cfg.network.ideal:
+        writer.log_links(out / "links.csv")
+    network = cfg.network.model_copy(update={"topology": cfg.network.topology.inlined()})
     world = WorldNode(world_t, run, cfg.world, cfg.learner.model_dump(mode="json"), cfg.seed,
-                      cfg.episodes, cfg.runtime, writer)
+                      cfg.episodes, cfg.runtime, writer, network.model_dump(mode="json"))
     procs = [AgentProcess(t, run, ids) for t, ids in zip(agent_ts, groups, strict=True)]
     async with asyncio.timeout(120), asyncio.TaskGroup() as tg:
         if agents_first:

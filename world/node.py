@@ -20,7 +20,7 @@ import numpy as np
 from comms.codec import decode, encode
 from comms.errors import MalformedMessage
 from comms.keys import Keys
-from comms.messages import Action, EpisodeEnd, Info, Observation, Shutdown, Start
+from comms.messages import Action, EpisodeEnd, Info, LinkReport, Observation, Shutdown, Start
 from comms.params import RuntimeParams
 from comms.transport import Subscription, Transport
 from world import dynamics as dyn
@@ -59,6 +59,7 @@ class WorldReport:
     episodes: list[EpisodeReport] = field(default_factory=list)
     rejected: Counter[str] = field(default_factory=Counter)
     complete: bool = False
+    links: dict[str, dict[str, int]] = field(default_factory=dict)
     tick_jitter_ms: list[float] = field(default_factory=list)
 
     def as_dict(self) -> dict[str, Any]:
@@ -67,8 +68,23 @@ class WorldReport:
             "complete": self.complete,
             "episodes": [vars(e) for e in self.episodes],
             "rejected": dict(self.rejected),
+            "links": self.link_totals(),
+            "links_by_pair": self.links,
             "tick_jitter_ms": self.tick_jitter_ms,
         }
+
+    def link_totals(self) -> dict[str, int]:
+        """Counts over every link and episode."""
+        keys = ("sent", "delivered", "dropped", "duplicated", "delayed")
+        return {k: sum(v[k] for v in self.links.values()) for k in keys}
+
+    def add_links(self, report: LinkReport) -> None:
+        """Add one decoy's counts of its incoming links."""
+        keys = ("sent", "delivered", "dropped", "duplicated", "delayed")
+        for src, *counts in report.rows:
+            row = self.links.setdefault(f"{src}->{report.agent}", dict.fromkeys(keys, 0))
+            for k, c in zip(keys, counts, strict=True):
+                row[k] += c
 
 
 class WorldNode:
@@ -84,6 +100,7 @@ class WorldNode:
         episodes: int,
         runtime: RuntimeParams,
         trace: TraceWriter | None = None,
+        network: dict[str, Any] | None = None,
     ) -> None:
         self.t = transport
         self.keys = Keys(run)
@@ -96,7 +113,7 @@ class WorldNode:
         self.info = encode(Info(
             run=run, n_agents=world.n_agents, episodes=episodes, seed=seed,
             world=world.model_dump(mode="json"), learner=learner, realtime=runtime.realtime,
-            peer_deadline_s=runtime.peer_deadline_s,
+            peer_deadline_s=runtime.peer_deadline_s, network=network or {},
         ))
         self._actions: Subscription | None = None
         self._present: set[int] = set()
@@ -112,9 +129,11 @@ class WorldNode:
         self._actions = self.t.subscribe(self.keys.actions)
         alive = self.t.watch_tokens(self.keys.alive_agents)
         ready = self.t.watch_tokens(self.keys.ready_agents)
+        links = self.t.subscribe(self.keys.all_links)
         self.t.declare_token(self.keys.alive_world)
         async with asyncio.TaskGroup() as tg:
             announcer = tg.create_task(self._announce(alive), name="world-announce")
+            counter = tg.create_task(self._count_links(links), name="world-links")
             try:
                 await self._wait_ready(ready, n)
                 for e in range(self.n_episodes):
@@ -130,6 +149,7 @@ class WorldNode:
                         async with asyncio.timeout(self.runtime.leave_timeout_s):
                             await self._all_left.wait()
                 announcer.cancel()
+                counter.cancel()
         return self.report
 
     async def _announce(self, alive: Subscription) -> None:
@@ -146,6 +166,18 @@ class WorldNode:
                 self._present.discard(idx)
                 if not self._present:
                     self._all_left.set()
+
+    async def _count_links(self, sub: Subscription) -> None:
+        async for d in sub:
+            try:
+                msg = decode(d.payload, d.key)
+            except MalformedMessage as exc:
+                self.report.rejected[exc.reason] += 1
+                continue
+            if isinstance(msg, LinkReport) and self.keys.agent_of(d.key) == msg.agent:
+                self.report.add_links(msg)
+            else:
+                self.report.rejected["wrong_key"] += 1
 
     async def _wait_ready(self, ready: Subscription, n: int) -> None:
         seen: set[int] = set()

@@ -17,7 +17,10 @@ from world.dynamics import WorldState
 TRACE_COLUMNS: tuple[str, ...] = (
     "episode", "tick", "agent", "ship_x", "ship_y", "honeypot_x", "honeypot_y", "ft_x", "ft_y",
     "ft_heading", "attacker_x", "attacker_y", "gamma", "los", "action", "late", "reward",
-    "max_regret", "fallback", "stale_peers",
+    "max_regret", "fallback", "stale_peers", "ages",
+)
+LINK_COLUMNS: tuple[str, ...] = (
+    "episode", "tick", "src", "dst", "msg_tick", "reason", "delay_ticks",
 )
 
 
@@ -35,6 +38,14 @@ class TraceWriter:
         self._csv = csv.writer(self._fh, lineterminator="\n")
         self._csv.writerow(TRACE_COLUMNS)
         self.rows = 0
+        self._links_fh: IO[str] | None = None
+        self._links: Any = None
+
+    def log_links(self, path: Path) -> None:
+        """Also log every dropped, delayed or duplicated message to ``path``."""
+        self._links_fh = path.open("w", encoding="utf-8", newline="")
+        self._links = csv.writer(self._links_fh, lineterminator="\n")
+        self._links.writerow(LINK_COLUMNS)
 
     def write_tick(
         self,
@@ -69,14 +80,21 @@ class TraceWriter:
                 "" if act is None or act.max_regret is None else repr(act.max_regret),
                 0 if act is None else int(act.fallback),
                 0 if act is None else act.stale_peers,
+                "" if act is None else ";".join(map(str, act.ages)),
             ))
+            if act is not None and act.link_events and self._links is not None:
+                for msg_tick, src, reason, delay in act.link_events:
+                    self._links.writerow((episode, state.tick, src, i, msg_tick, reason, delay))
         self.rows += len(actions)
         self._fh.flush()
+        if self._links_fh is not None:
+            self._links_fh.flush()
 
     def close(self) -> None:
         """Flush to disk and close."""
-        if self._fh is not None:
-            self._fh.flush()
-            os.fsync(self._fh.fileno())
-            self._fh.close()
-            self._fh = None
+        for fh in (self._fh, self._links_fh):
+            if fh is not None:
+                fh.flush()
+                os.fsync(fh.fileno())
+                fh.close()
+        self._fh = self._links_fh = None
