@@ -1,0 +1,132 @@
+"""Faulty networks: reproducible, complete, never deadlocked; measured as configured."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from comms.memory import MemoryHub, MemoryTransport
+from experiments.config import ExperimentConfig
+from experiments.inprocess import Trace
+from experiments.processes import LaunchOptions, launch
+from experiments.records import read_trace
+from tests.nodes import run_nodes
+from world.node import WorldReport
+
+FAST = {"action_deadline_s": 5.0, "peer_deadline_s": 5.0}
+
+
+async def _run(tmp: Path, run: str, network: dict[str, Any], seed: int = 3,
+               world: dict[str, Any] | None = None) -> tuple[WorldReport, Trace]:
+    cfg = ExperimentConfig.model_validate({"seed": seed, "network": network, "runtime": FAST,
+                                           "world": world or {}})
+    hub = MemoryHub()
+    tmp.mkdir(parents=True, exist_ok=True)
+    return await run_nodes(cfg, run, MemoryTransport(hub),
+                           [MemoryTransport(hub) for _ in range(4)], [[0], [1], [2], [3]], tmp)
+
+
+def _same(a: Trace, b: Trace) -> bool:
+    return all(np.array_equal(getattr(a, k), getattr(b, k), equal_nan=True)
+               for k in ("ft", "attacker", "heading", "reward", "end_tick"))
+
+
+NASTY = {
+    "topology": {"name": "ring"},
+    "faults": {"default": {"drop_p": 0.2, "latency_ticks": 1, "jitter_ticks": 1,
+                           "duplicate_p": 0.05, "reorder_p": 0.05}},
+    "relay": True, "peer_estimate": "dead_reckoning",
+}
+
+
+async def test_same_seed_same_faults_same_trace(tmp_path: Path, run_id: str) -> None:
+    r1, a = await _run(tmp_path / "a", run_id + "a", NASTY)
+    r2, b = await _run(tmp_path / "b", run_id + "b", NASTY)
+    assert r1.complete and r2.complete
+    assert _same(a, b)
+    assert r1.links == r2.links
+    assert (tmp_path / "a" / "links.csv").read_text() == (tmp_path / "b" / "links.csv").read_text()
+    _, c = await _run(tmp_path / "c", run_id + "c", NASTY, seed=4)
+    assert not _same(a, c)
+
+
+async def test_measured_drop_fraction_matches_the_setting(tmp_path: Path, run_id: str) -> None:
+    report, _ = await _run(tmp_path, run_id, {"faults": {"default": {"drop_p": 0.25}}})
+    t = report.link_totals()
+    assert t["sent"] > 6000
+    assert t["dropped"] / t["sent"] == pytest.approx(0.25, abs=0.02)
+    # Every message is delivered or dropped, but the states shared for the tick after the
+    # last (one per link, at most 4 × 3), still held for their tick when the episode ended.
+    assert 0 <= t["sent"] - t["delivered"] - t["dropped"] <= 12
+    events = pd.read_csv(tmp_path / "links.csv")
+    logged = int((events["reason"] == "dropped").sum())
+    assert t["dropped"] - 12 <= logged <= t["dropped"]  # the same, but for the tick after
+
+
+@pytest.mark.parametrize("network", [
+    {"faults": {"default": {"drop_p": 0.9}}},
+    {"topology": {"name": "line"}},
+    {"faults": {"schedule": [
+        {"kind": "partition", "at_s": 0.0, "groups": {"alone": [3], "rest": [0, 1, 2]}},
+        {"kind": "heal", "at_s": 30.0}]}},
+], ids=["loss-90", "line", "partition-half"])
+async def test_harsh_networks_finish_and_record_everything(tmp_path: Path, run_id: str,
+                                                           network: dict[str, Any]) -> None:
+    report, trace = await _run(tmp_path, run_id, network)
+    assert report.complete
+    ep = report.episodes[0]
+    assert ep.late_actions == 0  # nobody waited for a message the links had dropped
+    df = pd.read_csv(tmp_path / "trace.csv")
+    assert len(df) == 4 * (ep.ticks + 1)
+    ages = np.array([[int(x) for x in s.split(";")] for s in df["ages"]])
+    assert ages.shape == (len(df), 4)
+    assert ((ages > 0) | (ages == -1)).any()  # some decoy knew something old, or nothing
+    assert int(trace.end_tick[0]) == ep.ticks
+
+
+async def test_partition_ages_grow_then_heal(tmp_path: Path, run_id: str) -> None:
+    network = {"faults": {"schedule": [
+        {"kind": "partition", "at_tick": 0, "groups": {"a": [0, 1], "b": [2, 3]}},
+        {"kind": "heal", "at_tick": 100}]}}
+    _, _ = await _run(tmp_path, run_id, network, world={"max_time_s": 15.0})
+    df = pd.read_csv(tmp_path / "trace.csv")
+    ages = {(r.tick, r.agent): [int(x) for x in r.ages.split(";")] for r in df.itertuples()}
+    assert ages[(99, 0)][2] == -1  # never heard across the partition
+    assert ages[(99, 0)][1] == 0
+    assert ages[(101, 0)][2] <= 1  # healed
+
+
+async def test_relay_spreads_state_along_a_line(tmp_path: Path, run_id: str) -> None:
+    await _run(tmp_path / "plain", run_id + "p", {"topology": {"name": "line"}},
+               world={"max_time_s": 2.0})
+    await _run(tmp_path / "relay", run_id + "r", {"topology": {"name": "line"}, "relay": True},
+               world={"max_time_s": 2.0})
+    plain = pd.read_csv(tmp_path / "plain" / "trace.csv")
+    relay = pd.read_csv(tmp_path / "relay" / "trace.csv")
+    last = plain["tick"].max()
+
+    def age_0_of_3(df: pd.DataFrame) -> int:
+        row = df[(df["tick"] == last) & (df["agent"] == 0)]["ages"].iloc[0]
+        return int(row.split(";")[3])
+
+    assert age_0_of_3(plain) == -1  # 0 and 3 are three hops apart on the line
+    assert age_0_of_3(relay) == 2  # relayed hop by hop: one tick per hop after the first
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(180)
+async def test_faulty_runs_over_processes_reproduce(tmp_path: Path, run_id: str) -> None:
+    cfg = ExperimentConfig.model_validate({"seed": 8, "network": NASTY, "runtime": FAST,
+                                           "world": {"max_time_s": 20.0}})
+    traces = []
+    for k in range(2):
+        out = tmp_path / str(k)
+        result = await launch(cfg, LaunchOptions(out=out, run_id=f"{run_id}-{k}"))
+        assert result.complete
+        traces.append(read_trace(out / "trace.csv", cfg.world, cfg.learner, 8)[0])
+        assert result.world["links"]["dropped"] > 0
+    assert _same(*traces)
