@@ -270,6 +270,26 @@ def start(
     )
 
 
+def resume(
+    learner: LearnerParams,
+    params: WorldParams,
+    state: WorldState,
+    agents: I64,
+    regret: F64,
+    count: F64,
+    t: int,
+) -> DecoyMemory:
+    """The memory of learners that rejoin at ``state`` with regrets saved earlier."""
+    agents = np.asarray(agents, dtype=np.int64)
+    look, gate, aset, weights, regret, count, _ = _next_policy(
+        learner, params, state, agents, regret, count, None
+    )
+    return DecoyMemory(
+        agents=agents, regret=regret, count=count, t=t, action_set=aset, weights=weights,
+        gate=gate, lookahead=look,
+    )
+
+
 def choose(memory: DecoyMemory, u: F64) -> I64:
     """Sample each agent's heading from its policy (Algorithm 1 step 3), ``u`` in [0, 1)."""
     return sample(memory.weights, u)

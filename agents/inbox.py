@@ -10,6 +10,7 @@ messages are due at each tick, so that a decoy waits for those and no others.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -61,6 +62,7 @@ class Inbox:
     events: list[tuple[int, int, str, int]] = field(default_factory=list)
     tick: int = -1
     own: AgentState | None = None
+    hold: Callable[[float, AgentState, int], None] | None = None
 
     def _count(self, src: int) -> LinkCount:
         c = self.counts.get(src)
@@ -100,9 +102,16 @@ class Inbox:
             count.duplicated += 1
             self.events.append((msg.tick, src, "duplicated", delay + 1))
             self.pending.append((msg.tick + delay + 1, msg))
-        if msg.tick + delay <= self.tick:
+        if self.hold is not None and verdict.delay_ms > 0.0:
+            self.hold(verdict.delay_ms, msg, delay)  # real time: held on the wall clock
+            return False
+        return self.route(msg, delay)
+
+    def route(self, msg: AgentState, delay_ticks: int) -> bool:
+        """Deliver now if due by the current tick, else hold until its tick."""
+        if msg.tick + delay_ticks <= self.tick:
             return self._deliver(msg)
-        self.pending.append((msg.tick + delay, msg))
+        self.pending.append((msg.tick + delay_ticks, msg))
         return False
 
     def _deliver(self, msg: AgentState) -> bool:

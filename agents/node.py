@@ -14,9 +14,11 @@ from __future__ import annotations
 
 import asyncio
 import logging
+import os
 from collections import Counter
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -64,25 +66,47 @@ class AgentStats:
     rejected: Counter[str] = field(default_factory=Counter)
     stale_peer_ticks: int = 0
     episodes: int = 0
+    resumed: int = 0
+    skipped_obs: int = 0
+
+
+class Signal:
+    """Wakes every coroutine waiting for a condition to become true (one event loop)."""
+
+    def __init__(self) -> None:
+        self._event = asyncio.Event()
+
+    def notify(self) -> None:
+        """Wake the waiters, who check their condition again."""
+        self._event.set()
+        self._event = asyncio.Event()
+
+    async def wait_for(self, predicate: Callable[[], bool]) -> None:
+        """Return once ``predicate()`` is true."""
+        while not predicate():
+            await self._event.wait()
 
 
 class AgentProcess:
     """Hosts the decoys ``ids`` of run ``run`` on ``transport``."""
 
-    def __init__(self, transport: Transport, run: str, ids: Sequence[int]) -> None:
+    def __init__(self, transport: Transport, run: str, ids: Sequence[int],
+                 checkpoint_dir: Path | None = None) -> None:
         if not ids:
             raise BadAssignment("a decoy process needs at least one decoy id")
         self.t = transport
         self.keys = Keys(run)
         self.ids = sorted(set(ids))
         self.stats = AgentStats()
+        self.checkpoint_dir = checkpoint_dir
         self.info: Info | None = None
         self.world: WorldParams | None = None
         self.learner: LearnerParams | None = None
         self.network = NetworkParams()
         self._adjacency: tuple[Adjacency, dict[tuple[int, int], dict[str, object]]] | None = None
         self._inboxes: dict[tuple[int, int], Inbox] = {}
-        self._changed = asyncio.Condition()
+        self._changed = Signal()
+        self._present: set[int] = set()
         self._info_ready = asyncio.Event()
         self._obs: dict[int, asyncio.Queue[Observation]] = {i: asyncio.Queue() for i in self.ids}
         self._done = asyncio.Event()
@@ -113,7 +137,8 @@ class AgentProcess:
                       for k, sub in enumerate(world_subs)),
                     tg.create_task(self._read_states(states), name="agent-state-reader"),
                     tg.create_task(self._watch_world(world_token), name="agent-world-watch"),
-                    tg.create_task(self._get_ready(alive), name="agent-ready"),
+                    tg.create_task(self._watch_peers(alive), name="agent-peers"),
+                    tg.create_task(self._get_ready(), name="agent-ready"),
                 ]
                 decoys = [tg.create_task(self._play(i), name=f"decoy-{i}") for i in self.ids]
                 await self._done.wait()
@@ -170,9 +195,23 @@ class AgentProcess:
                 links = UnreliableLinks(self.network.faults, adj, settings, seed,
                                         self.world.dt_s)
             box = Inbox(me=i, n=self.info.n_agents, world=self.world, network=self.network,
-                        links=links)
+                        links=links, hold=self._hold if self.info.realtime else None)
             self._inboxes[(i, episode)] = box
         return box
+
+    def _hold(self, delay_ms: float, msg: AgentState, delay_ticks: int) -> None:
+        """Real time: deliver ``msg`` to its inboxes ``delay_ms`` from now."""
+        loop = asyncio.get_running_loop()
+        loop.call_later(delay_ms / 1000.0, self._release, msg, delay_ticks)
+
+    def _release(self, msg: AgentState, delay_ticks: int) -> None:
+        delivered = False
+        for i in self.ids:
+            box = self._inboxes.get((i, msg.episode))
+            if box is not None and i != msg.agent:
+                delivered |= box.route(msg, delay_ticks)
+        if delivered:
+            self._changed.notify()
 
     def _report_links(self, episode: int) -> None:
         for i in self.ids:
@@ -198,11 +237,15 @@ class AgentProcess:
                 continue
             delivered = False
             for i in self.ids:
-                if i != msg.agent:
-                    delivered |= self._inbox(i, msg.episode).arrive(msg)
+                if i == msg.agent:
+                    continue
+                box = self._inbox(i, msg.episode)
+                if msg.tick > box.tick + 2:  # no decoy is more than a tick ahead
+                    self.stats.rejected["future_tick"] += 1
+                    continue
+                delivered |= box.arrive(msg)
             if delivered:
-                async with self._changed:
-                    self._changed.notify_all()
+                self._changed.notify()
 
     async def _watch_world(self, sub: Subscription) -> None:
         seen = False
@@ -212,16 +255,24 @@ class AgentProcess:
             elif seen and not self._done.is_set():
                 raise WorldGone("the world process left the run before it ended")
 
-    async def _get_ready(self, alive: Subscription) -> None:
+    async def _watch_peers(self, alive: Subscription) -> None:
+        """Keep the set of decoys present (their ``alive`` tokens) up to date."""
+        async for d in alive:
+            idx = self.keys.agent_of(d.key)
+            if idx is None:
+                continue
+            if d.alive:
+                self._present.add(idx)
+            else:
+                self._present.discard(idx)
+                log.warning("decoy %d left the run", idx)
+            self._changed.notify()
+
+    async def _get_ready(self) -> None:
         await self._info_ready.wait()
         assert self.info is not None
-        n = self.info.n_agents
-        present: set[int] = set()
-        while not set(range(n)) <= present:
-            d = await alive.get()
-            idx = self.keys.agent_of(d.key)
-            if idx is not None and d.alive:
-                present.add(idx)
+        everyone = set(range(self.info.n_agents))
+        await self._changed.wait_for(lambda: everyone <= self._present)
         self._tokens += [self.t.declare_token(self.keys.ready_agent(i)) for i in self.ids]
         log.info("decoys %s ready", self.ids)
 
@@ -247,11 +298,12 @@ class AgentProcess:
     async def _wait_peers(self, box: Inbox, tick: int) -> int:
         """Wait for the messages the links deliver at ``tick``; return how many are missing."""
         assert self.info is not None
-        expected = box.expected(tick)
+        # Wait only for decoys that are present: a dead one is not waited for.
+        expected = {e for e in box.expected(tick) if e[0] in self._present}
         if box.missing(tick, expected) == 0:
             return 0
         try:
-            async with asyncio.timeout(self.info.peer_deadline_s), self._changed:
+            async with asyncio.timeout(self.info.peer_deadline_s):
                 await self._changed.wait_for(lambda: box.missing(tick, expected) == 0)
         except TimeoutError:
             pass
@@ -268,8 +320,23 @@ class AgentProcess:
         noise = np.zeros(0)
         queue = self._obs[i]
         predicted: AgentState | None = None
+        last_tick = -1
+        realtime = self.info.realtime
         while True:
             obs = await queue.get()
+            if realtime:  # act on the freshest observation; skip those overtaken
+                while (newer := _newest(queue)) is not None:
+                    self.stats.skipped_obs += 1
+                    obs = newer
+            fresh = episode == -1  # a decoy (re)joining takes the run where it is
+            in_order = obs.episode == episode and (
+                obs.tick == last_tick + 1 or (realtime and obs.tick > last_tick))
+            next_episode = obs.episode > episode and (obs.tick == 0 or realtime)
+            if not (fresh or in_order or next_episode):
+                self.stats.rejected["unexpected_tick"] += 1  # a repeat, or a forgery
+                continue
+            gap = obs.episode == episode and obs.tick != last_tick + 1
+            last_tick = obs.tick
             if obs.episode != episode:
                 predicted = None
                 episode = obs.episode
@@ -288,19 +355,28 @@ class AgentProcess:
             box.own = sensed
             if predicted is None or not _same_state(predicted, sensed):
                 self.t.publish(self.keys.state(i), encode(sensed))
-            missing = await self._wait_peers(box, obs.tick) if self.info.n_agents > 1 else 0
+            # Just (re)joined: what the others sent before now never reached this decoy.
+            waits = self.info.n_agents > 1 and not fresh
+            missing = await self._wait_peers(box, obs.tick) if waits else 0
             self.stats.stale_peer_ticks += missing > 0
             state = self._team_state(obs, box)
             reward = max_regret = None
             fallback = False
-            if memory is None or obs.tick == 0:
+            if obs.tick == 0:
                 memory = decoy.start(lp, w, state, me, noise[None, None, :])
+            elif memory is None:
+                memory = self._rejoin(i, obs, state, me) or decoy.start(
+                    lp, w, state, me, noise[None, None, :])
+            elif gap:  # ticks were skipped: keep the regrets, look ahead from here
+                memory = decoy.resume(lp, w, state, me, memory.regret, memory.count, memory.t)
             else:
                 played = state.ft_heading[:, me]
                 memory, info = decoy.learn(lp, w, memory, played, state)
                 reward = float(info.reward[0, 0])
                 max_regret = float(info.max_regret[0, 0])
                 fallback = bool(info.fallback[0, 0])
+                if self.checkpoint_dir is not None and obs.tick % self.info.checkpoint_every == 0:
+                    self._save(i, obs, memory)
             u = uniforms[min(obs.tick, uniforms.size - 1)]
             heading = int(decoy.choose(memory, np.array([[u]]))[0, 0])
             self.t.publish(self.keys.action(i), encode(Action(
@@ -319,6 +395,38 @@ class AgentProcess:
                 box.forget(obs.tick - 64)
                 for key in [k for k in self._inboxes if k[0] == i and k[1] < obs.episode]:
                     del self._inboxes[key]
+
+    def _checkpoint_path(self, i: int) -> Path:
+        assert self.checkpoint_dir is not None
+        return self.checkpoint_dir / f"decoy-{i}.npz"
+
+    def _save(self, i: int, obs: Observation, memory: decoy.DecoyMemory) -> None:
+        """Save decoy i's learner state (atomically: a crash never leaves half a file)."""
+        path = self._checkpoint_path(i)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix(".tmp.npz")
+        np.savez(tmp, episode=obs.episode, tick=obs.tick, t=memory.t, regret=memory.regret,
+                 count=memory.count)
+        os.replace(tmp, path)
+
+    def _rejoin(self, i: int, obs: Observation, state: dyn.WorldState,
+                me: np.ndarray) -> decoy.DecoyMemory | None:
+        """Resume decoy i from its last checkpoint of this episode, if asked and found."""
+        assert self.info is not None and self.world is not None and self.learner is not None
+        if self.checkpoint_dir is None or self.info.rejoin != "checkpoint":
+            return None
+        path = self._checkpoint_path(i)
+        try:
+            with np.load(path) as saved:
+                if int(saved["episode"]) != obs.episode:
+                    return None
+                log.warning("decoy %d rejoins at tick %d from its checkpoint of tick %d", i,
+                            obs.tick, int(saved["tick"]))
+                self.stats.resumed += 1
+                return decoy.resume(self.learner, self.world, state, me, saved["regret"],
+                                    saved["count"], int(saved["t"]))
+        except (OSError, KeyError, ValueError):
+            return None
 
     def _relayed(self, box: Inbox, tick: int) -> tuple[PeerState, ...]:
         if not self.network.relay:
@@ -349,3 +457,11 @@ def _same_state(a: AgentState, b: AgentState) -> bool:
     return (a.episode, a.tick, a.heading, a.gamma, a.los) == (
         b.episode, b.tick, b.heading, b.gamma, b.los
     ) and bool(np.array_equal(a.ft, b.ft) and np.array_equal(a.attacker, b.attacker))
+
+
+def _newest(queue: asyncio.Queue[Observation]) -> Observation | None:
+    """The newest observation waiting in ``queue`` (the others are dropped), or None."""
+    newest = None
+    while not queue.empty():
+        newest = queue.get_nowait()
+    return newest

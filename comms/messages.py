@@ -80,6 +80,8 @@ class Info(_Message):
     realtime: bool = False
     peer_deadline_s: Annotated[float, Field(gt=0.0)] = 1.0
     network: dict[str, Any] = Field(default_factory=dict)
+    rejoin: Literal["checkpoint", "fresh"] = "checkpoint"
+    checkpoint_every: Annotated[int, Field(ge=1)] = 10
 
 
 class Start(_Message):

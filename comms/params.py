@@ -32,6 +32,10 @@ class RuntimeParams(BaseModel):
     leave_timeout_s: float = Field(
         5.0, gt=0.0, description="how long the world waits for the decoys to leave at the end"
     )
+    rejoin: Literal["checkpoint", "fresh"] = Field(
+        "checkpoint", description="a restarted decoy resumes its saved regrets, or starts anew"
+    )
+    checkpoint_every: int = Field(10, ge=1, description="ticks between a decoy's checkpoints")
     ready_timeout_s: float = Field(
         60.0, gt=0.0, description="how long the world waits for every decoy to be ready"
     )

@@ -175,6 +175,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--agents-per-process", type=_positive, default=1, metavar="K",
                    help="host K decoys per process as asyncio tasks (default 1)")
     p.add_argument("--run-id", help="run id (default: time and random)")
+    p.add_argument("--restart", choices=["never", "on-failure"], default="never",
+                   help="restart a decoy process that fails (default never: the run goes "
+                   "on without it, and the launcher reports the failure at the end)")
+    p.add_argument("--restart-limit", type=_positive, default=3, metavar="N",
+                   help="restarts per decoy process (default 3)")
 
     p = sub.add_parser("world", help="run the world process of one run",
                        description="Serve one run: wait for every decoy, step the dynamics, "
@@ -193,6 +198,8 @@ def build_parser() -> argparse.ArgumentParser:
                        "the configuration comes from the world.")
     p.add_argument("--id", required=True, metavar="I[,J...]", help="decoy id(s), from 0")
     p.add_argument("--run-id", required=True, help="the run's id")
+    p.add_argument("--checkpoint-dir", type=Path, metavar="DIR",
+                   help="save learner state here; a restarted decoy resumes from it")
     _add_zenoh_args(p)
 
     p = sub.add_parser("watch", help="watch a running run live",
@@ -203,6 +210,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--every", type=float, default=0.5, metavar="S", help="refresh period")
     p.add_argument("--for", dest="duration", type=float, metavar="S",
                    help="stop after S seconds (default: when the run ends)")
+
+    p = sub.add_parser("sweep", help="run a grid of multi-process runs; table and plots",
+                       description="Run every cell of a sweep file's grid (for example "
+                       "topology × loss × latency × seeds) as world + decoy processes, append "
+                       "the results to OUT/results.csv (an interrupted sweep resumes), and "
+                       "plot the success rate and Table 1's metrics against each dimension.")
+    p.add_argument("file", type=Path, metavar="FILE.toml",
+                   help="sweep file (see experiments/default_sweep.toml)")
+    p.add_argument("--out", type=Path, help="output folder (default runs/sweep-<name>)")
+    p.add_argument("--plots-only", action="store_true", help="only redraw the plots")
 
     p = sub.add_parser("table", help="reproduce Table 1 (three schemes over many seeds)",
                        description="Run the three schemes of Table 1 in process, vectorised "
@@ -310,7 +327,8 @@ def _cmd_agent(args: argparse.Namespace) -> int:
     from experiments.processes import agent_process, until_signal
 
     ids = _parse_ids(args.id)
-    stats = asyncio.run(until_signal(agent_process(args.run_id, ids, _session_from(args))))
+    stats = asyncio.run(until_signal(agent_process(args.run_id, ids, _session_from(args),
+                                                   args.checkpoint_dir)))
     log.info("decoys %s done: %s", ids, stats)
     return 0
 
@@ -362,6 +380,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         out = args.out or Path("runs") / run_id
         opts = LaunchOptions(out=out, listen=args.listen, run_id=run_id,
                              agents_per_process=args.agents_per_process, verbose=args.verbose,
+                             restart=args.restart, restart_limit=args.restart_limit,
                              on_progress=lambda m: print(m, file=sys.stderr))
         try:
             result = asyncio.run(until_signal(launch(cfg, opts)))
@@ -381,6 +400,20 @@ def _cmd_run(args: argparse.Namespace) -> int:
     return 0 if complete else 1
 
 
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from experiments.sweep import load_sweep, plot_sweep, run_sweep
+
+    spec = load_sweep(args.file)
+    out = args.out or Path("runs") / f"sweep-{args.file.stem}"
+    results = out / "results.csv"
+    if not args.plots_only:
+        results = run_sweep(spec, out)
+    for path in plot_sweep(results, out):
+        print(path)
+    print(results)
+    return 0
+
+
 def _cmd_watch(args: argparse.Namespace) -> int:
     from experiments.watch import watch
 
@@ -392,6 +425,7 @@ COMMANDS = {
     "world": _cmd_world,
     "agent": _cmd_agent,
     "watch": _cmd_watch,
+    "sweep": _cmd_sweep,
     "table": _cmd_table,
     "figures": _cmd_figures,
     "config": _cmd_config,

@@ -32,7 +32,7 @@ import time
 from collections.abc import Awaitable, Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any, Literal, TypeVar
 
 from agents.node import AgentProcess
 from comms.session import SessionConfig
@@ -112,10 +112,11 @@ async def world_process(
             write_json(out / "world.json", node.report.as_dict())
 
 
-async def agent_process(run: str, ids: Sequence[int], session: SessionConfig) -> dict[str, Any]:
+async def agent_process(run: str, ids: Sequence[int], session: SessionConfig,
+                        checkpoint_dir: Path | None = None) -> dict[str, Any]:
     """``decoynet agent``: host decoys ``ids`` until the world shuts the run down."""
     async with ZenohTransport.open(session) as transport:
-        stats = await AgentProcess(transport, run, ids).serve()
+        stats = await AgentProcess(transport, run, ids, checkpoint_dir).serve()
     return {"rejected": dict(stats.rejected), "stale_peer_ticks": stats.stale_peer_ticks,
             "episodes": stats.episodes}
 
@@ -130,6 +131,8 @@ class LaunchOptions:
     run_id: str | None = None
     verbose: int = 0
     child_grace_s: float = 5.0
+    restart: Literal["never", "on-failure"] = "never"
+    restart_limit: int = 3
     on_progress: Callable[[str], None] | None = None
 
 
@@ -143,10 +146,11 @@ class LaunchResult:
     episodes: list[EpisodeMetrics] = field(default_factory=list)
     world: dict[str, Any] = field(default_factory=dict)
     endpoint: str = ""
+    failures: list[str] = field(default_factory=list)
 
 
-def _child(role: str, args: list[str]) -> tuple[str, list[str]]:
-    return role, [sys.executable, "-m", "experiments.cli", *args]
+def _child(args: list[str]) -> list[str]:
+    return [sys.executable, "-m", "experiments.cli", *args]
 
 
 def _tail(path: Path, lines: int = 15) -> str:
@@ -159,13 +163,13 @@ def _tail(path: Path, lines: int = 15) -> str:
 
 async def launch(cfg: ExperimentConfig, opts: LaunchOptions) -> LaunchResult:
     """Run ``cfg`` as a world process and decoy processes over Zenoh on this machine."""
+    from experiments.records import write_atomic
+
     run_id = opts.run_id or new_run_id()
     out = opts.out
     (out / "logs").mkdir(parents=True, exist_ok=True)
     config_path = out / "config.toml"
     write_json(out / "run.json", _run_record(run_id, cfg, "running"))
-    from experiments.records import write_atomic
-
     write_atomic(config_path, to_toml(cfg.model_dump(mode="json")))
     endpoint = opts.listen or f"tcp/127.0.0.1:{free_port()}"
     child_session = ["--connect", endpoint, "--listen", "tcp/127.0.0.1:0"]
@@ -173,42 +177,30 @@ async def launch(cfg: ExperimentConfig, opts: LaunchOptions) -> LaunchResult:
     n = cfg.world.n_agents
     k = max(1, opts.agents_per_process)
     groups = [list(range(s, min(s + k, n))) for s in range(0, n, k)]
-    specs = [_child("world", [*verbose, "world", "--run-id", run_id, "--config",
-                              str(config_path), "--out", str(out), *child_session])]
+    specs = {"world": _child([*verbose, "world", "--run-id", run_id, "--config",
+                              str(config_path), "--out", str(out), *child_session])}
     for ids in groups:
         role = "agent-" + "-".join(map(str, ids)) if len(ids) > 1 else f"agent-{ids[0]}"
-        specs.append(_child(role, [*verbose, "agent", "--run-id", run_id, "--id",
-                                   ",".join(map(str, ids)), *child_session]))
+        specs[role] = _child([*verbose, "agent", "--run-id", run_id, "--id",
+                              ",".join(map(str, ids)), "--checkpoint-dir",
+                              str(out / "checkpoints"), *child_session])
     result = LaunchResult(run_id=run_id, out=out, complete=False, endpoint=endpoint)
-    procs: dict[str, asyncio.subprocess.Process] = {}
-    logs: dict[str, Path] = {}
-    pgid: int | None = None
+    children = _Children(out, specs, opts)
     status = "failed"
     try:
         async with ZenohTransport.open(SessionConfig(mode="router", listen=(endpoint,))):
-            env = {**os.environ, "PYTHONUNBUFFERED": "1"}
-            for role, argv in specs:
-                logs[role] = out / "logs" / f"{role}.log"
-                with logs[role].open("wb") as fh:
-                    proc = await asyncio.create_subprocess_exec(
-                        *argv, stdin=asyncio.subprocess.DEVNULL, stdout=fh,
-                        stderr=asyncio.subprocess.STDOUT, env=env,
-                        process_group=0 if pgid is None else pgid,
-                    )
-                pgid = proc.pid if pgid is None else pgid
-                procs[role] = proc
-            write_json(out / "processes.json",
-                       {"launcher": os.getpid(), **{r: p.pid for r, p in procs.items()}})
+            for role in specs:
+                await children.spawn(role)
             if opts.on_progress:
                 opts.on_progress(f"run {run_id}: world + {len(groups)} decoy process(es) "
                                  f"on {endpoint}")
-            await _supervise(procs, logs, opts.child_grace_s)
+            await children.supervise()
             status = "complete"
     except (asyncio.CancelledError, KeyboardInterrupt):
         status = "interrupted"
         raise
     finally:
-        await _stop_all(procs, pgid, opts.child_grace_s)
+        await _stop_all(children.procs, children.pgid, opts.child_grace_s)
         world_json = out / "world.json"
         if world_json.exists():
             with contextlib.suppress(ValueError, OSError):
@@ -216,30 +208,79 @@ async def launch(cfg: ExperimentConfig, opts: LaunchOptions) -> LaunchResult:
         if status == "complete" and not result.world.get("complete", False):
             status = "incomplete"
         result.complete = status == "complete"
+        result.failures = children.failures
         _collect(cfg, result, out)
-        write_json(out / "run.json", _run_record(run_id, cfg, status))
+        write_json(out / "run.json", {**_run_record(run_id, cfg, status),
+                                      "restarts": children.restarts,
+                                      "pids": children.pids,
+                                      "failures": children.failures})
+    if children.failures:
+        raise ChildFailed("\n".join(children.failures))
     return result
 
 
-async def _supervise(procs: dict[str, asyncio.subprocess.Process], logs: dict[str, Path],
-                     grace_s: float) -> None:
-    waits = {asyncio.ensure_future(p.wait()): role for role, p in procs.items()}
-    pending = set(waits)
-    world_done = False
-    while pending:
-        timeout = grace_s if world_done else None
-        done, pending = await asyncio.wait(pending, timeout=timeout,
-                                           return_when=asyncio.FIRST_COMPLETED)
-        if not done:  # the world finished but some decoys linger
-            log.warning("decoy processes still running %.1f s after the world ended", grace_s)
-            break
-        for fut in done:
-            role, rc = waits[fut], fut.result()
-            if rc != 0:
-                for other in pending:
-                    other.cancel()
-                raise ChildFailed(f"{role} exited with status {rc}:\n{_tail(logs[role])}")
-            world_done |= role == "world"
+class _Children:
+    """The launcher's child processes: one process group, restarts, failures."""
+
+    def __init__(self, out: Path, specs: dict[str, list[str]], opts: LaunchOptions) -> None:
+        self.out = out
+        self.specs = specs
+        self.opts = opts
+        self.procs: dict[str, asyncio.subprocess.Process] = {}
+        self.pgid: int | None = None
+        self.restarts: dict[str, int] = {}
+        self.failures: list[str] = []
+        self.pids: dict[str, list[int]] = {}
+
+    def log(self, role: str) -> Path:
+        return self.out / "logs" / f"{role}.log"
+
+    async def spawn(self, role: str, extra: Sequence[str] = ()) -> None:
+        env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+        with self.log(role).open("ab") as fh:
+            proc = await asyncio.create_subprocess_exec(
+                *self.specs[role], *extra, stdin=asyncio.subprocess.DEVNULL, stdout=fh,
+                stderr=asyncio.subprocess.STDOUT, env=env,
+                process_group=0 if self.pgid is None else self.pgid,
+            )
+        self.pgid = proc.pid if self.pgid is None else self.pgid
+        self.procs[role] = proc
+        self.pids.setdefault(role, []).append(proc.pid)
+        write_json(self.out / "processes.json",
+                   {"launcher": os.getpid(), **{r: p.pid for r, p in self.procs.items()}})
+
+    async def supervise(self) -> None:
+        """Wait for the world; restart or record failed decoys; a failed world is fatal."""
+        waits = {asyncio.ensure_future(p.wait()): role for role, p in self.procs.items()}
+        world_done = False
+        while waits:
+            timeout = self.opts.child_grace_s if world_done else None
+            done, _ = await asyncio.wait(waits, timeout=timeout,
+                                         return_when=asyncio.FIRST_COMPLETED)
+            if not done:  # the world finished but some decoys linger
+                log.warning("decoy processes still running %.1f s after the world ended",
+                            self.opts.child_grace_s)
+                break
+            for fut in done:
+                role, rc = waits.pop(fut), fut.result()
+                if role == "world":
+                    if rc != 0:
+                        for other in waits:
+                            other.cancel()
+                        raise ChildFailed(f"world exited with status {rc}:\n"
+                                          f"{_tail(self.log(role))}")
+                    world_done = True
+                elif rc != 0 and not world_done:
+                    tries = self.restarts.get(role, 0)
+                    if self.opts.restart == "on-failure" and tries < self.opts.restart_limit:
+                        self.restarts[role] = tries + 1
+                        log.warning("%s exited with status %d; restart %d of %d", role, rc,
+                                    tries + 1, self.opts.restart_limit)
+                        await self.spawn(role)
+                        waits[asyncio.ensure_future(self.procs[role].wait())] = role
+                    else:
+                        self.failures.append(f"{role} exited with status {rc}:\n"
+                                             f"{_tail(self.log(role))}")
 
 
 async def _stop_all(procs: dict[str, asyncio.subprocess.Process], pgid: int | None,
@@ -283,6 +324,7 @@ def run_json(cfg: ExperimentConfig, result: LaunchResult) -> dict[str, Any]:
         "episodes": [e.as_dict() for e in result.episodes],
         "late_actions": late,
         "rejected": result.world.get("rejected", {}),
+        "outages": result.world.get("outages", []),
         "links": result.world.get("links", {}),
     }
 

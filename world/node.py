@@ -22,7 +22,7 @@ from comms.errors import MalformedMessage
 from comms.keys import Keys
 from comms.messages import Action, EpisodeEnd, Info, LinkReport, Observation, Shutdown, Start
 from comms.params import RuntimeParams
-from comms.transport import Subscription, Transport
+from comms.transport import Delivery, Subscription, Transport
 from world import dynamics as dyn
 from world.params import WorldParams
 from world.recorder import TraceWriter
@@ -60,6 +60,7 @@ class WorldReport:
     rejected: Counter[str] = field(default_factory=Counter)
     complete: bool = False
     links: dict[str, dict[str, int]] = field(default_factory=dict)
+    outages: list[dict[str, Any]] = field(default_factory=list)
     tick_jitter_ms: list[float] = field(default_factory=list)
 
     def as_dict(self) -> dict[str, Any]:
@@ -68,6 +69,7 @@ class WorldReport:
             "complete": self.complete,
             "episodes": [vars(e) for e in self.episodes],
             "rejected": dict(self.rejected),
+            "outages": self.outages,
             "links": self.link_totals(),
             "links_by_pair": self.links,
             "tick_jitter_ms": self.tick_jitter_ms,
@@ -114,10 +116,13 @@ class WorldNode:
             run=run, n_agents=world.n_agents, episodes=episodes, seed=seed,
             world=world.model_dump(mode="json"), learner=learner, realtime=runtime.realtime,
             peer_deadline_s=runtime.peer_deadline_s, network=network or {},
+            rejoin=runtime.rejoin, checkpoint_every=runtime.checkpoint_every,
         ))
         self._actions: Subscription | None = None
         self._present: set[int] = set()
         self._all_left = asyncio.Event()
+        self._now_episode = -1
+        self._now_tick = 0
 
     async def serve(self) -> WorldReport:
         """Run the handshake and every episode; publish the shutdown on every exit path.
@@ -162,10 +167,22 @@ class WorldNode:
                 self._present.add(idx)
                 self._all_left.clear()
                 self.t.publish(self.keys.info, self.info)
+                for outage in self.report.outages:
+                    if outage["agent"] == idx and outage["to_tick"] is None:
+                        outage["token_back_tick"] = self._now_tick
             else:
                 self._present.discard(idx)
                 if not self._present:
                     self._all_left.set()
+                if self._now_episode >= 0 and not self.report.complete:
+                    log.warning("decoy %d left at episode %d tick %d", idx,
+                                self._now_episode, self._now_tick)
+                    self.report.outages.append({
+                        "agent": idx, "episode": self._now_episode,
+                        "from_tick": self._now_tick,
+                        "to_episode": None, "to_tick": None})
+                if self._actions is not None:  # wake a collection waiting for it
+                    self._actions.push(Delivery(key="", alive=False))
 
     async def _count_links(self, sub: Subscription) -> None:
         async for d in sub:
@@ -220,16 +237,31 @@ class WorldNode:
         assert self._actions is not None
         got: dict[int, Action] = {}
         n = self.world.n_agents
+        everyone = set(range(n))
         try:
             async with asyncio.timeout_at(deadline):
-                while until_deadline or len(got) < n:
+                # Lock-step waits for the decoys that are present, not for those gone.
+                while until_deadline or not (self._present & everyone) <= got.keys():
                     d = await self._actions.get()
+                    if not d.key:  # a decoy left: look again at who is present
+                        continue
                     msg = self._accept(d.payload, d.key, episode, tick)
                     if msg is not None:
                         got[msg.agent] = msg
+                        if self.report.outages:
+                            self._close_outage(msg.agent)
         except TimeoutError:
             pass
         return got
+
+    def _close_outage(self, agent: int) -> None:
+        """A decoy that had left acts again: its outage ends at this tick."""
+        for outage in self.report.outages:
+            if outage["agent"] == agent and outage["to_tick"] is None:
+                outage["to_tick"] = self._now_tick
+                outage["to_episode"] = self._now_episode
+                log.warning("decoy %d back at episode %d tick %d", agent, self._now_episode,
+                            self._now_tick)
 
     def _observe(self, episode: int, state: dyn.WorldState) -> None:
         ship, hp = state.ship[0], state.honeypot[0]
@@ -251,7 +283,9 @@ class WorldNode:
         period = w.dt_s / self.runtime.speed
         t0 = loop.time()
         state = dyn.initial(w, batch=1)
+        self._now_episode = episode
         for tick in range(w.max_ticks + 1):
+            self._now_tick = tick
             if self.runtime.realtime:
                 jitter = (loop.time() - (t0 + tick * period)) * 1e3
                 self.report.tick_jitter_ms.append(jitter)

@@ -105,12 +105,50 @@ def test_signal_stops_every_child_and_keeps_the_record(tmp_path: Path, sig: int)
 
 @pytest.mark.slow
 @pytest.mark.timeout(120)
-def test_a_failing_child_fails_the_run_with_its_error(tmp_path: Path) -> None:
-    proc = _start_run(tmp_path, "--realtime", "--seed", "1")
-    _wait_for_rows(tmp_path / "trace.csv", 20)
+def test_a_dead_decoy_leaves_the_world_going_and_fails_the_launcher(tmp_path: Path) -> None:
+    """SIGKILL a decoy: the world goes on without it; the launcher then reports it."""
+    proc = _start_run(tmp_path, "--seed", "1", "--episodes", "2")
+    _wait_for_rows(tmp_path / "trace.csv", 200)
     procs = json.loads((tmp_path / "processes.json").read_text())
     os.kill(procs["agent-2"], signal.SIGKILL)
-    out, _ = proc.communicate(timeout=30)
+    out, _ = proc.communicate(timeout=60)
     assert proc.returncode != 0
     assert "agent-2 exited with status -9" in out.decode()
     assert not any(_alive(pid) for pid in procs.values())
+    world = json.loads((tmp_path / "world.json").read_text())
+    assert world["complete"] is True
+    (outage,) = world["outages"]
+    assert outage["agent"] == 2 and outage["to_tick"] is None
+    df = pd.read_csv(tmp_path / "trace.csv")
+    assert set(df["episode"]) == {0, 1}
+    gone = df[(df["agent"] == 2) & (df["episode"] == 1)]
+    assert (gone["action"] == -1).all()  # its FT kept its heading, every tick counted
+    metrics = json.loads((tmp_path / "metrics.json").read_text())
+    assert len(metrics["episodes"]) == 2 and metrics["outages"] == world["outages"]
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(120)
+def test_a_restarted_decoy_rejoins_from_its_checkpoint(tmp_path: Path) -> None:
+    proc = _start_run(tmp_path, "--seed", "2", "--realtime", "--speed", "4",
+                      "--restart", "on-failure")
+    _wait_for_rows(tmp_path / "trace.csv", 4 * 60)
+    procs = json.loads((tmp_path / "processes.json").read_text())
+    os.kill(procs["agent-1"], signal.SIGKILL)
+    out, _ = proc.communicate(timeout=90)
+    assert proc.returncode == 0, out.decode()
+    run = json.loads((tmp_path / "run.json").read_text())
+    assert run["status"] == "complete" and run["restarts"] == {"agent-1": 1}
+    world = json.loads((tmp_path / "world.json").read_text())
+    (outage,) = world["outages"]
+    assert outage["agent"] == 1 and outage["to_tick"] is not None
+    # Acting again about a third of a second after the kill here (14 ticks of 25 ms);
+    # the bound leaves room for a loaded CI machine.
+    assert (outage["to_tick"] - outage["from_tick"]) * 0.1 / 4 <= 1.5
+    assert "from its checkpoint" in (tmp_path / "logs" / "agent-1.log").read_text()
+    df = pd.read_csv(tmp_path / "trace.csv")
+    after = df[(df["agent"] == 1) & (df["tick"] >= outage["to_tick"])]
+    assert (after["action"] >= 0).all()
+    procs = json.loads((tmp_path / "processes.json").read_text())
+    assert not any(_alive(pid) for pid in procs.values())
+    assert len(run["pids"]["agent-1"]) == 2

@@ -1,0 +1,60 @@
+"""Sweeps: every cell runs as processes, results land in one table, a rerun resumes."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from experiments.cli import main
+from experiments.errors import ConfigError
+from experiments.sweep import load_sweep
+
+SWEEP = """
+seeds = 2
+first_seed = 5
+agents_per_process = 2
+
+[base]
+world = { max_time_s = 1.5 }
+
+[grid]
+"network.faults.default.drop_p" = [0.0, 0.5]
+"""
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(180)
+def test_sweep_table_plots_and_resume(tmp_path: Path, capsys: pytest.CaptureFixture[str]
+                                      ) -> None:
+    spec = tmp_path / "s.toml"
+    spec.write_text(SWEEP)
+    out = tmp_path / "out"
+    assert main(["sweep", str(spec), "--out", str(out)]) == 0
+    df = pd.read_csv(out / "results.csv")
+    assert len(df) == 4
+    assert sorted(df["seed"].unique()) == [5, 6]
+    assert set(df["network.faults.default.drop_p"]) == {0.0, 0.5}
+    lossy = df[df["network.faults.default.drop_p"] == 0.5]
+    assert (lossy["links_dropped"] > 0).all()
+    assert (out / "sweep_drop_p.png").read_bytes()[:4] == b"\x89PNG"
+    capsys.readouterr()
+    assert main(["sweep", str(spec), "--out", str(out)]) == 0
+    assert "2 of 2 cells already done" in capsys.readouterr().err
+    assert len(pd.read_csv(out / "results.csv")) == 4
+
+
+def test_a_bad_cell_is_refused_before_anything_runs(tmp_path: Path) -> None:
+    spec = tmp_path / "bad.toml"
+    spec.write_text('[grid]\n"network.faults.default.drop_p" = [0.1, 1.5]\n')
+    with pytest.raises(ConfigError, match=r"drop_p"):
+        load_sweep(spec)
+    spec.write_text("[grid]\nx = []\n")
+    with pytest.raises(ConfigError, match="no values"):
+        load_sweep(spec)
+
+
+def test_the_default_sweep_is_valid() -> None:
+    spec = load_sweep(Path(__file__).parents[2] / "experiments" / "default_sweep.toml")
+    assert len(spec.cells()) == 36
