@@ -106,6 +106,7 @@ class AgentProcess:
         self._adjacency: tuple[Adjacency, dict[tuple[int, int], dict[str, object]]] | None = None
         self._inboxes: dict[tuple[int, int], Inbox] = {}
         self._changed = Signal()
+        self._reported: Counter[str] = Counter()
         self._present: set[int] = set()
         self._info_ready = asyncio.Event()
         self._obs: dict[int, asyncio.Queue[Observation]] = {i: asyncio.Queue() for i in self.ids}
@@ -157,6 +158,8 @@ class AgentProcess:
             elif isinstance(msg, Observation):
                 if msg.agent in self._obs and self.keys.agent_of(d.key) == msg.agent:
                     self._obs[msg.agent].put_nowait(msg)
+                else:
+                    self.stats.rejected["wrong_key"] += 1
             elif isinstance(msg, Shutdown):
                 log.info("world shut the run down (complete=%s)", msg.complete)
                 self._done.set()
@@ -214,13 +217,16 @@ class AgentProcess:
             self._changed.notify()
 
     def _report_links(self, episode: int) -> None:
+        """At an episode's end: each decoy's link counts, and what this process refused."""
+        rejected = self.stats.rejected - self._reported
+        self._reported = self.stats.rejected.copy()
         for i in self.ids:
             box = self._inboxes.pop((i, episode), None)
-            if box is None:
-                continue
-            rows = tuple(c.row(src) for src, c in sorted(box.counts.items()))
-            self.t.publish(self.keys.links(i), encode(LinkReport(episode=episode, agent=i,
-                                                                 rows=rows)))
+            rows = () if box is None else tuple(
+                c.row(src) for src, c in sorted(box.counts.items()))
+            self.t.publish(self.keys.links(i), encode(LinkReport(
+                episode=episode, agent=i, rows=rows, rejected=dict(rejected))))
+            rejected = Counter()
 
     async def _read_states(self, sub: Subscription) -> None:
         await self._info_ready.wait()

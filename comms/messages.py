@@ -166,6 +166,7 @@ class LinkReport(_Message):
     episode: Annotated[int, Field(ge=0)]
     agent: AgentId
     rows: tuple[tuple[int, int, int, int, int, int], ...]
+    rejected: dict[str, Annotated[int, Field(ge=0)]] = Field(default_factory=dict)
 
 
 class EpisodeEnd(_Message):

@@ -61,6 +61,7 @@ class WorldReport:
     complete: bool = False
     links: dict[str, dict[str, int]] = field(default_factory=dict)
     outages: list[dict[str, Any]] = field(default_factory=list)
+    rejected_by_decoys: Counter[str] = field(default_factory=Counter)
     tick_jitter_ms: list[float] = field(default_factory=list)
 
     def as_dict(self) -> dict[str, Any]:
@@ -68,7 +69,9 @@ class WorldReport:
         return {
             "complete": self.complete,
             "episodes": [vars(e) for e in self.episodes],
-            "rejected": dict(self.rejected),
+            "rejected": dict(self.rejected + self.rejected_by_decoys),
+            "rejected_by_world": dict(self.rejected),
+            "rejected_by_decoys": dict(self.rejected_by_decoys),
             "outages": self.outages,
             "links": self.link_totals(),
             "links_by_pair": self.links,
@@ -81,7 +84,8 @@ class WorldReport:
         return {k: sum(v[k] for v in self.links.values()) for k in keys}
 
     def add_links(self, report: LinkReport) -> None:
-        """Add one decoy's counts of its incoming links."""
+        """Add one decoy's counts of its incoming links, and what its process refused."""
+        self.rejected_by_decoys.update(report.rejected)
         keys = ("sent", "delivered", "dropped", "duplicated", "delayed")
         for src, *counts in report.rows:
             row = self.links.setdefault(f"{src}->{report.agent}", dict.fromkeys(keys, 0))

@@ -1,0 +1,98 @@
+"""Garbage on every key of a live run over Zenoh is counted and dropped; results unchanged."""
+
+from __future__ import annotations
+
+import asyncio
+import math
+import random
+from contextlib import AsyncExitStack
+from pathlib import Path
+
+import msgpack
+import numpy as np
+
+from comms.codec import MAX_PAYLOAD_BYTES, encode
+from comms.keys import Keys
+from comms.messages import Action, AgentState, Observation
+from comms.session import SessionConfig
+from comms.zenoh_transport import ZenohTransport
+from experiments.config import ExperimentConfig
+from experiments.inprocess import run_inprocess
+from tests.nodes import run_nodes
+
+
+def _garbage(keys: Keys, rng: random.Random) -> list[tuple[str, bytes]]:
+    """Random bytes and crafted invalid messages, for every key of the run."""
+    v2 = {"dtype": "<f8", "shape": [2], "data": np.zeros(2).tobytes()}
+    obs = Observation(episode=0, tick=1, agent=1, ship=np.zeros(2), honeypot=np.zeros(2),
+                      ft=np.zeros(2), heading=9, attacker=np.ones(2), gamma=0.0, los=0.0)
+    state = AgentState(episode=0, tick=1, agent=2, ft=np.zeros(2), heading=9,
+                       attacker=np.ones(2), gamma=0.0, los=0.0)
+    crafted = [
+        msgpack.packb({"kind": "obs", "v": 1}),  # missing fields
+        msgpack.packb({**obs.model_dump(), "gamma": math.nan}),  # NaN
+        msgpack.packb({**obs.model_dump(), "ft": {**v2, "data": np.array(
+            [math.inf, 0.0]).tobytes()}}),  # infinity in an array
+        msgpack.packb({**obs.model_dump(), "tick": -5}),  # out of range
+        msgpack.packb({"kind": "action", "v": 1, "episode": 0, "tick": 3, "agent": 99_999,
+                       "heading": 3}),  # unknown agent id
+        msgpack.packb({**obs.model_dump(), "v": 7}),  # unknown version
+        msgpack.packb({"kind": "teleport", "v": 1}),  # unknown kind
+        b"\x00" * (MAX_PAYLOAD_BYTES + 10),  # oversized
+    ]
+    n = 4
+    every_key = [keys.info, keys.control, *(keys.obs(i) for i in range(n)),
+                 *(keys.state(i) for i in range(n)), *(keys.action(i) for i in range(n)),
+                 *(keys.links(i) for i in range(n))]
+    out = []
+    for key in every_key:
+        out += [(key, rng.randbytes(rng.randint(0, 200))) for _ in range(3)]
+        out += [(key, c) for c in crafted]
+    # Valid messages on the wrong key.
+    out += [(keys.action(1), encode(state)),  # a state where an action belongs
+            (keys.state(1), encode(state)),  # decoy 2's state on decoy 1's key
+            (keys.obs(2), encode(obs)),  # decoy 1's observation on decoy 2's key
+            (keys.action(1), encode(Action(episode=0, tick=2, agent=2, heading=0)))]
+    return out
+
+
+async def test_garbage_everywhere_changes_nothing(tmp_path: Path, free_endpoint: str,
+                                                  run_id: str) -> None:
+    cfg = ExperimentConfig.model_validate({"seed": 9, "world": {"max_time_s": 8.0}})
+    keys = Keys(run_id)
+    rng = random.Random(0)
+    async with AsyncExitStack() as stack:
+        world_t = await stack.enter_async_context(
+            ZenohTransport.open(SessionConfig(listen=(free_endpoint,))))
+        agents = [await stack.enter_async_context(ZenohTransport.open(
+            SessionConfig(connect=(free_endpoint,), listen=("tcp/127.0.0.1:0",))))
+            for _ in range(4)]
+        rogue = await stack.enter_async_context(
+            ZenohTransport.open(SessionConfig(connect=(free_endpoint,))))
+        junk = _garbage(keys, rng)
+
+        async def attack() -> int:
+            sent = 0
+            await asyncio.sleep(0.3)  # once the run is under way
+            for _ in range(5):
+                for key, payload in junk:
+                    rogue.publish(key, payload)
+                    sent += 1
+                await asyncio.sleep(0.05)
+            return sent
+
+        attacker = asyncio.ensure_future(attack())
+        report, trace = await run_nodes(cfg, run_id, world_t, agents, [[0], [1], [2], [3]],
+                                        tmp_path)
+        assert await attacker > 1000
+    assert report.complete
+    clean = run_inprocess(cfg.world, cfg.learner, [9])
+    for name in ("ft", "attacker", "heading", "reward", "end_tick"):
+        assert np.array_equal(getattr(trace, name), getattr(clean, name), equal_nan=True)
+    world = report.rejected
+    for reason in ("msgpack", "schema", "kind", "version", "oversized", "wrong_kind",
+                   "wrong_key"):
+        assert world[reason] > 0, reason
+    decoys = report.rejected_by_decoys
+    for reason in ("msgpack", "schema", "wrong_key"):
+        assert decoys[reason] > 0, reason
