@@ -130,3 +130,21 @@ async def test_faulty_runs_over_processes_reproduce(tmp_path: Path, run_id: str)
         traces.append(read_trace(out / "trace.csv", cfg.world, cfg.learner, 8)[0])
         assert result.world["links"]["dropped"] > 0
     assert _same(*traces)
+
+
+async def test_realtime_latency_in_milliseconds(tmp_path: Path, run_id: str) -> None:
+    """Real time: a 60 ms link delay (six 10 ms ticks at speed 10) ages what decoys know."""
+    cfg = ExperimentConfig.model_validate({
+        "seed": 1, "world": {"max_time_s": 3.0},
+        "runtime": {"realtime": True, "speed": 10.0, "peer_deadline_s": 0.002},
+        "network": {"faults": {"default": {"latency_ms": 60.0}}}})
+    hub = MemoryHub()
+    report, _ = await run_nodes(cfg, run_id, MemoryTransport(hub),
+                                [MemoryTransport(hub) for _ in range(4)], [[0], [1], [2], [3]],
+                                tmp_path)
+    assert report.complete
+    df = pd.read_csv(tmp_path / "trace.csv")
+    late = df[df["tick"] > 15]
+    ages = np.array([[int(x) for x in s.split(";")] for s in late["ages"]])
+    others = ages[ages != 0]
+    assert np.median(others) == pytest.approx(6, abs=2)
