@@ -180,6 +180,22 @@ def build_parser() -> argparse.ArgumentParser:
                    "on without it, and the launcher reports the failure at the end)")
     p.add_argument("--restart-limit", type=_positive, default=3, metavar="N",
                    help="restarts per decoy process (default 3)")
+    p.add_argument("--secure", type=Path, metavar="DIR",
+                   help="mutual TLS and access control with the credentials in DIR (made "
+                   "there for this run if DIR has none; see `decoynet secure init`)")
+
+    p = sub.add_parser("secure", help="make a run's CA, certificates and Zenoh configs",
+                       description="`decoynet secure init DIR --run-id R --agents N` writes "
+                       "a CA, a certificate per role (world, agent-i, router, watcher) and "
+                       "each role's Zenoh config (mutual TLS + access control: decoy i may "
+                       "publish only on its own keys, the world only on the world's).")
+    p.add_argument("action", choices=["init"], help="what to do")
+    p.add_argument("dir", type=Path, metavar="DIR", help="folder for the credentials")
+    p.add_argument("--run-id", required=True, help="the run these credentials are for")
+    p.add_argument("--agents", type=_positive, default=4, metavar="N", help="decoys (4)")
+    p.add_argument("--host", action="append", default=[], metavar="ADDR",
+                   help="an address or name the certificates are valid for (repeatable; "
+                   "default 127.0.0.1)")
 
     p = sub.add_parser("world", help="run the world process of one run",
                        description="Serve one run: wait for every decoy, step the dynamics, "
@@ -381,6 +397,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         opts = LaunchOptions(out=out, listen=args.listen, run_id=run_id,
                              agents_per_process=args.agents_per_process, verbose=args.verbose,
                              restart=args.restart, restart_limit=args.restart_limit,
+                             secure=args.secure,
                              on_progress=lambda m: print(m, file=sys.stderr))
         try:
             result = asyncio.run(until_signal(launch(cfg, opts)))
@@ -414,6 +431,19 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_secure(args: argparse.Namespace) -> int:
+    from comms import secure
+    from comms.keys import check_run_id
+
+    check_run_id(args.run_id)
+    for path in secure.init(args.dir, args.run_id, args.agents,
+                            tuple(args.host) or ("127.0.0.1",)):
+        print(path)
+    print(f"keep {args.dir / 'ca.key'} private; hand each host only its role's files",
+          file=sys.stderr)
+    return 0
+
+
 def _cmd_watch(args: argparse.Namespace) -> int:
     from experiments.watch import watch
 
@@ -426,6 +456,7 @@ COMMANDS = {
     "agent": _cmd_agent,
     "watch": _cmd_watch,
     "sweep": _cmd_sweep,
+    "secure": _cmd_secure,
     "table": _cmd_table,
     "figures": _cmd_figures,
     "config": _cmd_config,

@@ -133,6 +133,7 @@ class LaunchOptions:
     child_grace_s: float = 5.0
     restart: Literal["never", "on-failure"] = "never"
     restart_limit: int = 3
+    secure: Path | None = None
     on_progress: Callable[[str], None] | None = None
 
 
@@ -171,24 +172,39 @@ async def launch(cfg: ExperimentConfig, opts: LaunchOptions) -> LaunchResult:
     config_path = out / "config.toml"
     write_json(out / "run.json", _run_record(run_id, cfg, "running"))
     write_atomic(config_path, to_toml(cfg.model_dump(mode="json")))
-    endpoint = opts.listen or f"tcp/127.0.0.1:{free_port()}"
-    child_session = ["--connect", endpoint, "--listen", "tcp/127.0.0.1:0"]
+    proto = "tls" if opts.secure else "tcp"
+    endpoint = opts.listen or f"{proto}/127.0.0.1:{free_port()}"
+    child_session = ["--connect", endpoint, "--listen", f"{proto}/127.0.0.1:0"]
     verbose = ["-v"] * opts.verbose
     n = cfg.world.n_agents
     k = max(1, opts.agents_per_process)
+    if opts.secure is not None and k > 1:
+        raise ExperimentError("--secure gives each decoy its own certificate: use one decoy "
+                              "per process (--agents-per-process 1)")
+    router = SessionConfig(mode="router", listen=(endpoint,))
+    if opts.secure is not None:
+        _secure_dir(opts.secure, run_id, n)
+        router = router.model_copy(update={"config_file": opts.secure / "router.json5"})
+
+    def zconf(role: str) -> list[str]:
+        if opts.secure is None:
+            return []
+        return ["--zenoh-config", str(opts.secure / f"{role}.json5")]
+
     groups = [list(range(s, min(s + k, n))) for s in range(0, n, k)]
     specs = {"world": _child([*verbose, "world", "--run-id", run_id, "--config",
-                              str(config_path), "--out", str(out), *child_session])}
+                              str(config_path), "--out", str(out), *child_session,
+                              *zconf("world")])}
     for ids in groups:
         role = "agent-" + "-".join(map(str, ids)) if len(ids) > 1 else f"agent-{ids[0]}"
         specs[role] = _child([*verbose, "agent", "--run-id", run_id, "--id",
                               ",".join(map(str, ids)), "--checkpoint-dir",
-                              str(out / "checkpoints"), *child_session])
+                              str(out / "checkpoints"), *child_session, *zconf(role)])
     result = LaunchResult(run_id=run_id, out=out, complete=False, endpoint=endpoint)
     children = _Children(out, specs, opts)
     status = "failed"
     try:
-        async with ZenohTransport.open(SessionConfig(mode="router", listen=(endpoint,))):
+        async with ZenohTransport.open(router):
             for role in specs:
                 await children.spawn(role)
             if opts.on_progress:
@@ -338,6 +354,23 @@ def _run_record(run_id: str, cfg: ExperimentConfig, status: str) -> dict[str, An
         "python": platform.python_version(), "numpy": np.__version__,
         "host": platform.node(),
     }
+
+
+def _secure_dir(path: Path, run_id: str, n_agents: int) -> None:
+    """Use the credentials in ``path``, made for this run; make them if there are none."""
+    from comms import secure
+
+    if not (path / "ca.pem").exists():
+        secure.init(path, run_id, n_agents)
+        return
+    missing = [r for r in secure.roles(n_agents) if not (path / f"{r}.json5").exists()]
+    if missing:
+        raise ExperimentError(f"{path} lacks credentials for {missing}; run `decoynet secure "
+                              f"init {path} --run-id {run_id} --agents {n_agents}`")
+    text = (path / "world.json5").read_text(encoding="utf-8")
+    if f"decoynet/v1/{run_id}/" not in text:
+        raise ExperimentError(f"the credentials in {path} were made for another run id; "
+                              f"pass that --run-id, or init new ones")
 
 
 def load_run_config(path: Path) -> ExperimentConfig:

@@ -1,0 +1,105 @@
+"""A secured run: mutual TLS keeps strangers out; access control keeps decoys to their keys."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+from contextlib import AsyncExitStack
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from comms import secure
+from comms.codec import encode
+from comms.keys import Keys
+from comms.messages import Action
+from comms.session import SessionConfig
+from comms.transport import Subscription
+from comms.zenoh_transport import ZenohTransport
+from experiments.config import ExperimentConfig
+from experiments.inprocess import run_inprocess
+from experiments.processes import LaunchOptions, free_port, launch
+from experiments.records import read_trace
+
+
+def _drain(sub: Subscription) -> list[tuple[str, bytes]]:
+    out = []
+    while (d := sub.get_nowait()) is not None:
+        out.append((d.key, d.payload))
+    return out
+
+
+async def test_strangers_and_forgers_are_refused(tmp_path: Path, run_id: str) -> None:
+    secure.init(tmp_path, run_id, 4)
+    other_ca = tmp_path / "other"
+    secure.init(other_ca, run_id, 4)  # valid-looking, but another CA
+    k = Keys(run_id)
+    ep = f"tls/127.0.0.1:{free_port()}"
+    world_cfg = SessionConfig(listen=(ep,), config_file=tmp_path / "world.json5")
+    async with AsyncExitStack() as stack:
+        world = await stack.enter_async_context(ZenohTransport.open(world_cfg))
+        actions = world.subscribe(k.actions)
+        tokens = world.watch_tokens(k.alive_agents)
+        agent1 = await stack.enter_async_context(ZenohTransport.open(SessionConfig(
+            connect=(ep,), config_file=tmp_path / "agent-1.json5")))
+        stranger = await stack.enter_async_context(ZenohTransport.open(SessionConfig(
+            connect=(ep,), config_file=other_ca / "agent-3.json5")))
+        plain = await stack.enter_async_context(ZenohTransport.open(SessionConfig(
+            connect=(ep.replace("tls/", "tcp/"),))))
+        agent1.declare_token(k.alive_agent(1))
+        agent1.declare_token(k.alive_agent(2))  # another decoy's token
+        await asyncio.sleep(0.5)
+        for t, payload in ((agent1, b"own"), (stranger, b"stranger"), (plain, b"plain")):
+            t.publish(k.action(1), payload)
+        agent1.publish(k.action(2), b"forged")
+        agent1.publish(k.obs(0), b"forged world")
+        await asyncio.sleep(0.5)
+        assert _drain(actions) == [(k.action(1), b"own")]
+        assert [key for key, _ in _drain(tokens)] == [k.alive_agent(1)]
+
+
+def test_init_writes_every_role(tmp_path: Path) -> None:
+    paths = secure.init(tmp_path, "r1", 2)
+    assert {p.name for p in paths} == {"world.json5", "router.json5", "watcher.json5",
+                                      "agent-0.json5", "agent-1.json5"}
+    cfg = json.loads((tmp_path / "agent-0.json5").read_text())
+    assert cfg["transport"]["link"]["tls"]["enable_mtls"] is True
+    assert cfg["access_control"]["default_permission"] == "deny"
+    assert (tmp_path / "ca.key").stat().st_mode & 0o077 == 0
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(180)
+async def test_a_secured_run_under_attack_equals_a_clean_one(tmp_path: Path,
+                                                             run_id: str) -> None:
+    creds = tmp_path / "creds"
+    secure.init(creds, run_id, 4)
+    cfg = ExperimentConfig.model_validate({"seed": 6, "world": {"max_time_s": 10.0}})
+    endpoint = f"tls/127.0.0.1:{free_port()}"
+    k = Keys(run_id)
+
+    async def attack() -> int:
+        sent = 0
+        async with ZenohTransport.open(SessionConfig(
+                connect=(endpoint,), config_file=creds / "agent-1.json5")) as forger:
+            for tick in range(300):
+                for victim in (0, 2, 3):
+                    forger.publish(k.action(victim), encode(Action(
+                        episode=0, tick=tick % 100, agent=victim, heading=0)))
+                    sent += 1
+                await asyncio.sleep(0.01)
+        return sent
+
+    run = asyncio.ensure_future(launch(cfg, LaunchOptions(
+        out=tmp_path / "run", run_id=run_id, listen=endpoint, secure=creds)))
+    await asyncio.sleep(1.0)
+    sent = await attack()
+    result = await run
+    assert sent == 900 and result.complete
+    trace, _ = read_trace(tmp_path / "run" / "trace.csv", cfg.world, cfg.learner, 6)
+    ref = run_inprocess(cfg.world, cfg.learner, [6])
+    for name in ("ft", "attacker", "heading", "reward", "end_tick"):
+        assert np.array_equal(getattr(trace, name), getattr(ref, name), equal_nan=True)
+    # The forgeries never reached the world: nothing was even refused by it.
+    assert result.world["rejected_by_world"] == {}
