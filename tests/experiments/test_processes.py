@@ -152,3 +152,20 @@ def test_a_restarted_decoy_rejoins_from_its_checkpoint(tmp_path: Path) -> None:
     procs = json.loads((tmp_path / "processes.json").read_text())
     assert not any(_alive(pid) for pid in procs.values())
     assert len(run["pids"]["agent-1"]) == 2
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(120)
+def test_a_dead_world_stops_every_decoy_with_a_clear_error(tmp_path: Path) -> None:
+    proc = _start_run(tmp_path, "--seed", "1", "--realtime")
+    _wait_for_rows(tmp_path / "trace.csv", 40)
+    procs = json.loads((tmp_path / "processes.json").read_text())
+    os.kill(procs["world"], signal.SIGKILL)
+    out, _ = proc.communicate(timeout=60)
+    assert proc.returncode != 0
+    assert "world exited with status -9" in out.decode()
+    assert not any(_alive(pid) for pid in procs.values())
+    for i in range(4):
+        log = (tmp_path / "logs" / f"agent-{i}.log").read_text()
+        assert "the world process left the run before it ended" in log
+    assert len(pd.read_csv(tmp_path / "trace.csv")) >= 40  # kept what was recorded
