@@ -44,7 +44,7 @@ from comms.messages import (
 )
 from comms.params import NetworkParams
 from comms.topology import Adjacency, adjacency
-from comms.transport import Subscription, Token, Transport
+from comms.transport import Subscription, Token, Transport, peak_rss_mib
 from world import dynamics as dyn
 from world.params import WorldParams
 
@@ -220,13 +220,15 @@ class AgentProcess:
         """At an episode's end: each decoy's link counts, and what this process refused."""
         rejected = self.stats.rejected - self._reported
         self._reported = self.stats.rejected.copy()
+        sent, sent_bytes = self.t.published, self.t.published_bytes
         for i in self.ids:
             box = self._inboxes.pop((i, episode), None)
             rows = () if box is None else tuple(
                 c.row(src) for src, c in sorted(box.counts.items()))
             self.t.publish(self.keys.links(i), encode(LinkReport(
-                episode=episode, agent=i, rows=rows, rejected=dict(rejected))))
-            rejected = Counter()
+                episode=episode, agent=i, rows=rows, rejected=dict(rejected),
+                published=sent, published_bytes=sent_bytes, peak_rss_mib=peak_rss_mib())))
+            rejected, sent, sent_bytes = Counter(), 0, 0
 
     async def _read_states(self, sub: Subscription) -> None:
         await self._info_ready.wait()

@@ -53,9 +53,11 @@ class MemoryTransport:
         self._mine: list[Subscription] = []
         self._tokens: list[_MemoryToken] = []
         self.published = 0
+        self.published_bytes = 0
 
     def publish(self, key: str, payload: bytes) -> None:
         self.published += 1
+        self.published_bytes += len(payload)
         for expr, sub in list(self._hub.subs):
             if key_matches(expr, key):
                 sub.push(Delivery(key, payload))

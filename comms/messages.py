@@ -167,6 +167,9 @@ class LinkReport(_Message):
     agent: AgentId
     rows: tuple[tuple[int, int, int, int, int, int], ...]
     rejected: dict[str, Annotated[int, Field(ge=0)]] = Field(default_factory=dict)
+    published: Annotated[int, Field(ge=0)] = 0
+    published_bytes: Annotated[int, Field(ge=0)] = 0
+    peak_rss_mib: Annotated[float, Field(ge=0.0)] = 0.0
 
 
 class EpisodeEnd(_Message):

@@ -90,6 +90,9 @@ class Token(Protocol):
 class Transport(Protocol):
     """What the world and the decoys need from a network."""
 
+    published: int
+    published_bytes: int
+
     def publish(self, key: str, payload: bytes) -> None:
         """Send ``payload`` on ``key``."""
 
@@ -104,3 +107,21 @@ class Transport(Protocol):
 
     def close(self) -> None:
         """Undeclare everything and leave the network."""
+
+
+def peak_rss_mib() -> float:
+    """This process's peak resident memory, in MiB (for the benchmarks).
+
+    Read from ``VmHWM``: unlike ``ru_maxrss``, it is not inherited from the parent
+    across ``execve``.
+    """
+    try:
+        with open("/proc/self/status", encoding="ascii") as fh:
+            for line in fh:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) / 1024.0
+    except OSError:
+        pass
+    import resource
+
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0

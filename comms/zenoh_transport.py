@@ -68,6 +68,7 @@ class ZenohTransport:
         self._subs: list[Subscription] = []
         self._tokens: list[_ZenohToken] = []
         self.published = 0
+        self.published_bytes = 0
 
     @classmethod
     @asynccontextmanager
@@ -104,6 +105,7 @@ class ZenohTransport:
         except zenoh.ZError as exc:
             raise TransportError(f"cannot publish on {key}: {exc}") from exc
         self.published += 1
+        self.published_bytes += len(payload)
 
     def subscribe(self, key_expr: str, maxsize: int = DEFAULT_QUEUE) -> Subscription:
         """Deliver every sample on keys matching ``key_expr`` to a bounded queue."""

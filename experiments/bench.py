@@ -88,14 +88,17 @@ async def zenoh_rtt(n: int = 2000, payload_bytes: int = 64) -> dict[str, float]:
 
 
 async def lockstep(n_agents: int = 4, agents_per_process: int = 1,
-                   realtime_speed: float | None = None) -> dict[str, Any]:
-    """A full paper episode as world + decoy processes; the world's ticks per second."""
+                   realtime_speed: float | None = None,
+                   max_time_s: float | None = None) -> dict[str, Any]:
+    """A paper episode as world + decoy processes; the world's ticks per second, traffic."""
     import tempfile
     from pathlib import Path
 
     from experiments.processes import LaunchOptions, launch
 
     data: dict[str, Any] = {"world": {"n_agents": n_agents}}
+    if max_time_s is not None:
+        data["world"]["max_time_s"] = max_time_s
     if realtime_speed is not None:
         data["runtime"] = {"realtime": True, "speed": realtime_speed}
     cfg = ExperimentConfig.model_validate(data)
@@ -104,9 +107,15 @@ async def lockstep(n_agents: int = 4, agents_per_process: int = 1,
                                                  agents_per_process=agents_per_process))
     ep = result.world["episodes"][0]
     ticks = ep["ticks"] + 1
+    traffic = result.world.get("traffic", {})
+    msgs = traffic.get("world_published", 0) + traffic.get("decoys_published", 0)
+    size = traffic.get("world_published_bytes", 0) + traffic.get("decoys_published_bytes", 0)
     out = {"n_agents": n_agents, "agents_per_process": agents_per_process, "ticks": ticks,
            "wall_s": ep["wall_s"], "ticks_per_s": ticks / ep["wall_s"],
-           "late_actions": ep["late_actions"]}
+           "tick_ms": 1e3 * ep["wall_s"] / ticks, "late_actions": ep["late_actions"],
+           "msgs_per_tick": msgs / ticks, "bytes_per_tick": size / ticks,
+           "peak_rss_mib": max(traffic.get("world_peak_rss_mib", 0.0),
+                               traffic.get("decoy_peak_rss_mib", 0.0))}
     if realtime_speed is not None:
         jitter = np.asarray(result.world.get("tick_jitter_ms", [0.0]))
         out.update(speedup=realtime_speed, jitter_p50_ms=float(np.percentile(jitter, 50)),
@@ -114,7 +123,36 @@ async def lockstep(n_agents: int = 4, agents_per_process: int = 1,
     return out
 
 
-def run_bench(seeds: int = 100) -> dict[str, Any]:
+def scaling_inprocess(n_agents: int) -> dict[str, Any]:
+    """One episode of N decoy/attacker pairs in process: tick time and memory."""
+    from comms.transport import peak_rss_mib
+
+    cfg = ExperimentConfig.model_validate({"world": {"n_agents": n_agents}})
+    t0 = time.perf_counter()
+    trace = run_inprocess(cfg.world, cfg.learner, [0])
+    wall = time.perf_counter() - t0
+    return {"n_agents": n_agents, "mode": "inprocess", "ticks": trace.ticks + 1,
+            "tick_ms": 1e3 * wall / (trace.ticks + 1), "msgs_per_tick": 0.0,
+            "bytes_per_tick": 0.0, "peak_rss_mib": peak_rss_mib(),
+            "agent_tick_us": 1e6 * wall / (trace.ticks + 1) / n_agents}
+
+
+def scaling(ns: tuple[int, ...] = (4, 8, 16, 32, 64), max_time_s: float = 5.0,
+            processes_up_to: int = 16) -> list[dict[str, Any]]:
+    """Tick time, traffic and memory against N: in process, one process per decoy (up to
+    ``processes_up_to``), and decoys as asyncio tasks in four processes."""
+    rows: list[dict[str, Any]] = []
+    for n in ns:
+        rows.append(scaling_inprocess(n))
+        if n <= processes_up_to:
+            r = asyncio.run(lockstep(n, 1, max_time_s=max_time_s))
+            rows.append({**r, "mode": "processes"})
+        r = asyncio.run(lockstep(n, max(1, n // 4), max_time_s=max_time_s))
+        rows.append({**r, "mode": "tasks"})
+    return rows
+
+
+def run_bench(seeds: int = 100, scale: bool = True) -> dict[str, Any]:
     """Every benchmark, in one run on this machine."""
     result: dict[str, Any] = {"machine": machine(), "inprocess": bench_inprocess(seeds)}
     rtt = asyncio.run(zenoh_rtt())
@@ -125,6 +163,9 @@ def run_bench(seeds: int = 100) -> dict[str, Any]:
     tasks = asyncio.run(lockstep(4, agents_per_process=4))
     tasks["tick_over_rtt"] = (1e6 / tasks["ticks_per_s"]) / rtt["median"]
     result["lockstep_tasks"] = tasks
+    result["realtime"] = [asyncio.run(lockstep(4, realtime_speed=s)) for s in (1.0, 10.0)]
+    if scale:
+        result["scaling"] = scaling()
     return result
 
 
@@ -147,4 +188,14 @@ def format_bench(result: dict[str, Any]) -> str:
           f"{d['tick_over_rtt']:.1f} round trips"
           for label, d in (("one process per decoy", result["lockstep"]),
                            ("4 decoys in one process", result["lockstep_tasks"]))),
+        "real time, world + 4 decoy processes: tick jitter",
+        *(f"  speed-up {r['speedup']:>4.0f}                   p50 {r['jitter_p50_ms']:>6.2f} ms"
+          f"   p99 {r['jitter_p99_ms']:>6.2f} ms   late actions {r['late_actions']}"
+          for r in result["realtime"]),
+        *(["scaling (5 s of simulated time; tasks: N/4 decoys in each of 4 processes)",
+           f"  {'N':>3} {'mode':<10} {'tick ms':>9} {'msgs/tick':>10} {'bytes/tick':>11} "
+           f"{'peak MiB':>9}"]
+          + [f"  {r['n_agents']:>3} {r['mode']:<10} {r['tick_ms']:>9.2f} "
+             f"{r['msgs_per_tick']:>10.1f} {r['bytes_per_tick']:>11.0f} "
+             f"{r['peak_rss_mib']:>9.0f}" for r in result.get("scaling", [])]),
     ])

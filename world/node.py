@@ -22,7 +22,7 @@ from comms.errors import MalformedMessage
 from comms.keys import Keys
 from comms.messages import Action, EpisodeEnd, Info, LinkReport, Observation, Shutdown, Start
 from comms.params import RuntimeParams
-from comms.transport import Delivery, Subscription, Transport
+from comms.transport import Delivery, Subscription, Transport, peak_rss_mib
 from world import dynamics as dyn
 from world.params import WorldParams
 from world.recorder import TraceWriter
@@ -62,6 +62,12 @@ class WorldReport:
     links: dict[str, dict[str, int]] = field(default_factory=dict)
     outages: list[dict[str, Any]] = field(default_factory=list)
     rejected_by_decoys: Counter[str] = field(default_factory=Counter)
+    decoy_published: int = 0
+    decoy_published_bytes: int = 0
+    decoy_peak_rss_mib: float = 0.0
+    world_published: int = 0
+    world_published_bytes: int = 0
+    world_peak_rss_mib: float = 0.0
     tick_jitter_ms: list[float] = field(default_factory=list)
 
     def as_dict(self) -> dict[str, Any]:
@@ -76,6 +82,14 @@ class WorldReport:
             "links": self.link_totals(),
             "links_by_pair": self.links,
             "tick_jitter_ms": self.tick_jitter_ms,
+            "traffic": {
+                "world_published": self.world_published,
+                "world_published_bytes": self.world_published_bytes,
+                "decoys_published": self.decoy_published,
+                "decoys_published_bytes": self.decoy_published_bytes,
+                "world_peak_rss_mib": self.world_peak_rss_mib,
+                "decoy_peak_rss_mib": self.decoy_peak_rss_mib,
+            },
         }
 
     def link_totals(self) -> dict[str, int]:
@@ -86,6 +100,9 @@ class WorldReport:
     def add_links(self, report: LinkReport) -> None:
         """Add one decoy's counts of its incoming links, and what its process refused."""
         self.rejected_by_decoys.update(report.rejected)
+        self.decoy_published += report.published
+        self.decoy_published_bytes += report.published_bytes
+        self.decoy_peak_rss_mib = max(self.decoy_peak_rss_mib, report.peak_rss_mib)
         keys = ("sent", "delivered", "dropped", "duplicated", "delayed")
         for src, *counts in report.rows:
             row = self.links.setdefault(f"{src}->{report.agent}", dict.fromkeys(keys, 0))
@@ -159,6 +176,9 @@ class WorldNode:
                             await self._all_left.wait()
                 announcer.cancel()
                 counter.cancel()
+                self.report.world_published = self.t.published
+                self.report.world_published_bytes = self.t.published_bytes
+                self.report.world_peak_rss_mib = peak_rss_mib()
         return self.report
 
     async def _announce(self, alive: Subscription) -> None:
@@ -296,7 +316,11 @@ class WorldNode:
                 rep.max_tick_jitter_ms = max(rep.max_tick_jitter_ms, jitter)
             self._observe(episode, state)
             if self.runtime.realtime:
-                got = await self._collect(episode, tick, t0 + (tick + 1) * period, True)
+                # Stop collecting a little before the boundary, so that recording and
+                # stepping are done when the next tick is due.
+                margin = min(0.002, period / 4)
+                got = await self._collect(episode, tick, t0 + (tick + 1) * period - margin,
+                                          True)
             else:
                 deadline = loop.time() + self.runtime.action_deadline_s
                 got = await self._collect(episode, tick, deadline, False)
@@ -314,10 +338,18 @@ class WorldNode:
                 headings[0, i] = act.heading
             state = dyn.step(w, state, np.asarray(headings))
             if self.runtime.realtime:
-                wake = t0 + (tick + 1) * period
-                if wake > loop.time():
-                    await asyncio.sleep(wake - loop.time())
+                await _until(loop, t0 + (tick + 1) * period)
         rep.wall_s = loop.time() - t0
         self.t.publish(self.keys.control, encode(EpisodeEnd(episode=episode, ticks=rep.ticks)))
         log.info("episode %d ended after %d ticks (%d late actions)", episode, rep.ticks,
                  rep.late_actions)
+
+
+async def _until(loop: asyncio.AbstractEventLoop, when: float) -> None:
+    """Return at loop time ``when``, to a few microseconds: the loop's timers round to the
+    millisecond, so the last stretch is spun."""
+    early = when - loop.time() - 0.0015
+    if early > 0:
+        await asyncio.sleep(early)
+    while loop.time() < when:
+        pass
