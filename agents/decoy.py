@@ -255,19 +255,13 @@ def start(
             (``initial_policy = "dirichlet"``); ignored for a uniform one.
     """
     agents = np.asarray(agents, dtype=np.int64)
-    shape = (state.batch, agents.size, params.n_headings)
-    zeros = np.zeros(shape)
-    look, gate, aset, _, regret, count, _ = _next_policy(
-        learner, params, state, agents, zeros, zeros, None
-    )
+    zeros = np.zeros((state.batch, agents.size, params.n_headings))
+    memory = resume(learner, params, state, agents, zeros, zeros, 0)
     if learner.initial_policy == "dirichlet" and initial_noise is not None:
-        weights = np.where(aset, initial_noise, 0.0)
+        weights = np.where(memory.action_set, initial_noise, 0.0)
     else:
-        weights = aset.astype(np.float64)
-    return DecoyMemory(
-        agents=agents, regret=regret, count=count, t=0, action_set=aset, weights=weights,
-        gate=gate, lookahead=look,
-    )
+        weights = memory.action_set.astype(np.float64)
+    return replace(memory, weights=weights)
 
 
 def resume(

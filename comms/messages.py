@@ -92,36 +92,34 @@ class Start(_Message):
     seed: Annotated[int, Field(ge=0)]
 
 
-class Observation(_Message):
+class _DecoyFields(_Message):
+    """What a decoy shares of itself: its FT and its attacker at ``tick``."""
+
+    tick: Tick
+    agent: AgentId
+    ft: Vec2
+    heading: Annotated[int, Field(ge=0)]
+    attacker: Vec2
+    gamma: Finite
+    los: Finite
+
+
+class Observation(_DecoyFields):
     """What decoy ``agent`` senses at ``tick``: the HVA, the honeypot, its FT, its attacker."""
 
     kind: Literal["obs"] = "obs"
     episode: Annotated[int, Field(ge=0)]
-    tick: Tick
-    agent: AgentId
     ship: Vec2
     honeypot: Vec2
-    ft: Vec2
-    heading: Annotated[int, Field(ge=0)]
-    attacker: Vec2
-    gamma: Finite
-    los: Finite
 
 
-class PeerState(_Message):
+class PeerState(_DecoyFields):
     """A decoy's state at ``tick`` as another decoy relays it."""
 
     kind: Literal["peer"] = "peer"
-    tick: Tick
-    agent: AgentId
-    ft: Vec2
-    heading: Annotated[int, Field(ge=0)]
-    attacker: Vec2
-    gamma: Finite
-    los: Finite
 
 
-class AgentState(_Message):
+class AgentState(_DecoyFields):
     """Decoy ``agent``'s own state at ``tick``, shared with the other decoys.
 
     ``relayed`` holds the freshest states the sender knows of other decoys (multi-hop
@@ -130,13 +128,6 @@ class AgentState(_Message):
 
     kind: Literal["state"] = "state"
     episode: Annotated[int, Field(ge=0)]
-    tick: Tick
-    agent: AgentId
-    ft: Vec2
-    heading: Annotated[int, Field(ge=0)]
-    attacker: Vec2
-    gamma: Finite
-    los: Finite
     relayed: tuple[PeerState, ...] = ()
 
 
