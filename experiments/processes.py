@@ -37,7 +37,7 @@ from typing import Any, Literal, TypeVar
 from agents.node import AgentProcess
 from comms.session import SessionConfig
 from comms.zenoh_transport import ZenohTransport
-from experiments.config import ExperimentConfig, load_config
+from experiments.config import ExperimentConfig
 from experiments.errors import ExperimentError
 from experiments.metrics import EpisodeMetrics, episode_metrics
 from experiments.records import read_trace, write_json
@@ -372,7 +372,3 @@ def _secure_dir(path: Path, run_id: str, n_agents: int) -> None:
         raise ExperimentError(f"the credentials in {path} were made for another run id; "
                               f"pass that --run-id, or init new ones")
 
-
-def load_run_config(path: Path) -> ExperimentConfig:
-    """The resolved config a launcher wrote for its children."""
-    return load_config(path)
