@@ -163,10 +163,35 @@ def run_bench(seeds: int = 100, scale: bool = True) -> dict[str, Any]:
     tasks = asyncio.run(lockstep(4, agents_per_process=4))
     tasks["tick_over_rtt"] = (1e6 / tasks["ticks_per_s"]) / rtt["median"]
     result["lockstep_tasks"] = tasks
-    result["realtime"] = [asyncio.run(lockstep(4, realtime_speed=s)) for s in (1.0, 10.0)]
+    runs = [asyncio.run(lockstep(4, realtime_speed=s)) for s in (1.0, 10.0)]
+    result["realtime"] = runs[0]
+    result["realtime_runs"] = runs
     if scale:
         result["scaling"] = scaling()
     return result
+
+
+def targets(result: dict[str, Any]) -> list[str]:
+    """Each target, met or missed and by how much."""
+    out = []
+
+    def line(name: str, value: float, limit: float, unit: str, lower_is_better: bool) -> None:
+        met = value <= limit if lower_is_better else value >= limit
+        factor = value / limit if lower_is_better else limit / value
+        verdict = "met" if met else f"MISSED by a factor {factor:.1f}"
+        out.append(f"  {name:<44} {value:>8.2f} {unit:<9} target "
+                   f"{'<=' if lower_is_better else '>='} {limit:g}: {verdict}")
+
+    line("decoynet table, 100 seeds", result["inprocess"]["table_wall_s"], 10.0, "s", True)
+    ls = result["lockstep"]
+    line("lock-step ticks/s, world + 4 processes", ls["ticks_per_s"], 1000.0, "ticks/s",
+         False)
+    line("lock-step tick / raw round trip", ls["tick_over_rtt"], 3.0, "", True)
+    line("real-time p99 jitter at speed-up 1", result["realtime"]["jitter_p99_ms"], 2.0, "ms",
+         True)
+    if not (ls["ticks_per_s"] >= 1000.0):
+        out.append("  (where a lock-step tick goes: README.md, Performance)")
+    return out
 
 
 def format_bench(result: dict[str, Any]) -> str:
@@ -191,7 +216,9 @@ def format_bench(result: dict[str, Any]) -> str:
         "real time, world + 4 decoy processes: tick jitter",
         *(f"  speed-up {r['speedup']:>4.0f}                   p50 {r['jitter_p50_ms']:>6.2f} ms"
           f"   p99 {r['jitter_p99_ms']:>6.2f} ms   late actions {r['late_actions']}"
-          for r in result["realtime"]),
+          for r in result["realtime_runs"]),
+        "targets",
+        *targets(result),
         *(["scaling (5 s of simulated time; tasks: N/4 decoys in each of 4 processes)",
            f"  {'N':>3} {'mode':<10} {'tick ms':>9} {'msgs/tick':>10} {'bytes/tick':>11} "
            f"{'peak MiB':>9}"]

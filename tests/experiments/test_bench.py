@@ -1,0 +1,27 @@
+"""The benchmark's pieces run and report every key the JSON promises (no timing asserted)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from experiments.bench import format_bench, zenoh_rtt
+
+
+async def test_round_trip_through_the_bridge() -> None:
+    rtt = await zenoh_rtt(n=50)
+    assert rtt["n"] == 50 and 0 < rtt["median"] <= rtt["p99"]
+
+
+def test_the_report_names_every_target() -> None:
+    doc = json.loads((Path(__file__).parents[2] / "docs" / "bench.json").read_text())
+    assert {"inprocess", "zenoh_rtt_us", "lockstep", "scaling", "realtime"} <= set(doc)
+    assert {"table_wall_s", "agent_steps_per_s"} <= set(doc["inprocess"])
+    assert {"n_agents", "ticks_per_s", "tick_over_rtt"} <= set(doc["lockstep"])
+    assert {"speedup", "jitter_p50_ms", "jitter_p99_ms"} <= set(doc["realtime"])
+    for row in doc["scaling"]:
+        assert {"n_agents", "mode", "tick_ms", "msgs_per_tick", "bytes_per_tick",
+                "peak_rss_mib"} <= set(row)
+    text = format_bench(doc)
+    for target in ("decoynet table", "lock-step ticks/s", "real-time p99 jitter"):
+        assert target in text
