@@ -169,3 +169,32 @@ def test_a_dead_world_stops_every_decoy_with_a_clear_error(tmp_path: Path) -> No
         log = (tmp_path / "logs" / f"agent-{i}.log").read_text()
         assert "the world process left the run before it ended" in log
     assert len(pd.read_csv(tmp_path / "trace.csv")) >= 40  # kept what was recorded
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(120)
+def test_watch_shows_a_running_run_from_its_endpoint(tmp_path: Path) -> None:
+    port = _free_port()
+    run = _start_run(tmp_path, "--seed", "3", "--realtime", "--speed", "5", "--listen",
+                     f"tcp/127.0.0.1:{port}")
+    try:
+        _wait_for_rows(tmp_path / "trace.csv", 8)
+        watch = subprocess.run(
+            [sys.executable, "-m", "experiments.cli", "watch", "--connect",
+             f"tcp/127.0.0.1:{port}", "--every", "0.2", "--for", "2"],
+            capture_output=True, text=True, timeout=60, check=False)
+    finally:
+        run.send_signal(signal.SIGINT)
+        run.communicate(timeout=30)
+    assert watch.returncode == 0, watch.stderr
+    lines = [x for x in watch.stdout.splitlines() if " tick " in x]
+    assert len(lines) >= 3
+    assert "miss" in lines[-1] and "separation" in lines[-1] and "honeypot" in lines[-1]
+    ticks = [int(x.split(" tick ")[1].split()[0]) for x in lines]
+    assert ticks[-1] > ticks[0]  # live: the tick advances
+
+
+def _free_port() -> int:
+    from experiments.processes import free_port
+
+    return free_port()
