@@ -28,12 +28,14 @@ import time
 import tomllib
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from experiments.config import build_config, format_validation_error
 from experiments.errors import ConfigError
+from experiments.inprocess import run_inprocess
+from experiments.metrics import episode_metrics
 from experiments.processes import LaunchOptions, launch
 
 METRICS = ("reached", "time_to_honeypot_s", "worst_case_miss_m", "max_separation_m",
@@ -49,6 +51,9 @@ class SweepSpec(BaseModel):
     seeds: int = Field(3, ge=1, le=10_000, description="episodes per cell")
     first_seed: int = Field(0, ge=0)
     agents_per_process: int = Field(1, ge=1)
+    mode: Literal["processes", "inprocess"] = Field(
+        "processes", description="world + decoy processes over Zenoh, or the in-process "
+        "runner (seeds vectorised; for grids of world and learner settings, no network)")
     base: dict[str, Any] = Field(default_factory=dict)
     grid: dict[str, list[Any]] = Field(default_factory=dict)
 
@@ -134,12 +139,20 @@ def run_sweep(spec: SweepSpec, out: Path,
             cfg = cell_config(spec, cell)
             name = "cell-" + "-".join(str(v) for v in cell.values()).replace("/", "_")
             t0 = time.monotonic()
-            result = asyncio.run(launch(cfg, LaunchOptions(
-                out=out / "runs" / name, agents_per_process=spec.agents_per_process)))
+            links: dict[str, Any] = {}
+            late: list[Any] = []
+            if spec.mode == "inprocess":
+                seeds = list(range(spec.first_seed, spec.first_seed + spec.seeds))
+                episodes = episode_metrics(cfg.world, run_inprocess(cfg.world, cfg.learner,
+                                                                    seeds))
+            else:
+                result = asyncio.run(launch(cfg, LaunchOptions(
+                    out=out / "runs" / name, agents_per_process=spec.agents_per_process)))
+                episodes = result.episodes
+                links = result.world.get("links", {})
+                late = [e.get("late_actions", 0) for e in result.world.get("episodes", [])]
             wall = time.monotonic() - t0
-            links = result.world.get("links", {})
-            late = [e.get("late_actions", 0) for e in result.world.get("episodes", [])]
-            for e, m in enumerate(result.episodes):
+            for e, m in enumerate(episodes):
                 d = m.as_dict()
                 writer.writerow([cell_id(cell), *cell.values(), spec.first_seed + e,
                                  *(d[x] if d[x] is not None else "" for x in METRICS),
@@ -148,9 +161,9 @@ def run_sweep(spec: SweepSpec, out: Path,
             fh.flush()
             elapsed = time.monotonic() - t_start
             eta = elapsed / (k + 1) * (len(todo) - k - 1)
-            reached = sum(m.reached for m in result.episodes)
+            reached = sum(m.reached for m in episodes)
             say(f"[{len(cells) - len(todo) + k + 1}/{len(cells)}] {_short(cell)}: reached "
-                f"{reached}/{len(result.episodes)} in {wall:.1f} s (ETA {eta / 60:.1f} min)")
+                f"{reached}/{len(episodes)} in {wall:.1f} s (ETA {eta / 60:.1f} min)")
     return results
 
 

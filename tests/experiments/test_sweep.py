@@ -55,6 +55,17 @@ def test_a_bad_cell_is_refused_before_anything_runs(tmp_path: Path) -> None:
         load_sweep(spec)
 
 
+def test_in_process_sweeps(tmp_path: Path) -> None:
+    spec = tmp_path / "b.toml"
+    spec.write_text('mode = "inprocess"\nseeds = 3\n[grid]\n'
+                    '"world.attack_bearing_deg" = [90.0, 225.0]\n')
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "o")]) == 0
+    df = pd.read_csv(tmp_path / "o" / "results.csv")
+    assert len(df) == 6 and df["reached"].all()
+
+
 def test_the_default_sweep_is_valid() -> None:
     spec = load_sweep(Path(__file__).parents[2] / "experiments" / "default_sweep.toml")
     assert len(spec.cells()) == 36
+    assert len(load_sweep(Path(__file__).parents[2] / "experiments" / "bearing_sweep.toml")
+               .cells()) == 13
