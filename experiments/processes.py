@@ -35,7 +35,12 @@ from pathlib import Path
 from typing import Any, Literal, TypeVar
 
 from agents.node import AgentProcess
+from comms.codec import decode
+from comms.errors import MalformedMessage
+from comms.keys import Keys
+from comms.messages import EpisodeEnd
 from comms.session import SessionConfig
+from comms.transport import Subscription
 from comms.zenoh_transport import ZenohTransport
 from experiments.config import ExperimentConfig
 from experiments.errors import ExperimentError
@@ -204,13 +209,25 @@ async def launch(cfg: ExperimentConfig, opts: LaunchOptions) -> LaunchResult:
     children = _Children(out, specs, opts)
     status = "failed"
     try:
-        async with ZenohTransport.open(router):
-            for role in specs:
-                await children.spawn(role)
+        async with ZenohTransport.open(router) as hub:
+            progress = None
             if opts.on_progress:
-                opts.on_progress(f"run {run_id}: world + {len(groups)} decoy process(es) "
-                                 f"on {endpoint}")
-            await children.supervise()
+                control = hub.subscribe(Keys(run_id).control)
+                progress = asyncio.create_task(
+                    _report_progress(control, cfg.episodes, opts.on_progress),
+                    name="launcher-progress")
+            try:
+                for role in specs:
+                    await children.spawn(role)
+                if opts.on_progress:
+                    opts.on_progress(f"run {run_id}: world + {len(groups)} decoy "
+                                     f"process(es) on {endpoint}")
+                await children.supervise()
+            finally:
+                if progress is not None:
+                    progress.cancel()
+                    with contextlib.suppress(asyncio.CancelledError):
+                        await progress
             status = "complete"
     except (asyncio.CancelledError, KeyboardInterrupt):
         status = "interrupted"
@@ -297,6 +314,25 @@ class _Children:
                     else:
                         self.failures.append(f"{role} exited with status {rc}:\n"
                                              f"{_tail(self.log(role))}")
+
+
+async def _report_progress(control: Subscription, episodes: int,
+                           say: Callable[[str], None]) -> None:
+    """Print a line with a bar as each episode ends (from the world's control key)."""
+    done = 0
+    t0 = time.monotonic()
+    async for d in control:
+        try:
+            msg = decode(d.payload, d.key)
+        except MalformedMessage:
+            continue
+        if isinstance(msg, EpisodeEnd):
+            done += 1
+            width = 20
+            bar = "#" * round(width * done / episodes)
+            eta = (time.monotonic() - t0) / done * (episodes - done)
+            say(f"  [{bar:<{width}}] episode {done}/{episodes} ({msg.ticks + 1} ticks), "
+                f"ETA {eta:.0f} s")
 
 
 async def _stop_all(procs: dict[str, asyncio.subprocess.Process], pgid: int | None,

@@ -162,7 +162,9 @@ def run_sweep(spec: SweepSpec, out: Path,
             elapsed = time.monotonic() - t_start
             eta = elapsed / (k + 1) * (len(todo) - k - 1)
             reached = sum(m.reached for m in episodes)
-            say(f"[{len(cells) - len(todo) + k + 1}/{len(cells)}] {_short(cell)}: reached "
+            finished = len(cells) - len(todo) + k + 1
+            bar = "#" * round(20 * finished / len(cells))
+            say(f"[{bar:<20}] {finished}/{len(cells)} {_short(cell)}: reached "
                 f"{reached}/{len(episodes)} in {wall:.1f} s (ETA {eta / 60:.1f} min)")
     return results
 
