@@ -310,8 +310,13 @@ class AgentProcess:
         expected = {e for e in box.expected(tick) if e[0] in self._present}
         if box.missing(tick, expected) == 0:
             return 0
+        wait_s = self.info.peer_deadline_s
+        if self.info.realtime and self.world is not None:
+            # Real time: never wait past half a tick; a peer that skipped this tick will
+            # not send, and the world does not wait.
+            wait_s = min(wait_s, 0.5 * self.world.dt_s / self.info.speed)
         try:
-            async with asyncio.timeout(self.info.peer_deadline_s):
+            async with asyncio.timeout(wait_s):
                 await self._changed.wait_for(lambda: box.missing(tick, expected) == 0)
         except TimeoutError:
             pass

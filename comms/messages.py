@@ -78,6 +78,7 @@ class Info(_Message):
     world: dict[str, Any]
     learner: dict[str, Any]
     realtime: bool = False
+    speed: Annotated[float, Field(gt=0.0)] = 1.0
     peer_deadline_s: Annotated[float, Field(gt=0.0)] = 1.0
     network: dict[str, Any] = Field(default_factory=dict)
     rejoin: Literal["checkpoint", "fresh"] = "checkpoint"

@@ -136,6 +136,7 @@ class WorldNode:
         self.info = encode(Info(
             run=run, n_agents=world.n_agents, episodes=episodes, seed=seed,
             world=world.model_dump(mode="json"), learner=learner, realtime=runtime.realtime,
+            speed=runtime.speed,
             peer_deadline_s=runtime.peer_deadline_s, network=network or {},
             rejoin=runtime.rejoin, checkpoint_every=runtime.checkpoint_every,
         ))
