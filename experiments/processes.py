@@ -298,6 +298,10 @@ class _Children:
                 role, rc = waits.pop(fut), fut.result()
                 if role == "world":
                     if rc != 0:
+                        # The decoys notice by themselves and stop with their own error;
+                        # give them the time to before the launcher stops them.
+                        if waits:
+                            await asyncio.wait(waits, timeout=self.opts.child_grace_s)
                         for other in waits:
                             other.cancel()
                         raise ChildFailed(f"world exited with status {rc}:\n"
