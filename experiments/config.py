@@ -89,25 +89,31 @@ def build_config(data: dict[str, Any], source: str = "<config>") -> ExperimentCo
         raise ConfigError(format_validation_error(exc, source)) from exc
 
 
+def read_toml(path: Path, what: str = "config") -> dict[str, Any]:
+    """A TOML file as a mapping, or a :class:`ConfigError` that says what is wrong."""
+    try:
+        return tomllib.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError as exc:
+        raise ConfigError(f"{what} file not found: {path}") from exc
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path} is not valid TOML: {exc}") from exc
+
+
+def set_dotted(data: dict[str, Any], dotted: str, value: Any) -> None:
+    """Set ``data["a"]["b"] = value`` for ``dotted = "a.b"``, making tables on the way."""
+    node = data
+    *parents, leaf = dotted.split(".")
+    for key in parents:
+        node = node.setdefault(key, {})
+    node[leaf] = value
+
+
 def load_config(path: Path | None, overrides: dict[str, Any] | None = None) -> ExperimentConfig:
     """Read a TOML config (or the defaults when ``path`` is None) and apply overrides.
 
     ``overrides`` maps dotted field paths (``"world.scenario"``) to values.
     """
-    data: dict[str, Any] = {}
-    source = "defaults"
-    if path is not None:
-        source = str(path)
-        try:
-            data = tomllib.loads(path.read_text(encoding="utf-8"))
-        except FileNotFoundError as exc:
-            raise ConfigError(f"config file not found: {path}") from exc
-        except tomllib.TOMLDecodeError as exc:
-            raise ConfigError(f"{path} is not valid TOML: {exc}") from exc
+    data = read_toml(path) if path is not None else {}
     for dotted, value in (overrides or {}).items():
-        node = data
-        *parents, leaf = dotted.split(".")
-        for key in parents:
-            node = node.setdefault(key, {})
-        node[leaf] = value
-    return build_config(data, source)
+        set_dotted(data, dotted, value)
+    return build_config(data, str(path) if path is not None else "defaults")

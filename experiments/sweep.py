@@ -25,14 +25,13 @@ import itertools
 import json
 import sys
 import time
-import tomllib
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
-from experiments.config import build_config, format_validation_error
+from experiments.config import build_config, format_validation_error, read_toml, set_dotted
 from experiments.errors import ConfigError
 from experiments.inprocess import run_inprocess
 from experiments.metrics import episode_metrics
@@ -66,12 +65,7 @@ class SweepSpec(BaseModel):
 
 def load_sweep(path: Path) -> SweepSpec:
     """Read and validate a sweep file; every cell's config is checked before any runs."""
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError as exc:
-        raise ConfigError(f"sweep file not found: {path}") from exc
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{path} is not valid TOML: {exc}") from exc
+    data = read_toml(path, "sweep")
     try:
         spec = SweepSpec.model_validate(data)
     except ValidationError as exc:
@@ -84,19 +78,11 @@ def load_sweep(path: Path) -> SweepSpec:
     return spec
 
 
-def _set(data: dict[str, Any], dotted: str, value: Any) -> None:
-    node = data
-    *parents, leaf = dotted.split(".")
-    for key in parents:
-        node = node.setdefault(key, {})
-    node[leaf] = value
-
-
 def cell_config(spec: SweepSpec, cell: dict[str, Any], source: str = "sweep") -> Any:
     """The experiment config of one cell."""
     data = json.loads(json.dumps(spec.base))
     for key, value in cell.items():
-        _set(data, key, value)
+        set_dotted(data, key, value)
     data["seed"] = spec.first_seed
     data["episodes"] = spec.seeds
     return build_config(data, f"{source} cell {cell}")
