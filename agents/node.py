@@ -418,8 +418,8 @@ class AgentProcess:
         path = self._checkpoint_path(i)
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_suffix(".tmp.npz")
-        np.savez(tmp, episode=obs.episode, tick=obs.tick, t=memory.t, regret=memory.regret,
-                 count=memory.count)
+        np.savez(tmp, run=self.keys.run, episode=obs.episode, tick=obs.tick, t=memory.t,
+                 regret=memory.regret, count=memory.count)
         os.replace(tmp, path)
 
     def _rejoin(self, i: int, obs: Observation, state: dyn.WorldState,
@@ -431,8 +431,8 @@ class AgentProcess:
         path = self._checkpoint_path(i)
         try:
             with np.load(path) as saved:
-                if int(saved["episode"]) != obs.episode:
-                    return None
+                if str(saved["run"]) != self.keys.run or int(saved["episode"]) != obs.episode:
+                    return None  # another run's, or another episode's
                 log.warning("decoy %d rejoins at tick %d from its checkpoint of tick %d", i,
                             obs.tick, int(saved["tick"]))
                 self.stats.resumed += 1
