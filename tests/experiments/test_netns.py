@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import os
 import secrets
+import shutil
 import subprocess
 import sys
 from collections.abc import Iterator
@@ -38,6 +39,8 @@ def hosts() -> Iterator[Hosts]:
     """Two test hosts: namespaces of our own, joined by a veth pair."""
     if os.geteuid() != 0:
         pytest.skip("network namespaces need root")
+    if shutil.which("ip") is None or shutil.which("tc") is None:
+        pytest.skip("iproute2 (ip, tc) is not installed")
     tag = secrets.token_hex(3)
     w, d = f"dnw{tag}", f"dnd{tag}"
     if _ip("netns", "add", w).returncode != 0:
