@@ -79,15 +79,23 @@ async def test_a_secured_run_under_attack_equals_a_clean_one(tmp_path: Path,
     endpoint = f"tls/127.0.0.1:{free_port()}"
     k = Keys(run_id)
 
+    outsider_creds = tmp_path / "outsider"
+    secure.init(outsider_creds, run_id, 4)  # the right roles, signed by another CA
+
     async def attack() -> int:
         sent = 0
-        async with ZenohTransport.open(SessionConfig(
-                connect=(endpoint,), config_file=creds / "agent-1.json5")) as forger:
+        async with AsyncExitStack() as stack:
+            forger = await stack.enter_async_context(ZenohTransport.open(SessionConfig(
+                connect=(endpoint,), config_file=creds / "agent-1.json5")))
+            outsider = await stack.enter_async_context(ZenohTransport.open(SessionConfig(
+                connect=(endpoint,), config_file=outsider_creds / "agent-0.json5")))
             for tick in range(300):
                 for victim in (0, 2, 3):
-                    forger.publish(k.action(victim), encode(Action(
-                        episode=0, tick=tick % 100, agent=victim, heading=0)))
-                    sent += 1
+                    forged = encode(Action(episode=0, tick=tick % 100, agent=victim,
+                                           heading=0))
+                    forger.publish(k.action(victim), forged)
+                    outsider.publish(k.action(victim), forged)
+                    sent += 2
                 await asyncio.sleep(0.01)
         return sent
 
@@ -96,7 +104,7 @@ async def test_a_secured_run_under_attack_equals_a_clean_one(tmp_path: Path,
     await asyncio.sleep(1.0)
     sent = await attack()
     result = await run
-    assert sent == 900 and result.complete
+    assert sent == 1800 and result.complete
     trace, _ = read_trace(tmp_path / "run" / "trace.csv", cfg.world, cfg.learner, 6)
     ref = run_inprocess(cfg.world, cfg.learner, [6])
     for name in ("ft", "attacker", "heading", "reward", "end_tick"):
