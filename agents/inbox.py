@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from comms.links import UnreliableLinks
+from comms.links import UnreliableLinks, Verdict
 from comms.messages import AgentState, PeerState
 from comms.params import NetworkParams
 from comms.topology import in_range
@@ -88,7 +88,7 @@ class Inbox:
                 decoy_position(own.ft, own.attacker, self.world.decoy_offset_m),
                 self.network.topology.radius_m,
             ):
-                verdict = verdict.__class__(False, "out_of_range")
+                verdict = Verdict(False, "out_of_range")
         if not verdict.deliver:
             count.dropped += 1
             self.events.append((msg.tick, src, verdict.reason, 0))

@@ -148,6 +148,15 @@ def _positive(text: str) -> int:
     return value
 
 
+def _add_experiment_args(p: argparse.ArgumentParser) -> None:
+    """The flags of a networked run: config, pacing, network, seed and episodes."""
+    _add_config_args(p)
+    _add_runtime_args(p)
+    _add_network_args(p)
+    p.add_argument("--seed", type=int, help="root seed (episode e uses seed + e)")
+    p.add_argument("--episodes", type=_positive, help="number of episodes")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of every subcommand."""
     parser = argparse.ArgumentParser(
@@ -161,11 +170,7 @@ def build_parser() -> argparse.ArgumentParser:
                        description="Launch the world and one process per decoy (or several "
                        "decoys per process), connected over Zenoh on this machine; write a "
                        "run directory with the config, trace, metrics and processes.json.")
-    _add_config_args(p)
-    _add_runtime_args(p)
-    _add_network_args(p)
-    p.add_argument("--seed", type=int, help="root seed (episode e uses seed + e)")
-    p.add_argument("--episodes", type=_positive, help="number of episodes")
+    _add_experiment_args(p)
     p.add_argument("--out", type=Path, help="run directory (default runs/<run id>)")
     p.add_argument("--json", type=Path, metavar="PATH", help="write the metrics as JSON")
     p.add_argument("--inprocess", action="store_true",
@@ -200,11 +205,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("world", help="run the world process of one run",
                        description="Serve one run: wait for every decoy, step the dynamics, "
                        "record the trace. Decoys join with `decoynet agent --id I`.")
-    _add_config_args(p)
-    _add_runtime_args(p)
-    _add_network_args(p)
-    p.add_argument("--seed", type=int, help="root seed")
-    p.add_argument("--episodes", type=_positive, help="number of episodes")
+    _add_experiment_args(p)
     p.add_argument("--run-id", required=True, help="the run's id, shared by every process")
     p.add_argument("--out", type=Path, help="write trace.csv and world.json here")
     _add_zenoh_args(p)

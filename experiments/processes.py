@@ -45,7 +45,7 @@ from comms.zenoh_transport import ZenohTransport
 from experiments.config import ExperimentConfig
 from experiments.errors import ExperimentError
 from experiments.metrics import EpisodeMetrics, episode_metrics
-from experiments.records import read_trace, write_json
+from experiments.records import read_trace, write_atomic, write_json
 from experiments.toml_out import to_toml
 from world.node import WorldNode
 from world.recorder import TraceWriter
@@ -169,8 +169,6 @@ def _tail(path: Path, lines: int = 15) -> str:
 
 async def launch(cfg: ExperimentConfig, opts: LaunchOptions) -> LaunchResult:
     """Run ``cfg`` as a world process and decoy processes over Zenoh on this machine."""
-    from experiments.records import write_atomic
-
     run_id = opts.run_id or new_run_id()
     out = opts.out
     (out / "logs").mkdir(parents=True, exist_ok=True)

@@ -4,15 +4,30 @@ from __future__ import annotations
 
 import asyncio
 from collections.abc import Sequence
+from contextlib import AsyncExitStack
 from pathlib import Path
 
 from agents.node import AgentProcess
+from comms.session import SessionConfig
 from comms.transport import Transport
+from comms.zenoh_transport import ZenohTransport
 from experiments.config import ExperimentConfig
 from experiments.inprocess import Trace
 from experiments.records import read_trace
 from world.node import WorldNode, WorldReport
 from world.recorder import TraceWriter
+
+
+async def zenoh_team(
+    stack: AsyncExitStack, endpoint: str, n: int = 4
+) -> tuple[Transport, list[Transport]]:
+    """A world session listening on ``endpoint`` and ``n`` decoy sessions connected to it,
+    each its own real Zenoh session in peer mode, closed with ``stack``."""
+    world = await stack.enter_async_context(
+        ZenohTransport.open(SessionConfig(listen=(endpoint,))))
+    decoys: list[Transport] = [await stack.enter_async_context(ZenohTransport.open(
+        SessionConfig(connect=(endpoint,), listen=("tcp/127.0.0.1:0",)))) for _ in range(n)]
+    return world, decoys
 
 
 async def run_nodes(

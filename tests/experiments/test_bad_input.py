@@ -18,7 +18,7 @@ from comms.session import SessionConfig
 from comms.zenoh_transport import ZenohTransport
 from experiments.config import ExperimentConfig
 from experiments.inprocess import run_inprocess
-from tests.nodes import run_nodes
+from tests.nodes import run_nodes, zenoh_team
 
 
 def _garbage(keys: Keys, rng: random.Random) -> list[tuple[str, bytes]]:
@@ -62,11 +62,7 @@ async def test_garbage_everywhere_changes_nothing(tmp_path: Path, free_endpoint:
     keys = Keys(run_id)
     rng = random.Random(0)
     async with AsyncExitStack() as stack:
-        world_t = await stack.enter_async_context(
-            ZenohTransport.open(SessionConfig(listen=(free_endpoint,))))
-        agents = [await stack.enter_async_context(ZenohTransport.open(
-            SessionConfig(connect=(free_endpoint,), listen=("tcp/127.0.0.1:0",))))
-            for _ in range(4)]
+        world_t, agents = await zenoh_team(stack, free_endpoint)
         rogue = await stack.enter_async_context(
             ZenohTransport.open(SessionConfig(connect=(free_endpoint,))))
         junk = _garbage(keys, rng)

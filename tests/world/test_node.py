@@ -13,11 +13,9 @@ from comms.codec import encode
 from comms.keys import Keys
 from comms.memory import MemoryHub, MemoryTransport
 from comms.messages import Action
-from comms.session import SessionConfig
-from comms.zenoh_transport import ZenohTransport
 from experiments.config import ExperimentConfig
 from experiments.inprocess import run_inprocess
-from tests.nodes import run_nodes
+from tests.nodes import run_nodes, zenoh_team
 from world.node import NotReady, WorldNode
 
 SHORT = {"world": {"max_time_s": 3.0}}
@@ -142,11 +140,7 @@ async def test_lockstep_over_real_zenoh_sessions(tmp_path: Path, free_endpoint: 
     """World and four decoys, each its own Zenoh session in peer mode on loopback."""
     cfg = ExperimentConfig.model_validate({"seed": 2, **SHORT})
     async with AsyncExitStack() as stack:
-        world_t = await stack.enter_async_context(
-            ZenohTransport.open(SessionConfig(listen=(free_endpoint,))))
-        agents = [await stack.enter_async_context(ZenohTransport.open(
-            SessionConfig(connect=(free_endpoint,), listen=("tcp/127.0.0.1:0",))))
-            for _ in range(4)]
+        world_t, agents = await zenoh_team(stack, free_endpoint)
         report, trace = await run_nodes(cfg, run_id, world_t, agents, [[0], [1], [2], [3]],
                                         tmp_path)
     assert report.complete and report.episodes[0].late_actions == 0
