@@ -44,7 +44,7 @@ from comms.messages import (
 )
 from comms.params import NetworkParams
 from comms.topology import Adjacency, adjacency
-from comms.transport import Subscription, Token, Transport, peak_rss_mib
+from comms.transport import Subscription, Token, Transport, peak_rss_mib, process_cpu_s
 from world import dynamics as dyn
 from world.params import WorldParams
 
@@ -107,6 +107,8 @@ class AgentProcess:
         self._inboxes: dict[tuple[int, int], Inbox] = {}
         self._changed = Signal()
         self._reported: Counter[str] = Counter()
+        self._sent = (0, 0)
+        self._cpu_mark = process_cpu_s()
         self._present: set[int] = set()
         self._info_ready = asyncio.Event()
         self._obs: dict[int, asyncio.Queue[Observation]] = {i: asyncio.Queue() for i in self.ids}
@@ -166,6 +168,7 @@ class AgentProcess:
             elif isinstance(msg, EpisodeEnd):
                 self._report_links(msg.episode)
             elif isinstance(msg, Start):
+                self._cpu_mark = process_cpu_s()
                 log.debug("%s", msg)
             elif msg is not None:
                 self.stats.rejected["wrong_kind"] += 1
@@ -220,15 +223,19 @@ class AgentProcess:
         """At an episode's end: each decoy's link counts, and what this process refused."""
         rejected = self.stats.rejected - self._reported
         self._reported = self.stats.rejected.copy()
-        sent, sent_bytes = self.t.published, self.t.published_bytes
+        sent, sent_bytes = self.t.published - self._sent[0], self.t.published_bytes - self._sent[1]
+        self._sent = (self.t.published, self.t.published_bytes)
+        cpu = process_cpu_s()
+        cpu_s, self._cpu_mark = cpu - self._cpu_mark, cpu
         for i in self.ids:
             box = self._inboxes.pop((i, episode), None)
             rows = () if box is None else tuple(
                 c.row(src) for src, c in sorted(box.counts.items()))
             self.t.publish(self.keys.links(i), encode(LinkReport(
                 episode=episode, agent=i, rows=rows, rejected=dict(rejected),
-                published=sent, published_bytes=sent_bytes, peak_rss_mib=peak_rss_mib())))
-            rejected, sent, sent_bytes = Counter(), 0, 0
+                published=sent, published_bytes=sent_bytes, peak_rss_mib=peak_rss_mib(),
+                cpu_s=cpu_s)))
+            rejected, sent, sent_bytes, cpu_s = Counter(), 0, 0, 0.0
 
     async def _read_states(self, sub: Subscription) -> None:
         await self._info_ready.wait()

@@ -151,7 +151,10 @@ class Action(_Message):
 class LinkReport(_Message):
     """Decoy ``agent``'s counts of its incoming links for one episode.
 
-    ``rows``: ``(src, sent, delivered, dropped, duplicated, delayed)`` per link.
+    ``rows``: ``(src, sent, delivered, dropped, duplicated, delayed)`` per link. The
+    process-wide figures (``rejected``, ``published``, ``published_bytes``, ``cpu_s``: CPU
+    seconds of the whole process in the episode) count since the process's previous report
+    and ride on the report of the first decoy it hosts; the others carry zeros.
     """
 
     kind: Literal["links"] = "links"
@@ -162,6 +165,7 @@ class LinkReport(_Message):
     published: Annotated[int, Field(ge=0)] = 0
     published_bytes: Annotated[int, Field(ge=0)] = 0
     peak_rss_mib: Annotated[float, Field(ge=0.0)] = 0.0
+    cpu_s: Annotated[float, Field(ge=0.0)] = 0.0
 
 
 class EpisodeEnd(_Message):

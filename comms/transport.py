@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import os
 from collections.abc import AsyncIterator
 from dataclasses import dataclass
 from typing import Protocol
@@ -107,6 +108,12 @@ class Transport(Protocol):
 
     def close(self) -> None:
         """Undeclare everything and leave the network."""
+
+
+def process_cpu_s() -> float:
+    """CPU seconds this process has used so far, all its threads, user and system."""
+    t = os.times()
+    return t.user + t.system
 
 
 def peak_rss_mib() -> float:

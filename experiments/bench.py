@@ -9,8 +9,10 @@ from typing import Any
 
 import numpy as np
 
+from comms import loop as event_loop
 from experiments.config import SCHEMES, ExperimentConfig
 from experiments.inprocess import run_inprocess
+from experiments.processes import LAUNCHER_LOOP
 from experiments.table import compute_table
 
 
@@ -65,7 +67,7 @@ async def zenoh_rtt(n: int = 2000, payload_bytes: int = 64) -> dict[str, float]:
     async with ZenohTransport.open(SessionConfig(listen=(endpoint,))) as t:
         pongs = t.subscribe(f"{prefix}/pong")
         ready = t.watch_tokens(f"{prefix}/ready")
-        echo = subprocess.Popen([sys.executable, "-m", "experiments.echo", endpoint, prefix])
+        echo = subprocess.Popen([sys.executable, "-m", "experiments.echo", "rtt", endpoint, prefix])
         try:
             async with asyncio.timeout(60):
                 await ready.get()
@@ -85,6 +87,81 @@ async def zenoh_rtt(n: int = 2000, payload_bytes: int = 64) -> dict[str, float]:
     us = rtts * 1e6
     return {"median": float(np.median(us)), "p99": float(np.percentile(us, 99)),
             "n": n, "payload_bytes": payload_bytes}
+
+
+def _message_sizes(n_agents: int) -> tuple[int, int, int]:
+    """Encoded sizes of a tick's observation, state and action in the paper scenario."""
+    from comms.codec import encode
+    from comms.messages import Action, AgentState, Observation
+    from world import dynamics as dyn
+    from world.params import WorldParams
+
+    s = dyn.initial(WorldParams(n_agents=n_agents))
+    common = {"episode": 0, "tick": 100, "agent": 1, "ft": s.ft[0, 1],
+              "heading": int(s.ft_heading[0, 1]), "attacker": s.attacker[0, 1],
+              "gamma": float(s.gamma[0, 1]), "los": float(s.los[0, 1])}
+    obs = Observation(**common, ship=s.ship[0], honeypot=s.honeypot[0])
+    state = AgentState(**common)
+    action = Action(episode=0, tick=100, agent=1, heading=3, reward=-123.4, max_regret=5.6,
+                    fallback=False, stale_peers=0)
+    return len(encode(obs)), len(encode(state)), len(encode(action))
+
+
+async def tick_floor(n_agents: int = 4, ticks: int = 2000, warmup: int = 200) -> dict[str, Any]:
+    """The messaging floor of a lock-step tick: world + ``n_agents`` decoy processes with the
+    same bridge, keys, fan-out and message sizes as a run, and no work at all (no decoding,
+    learning, stepping or recording). No run of this machine can tick faster."""
+    import secrets
+    import subprocess
+    import sys
+
+    import msgpack
+
+    from comms.session import SessionConfig
+    from comms.transport import process_cpu_s
+    from comms.zenoh_transport import ZenohTransport
+    from experiments.processes import free_port
+
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    prefix = "decoynet-bench/" + secrets.token_hex(4)
+    obs_b, state_b, action_b = _message_sizes(n_agents)
+    obs = b"o" * obs_b
+    async with ZenohTransport.open(SessionConfig(listen=(endpoint,))) as t:
+        actions = t.subscribe(f"{prefix}/action/*")
+        ready = t.watch_tokens(f"{prefix}/ready/*")
+        done = t.subscribe(f"{prefix}/done/*")
+        kids = [subprocess.Popen([sys.executable, "-m", "experiments.echo", "tick", endpoint,
+                                  prefix, str(i), str(n_agents), str(state_b), str(action_b)])
+                for i in range(n_agents)]
+        try:
+            async with asyncio.timeout(120):
+                up: set[str] = set()
+                while len(up) < n_agents:
+                    up.add((await ready.get()).key)
+                await asyncio.sleep(0.5)  # the decoys' links to each other
+                for k in range(warmup + ticks):
+                    if k == warmup:
+                        t0, cpu0 = time.perf_counter(), process_cpu_s()
+                    for i in range(n_agents):
+                        t.publish(f"{prefix}/obs/{i}", obs)
+                    for _ in range(n_agents):
+                        await actions.get()
+                wall, cpu = time.perf_counter() - t0, process_cpu_s() - cpu0
+                for i in range(n_agents):
+                    t.publish(f"{prefix}/obs/{i}", b"")
+                reports = [msgpack.unpackb((await done.get()).payload) for _ in kids]
+        finally:
+            for p in kids:
+                p.wait(timeout=10)
+    agents_cpu = sum(r["cpu_s"] for r in reports) * ticks / (warmup + ticks)
+    heard = sum(r["heard"] for r in reports)
+    return {"n_agents": n_agents, "ticks": ticks, "ticks_per_s": ticks / wall,
+            "tick_ms": 1e3 * wall / ticks, "world_cpu_ms_per_tick": 1e3 * cpu / ticks,
+            "agent_cpu_ms_per_tick": 1e3 * agents_cpu / ticks / n_agents,
+            "cpu_ms_per_tick": 1e3 * (cpu + agents_cpu) / ticks,
+            "msgs_per_tick": 3 * n_agents, "deliveries_per_tick": n_agents * (n_agents + 1),
+            "states_heard": heard, "bytes": {"obs": obs_b, "state": state_b,
+                                             "action": action_b}}
 
 
 async def lockstep(n_agents: int = 4, agents_per_process: int = 1,
@@ -115,7 +192,11 @@ async def lockstep(n_agents: int = 4, agents_per_process: int = 1,
            "tick_ms": 1e3 * ep["wall_s"] / ticks, "late_actions": ep["late_actions"],
            "msgs_per_tick": msgs / ticks, "bytes_per_tick": size / ticks,
            "peak_rss_mib": max(traffic.get("world_peak_rss_mib", 0.0),
-                               traffic.get("decoy_peak_rss_mib", 0.0))}
+                               traffic.get("decoy_peak_rss_mib", 0.0)),
+           "world_cpu_ms_per_tick": 1e3 * traffic.get("world_cpu_s", 0.0) / ticks,
+           "agent_cpu_ms_per_tick": 1e3 * traffic.get("decoys_cpu_s", 0.0) / ticks / n_agents,
+           "cpu_ms_per_tick": 1e3 * (traffic.get("world_cpu_s", 0.0)
+                                     + traffic.get("decoys_cpu_s", 0.0)) / ticks}
     if realtime_speed is not None:
         jitter = np.asarray(result.world.get("tick_jitter_ms", [0.0]))
         out.update(speedup=realtime_speed, jitter_p50_ms=float(np.percentile(jitter, 50)),
@@ -145,9 +226,9 @@ def scaling(ns: tuple[int, ...] = (4, 8, 16, 32, 64), max_time_s: float = 5.0,
     for n in ns:
         rows.append(scaling_inprocess(n))
         if n <= processes_up_to:
-            r = asyncio.run(lockstep(n, 1, max_time_s=max_time_s))
+            r = event_loop.run(lockstep(n, 1, max_time_s=max_time_s), loop=LAUNCHER_LOOP)
             rows.append({**r, "mode": "processes"})
-        r = asyncio.run(lockstep(n, max(1, n // 4), max_time_s=max_time_s))
+        r = event_loop.run(lockstep(n, max(1, n // 4), max_time_s=max_time_s), loop=LAUNCHER_LOOP)
         rows.append({**r, "mode": "tasks"})
     return rows
 
@@ -155,15 +236,18 @@ def scaling(ns: tuple[int, ...] = (4, 8, 16, 32, 64), max_time_s: float = 5.0,
 def run_bench(seeds: int = 100, scale: bool = True) -> dict[str, Any]:
     """Every benchmark, in one run on this machine."""
     result: dict[str, Any] = {"machine": machine(), "inprocess": bench_inprocess(seeds)}
-    rtt = asyncio.run(zenoh_rtt())
+    rtt = event_loop.run(zenoh_rtt())
     result["zenoh_rtt_us"] = rtt
-    ls = asyncio.run(lockstep(4))
+    ls = event_loop.run(lockstep(4), loop=LAUNCHER_LOOP)
     ls["tick_over_rtt"] = (1e6 / ls["ticks_per_s"]) / rtt["median"]
     result["lockstep"] = ls
-    tasks = asyncio.run(lockstep(4, agents_per_process=4))
+    floor = event_loop.run(tick_floor(4))
+    floor["tick_over_rtt"] = 1e3 * floor["tick_ms"] / rtt["median"]
+    result["floor"] = floor
+    tasks = event_loop.run(lockstep(4, agents_per_process=4), loop=LAUNCHER_LOOP)
     tasks["tick_over_rtt"] = (1e6 / tasks["ticks_per_s"]) / rtt["median"]
     result["lockstep_tasks"] = tasks
-    runs = [asyncio.run(lockstep(4, realtime_speed=s)) for s in (1.0, 10.0)]
+    runs = [event_loop.run(lockstep(4, realtime_speed=s), loop=LAUNCHER_LOOP) for s in (1.0, 10.0)]
     result["realtime"] = runs[0]
     result["realtime_runs"] = runs
     if scale:
@@ -189,7 +273,11 @@ def targets(result: dict[str, Any]) -> list[str]:
     line("lock-step tick / raw round trip", ls["tick_over_rtt"], 3.0, "", True)
     line("real-time p99 jitter at speed-up 1", result["realtime"]["jitter_p99_ms"], 2.0, "ms",
          True)
-    if not (ls["ticks_per_s"] >= 1000.0):
+    floor = result.get("floor")
+    if floor and not (ls["ticks_per_s"] >= 1000.0 and ls["tick_over_rtt"] <= 3.0):
+        out.append(f"  the same tick with no work at all (messages only): "
+                   f"{floor['ticks_per_s']:.0f} ticks/s, {floor['tick_over_rtt']:.1f} round "
+                   f"trips, {floor['cpu_ms_per_tick']:.2f} ms of CPU")
         out.append("  (where a lock-step tick goes: README.md, Performance)")
     return out
 
@@ -213,6 +301,15 @@ def format_bench(result: dict[str, Any]) -> str:
           f"{d['tick_over_rtt']:.1f} round trips"
           for label, d in (("one process per decoy", result["lockstep"]),
                            ("4 decoys in one process", result["lockstep_tasks"]))),
+        *([f"  {'messages only (no work)':<28} {result['floor']['ticks_per_s']:>8.0f} "
+           f"ticks/s   tick = {result['floor']['tick_over_rtt']:.1f} round trips"]
+          if "floor" in result else []),
+        "CPU per lock-step tick (all threads; ms)        world   per decoy   total   cores",
+        *(f"  {label:<44} {d['world_cpu_ms_per_tick']:>5.2f}   {d['agent_cpu_ms_per_tick']:>9.2f}"
+          f"   {d['cpu_ms_per_tick']:>5.2f}   {d['cpu_ms_per_tick'] / d['tick_ms']:>5.2f}"
+          for label, d in (("one process per decoy", result["lockstep"]),
+                           ("messages only (no work)", result.get("floor")))
+          if d is not None and "cpu_ms_per_tick" in d),
         "real time, world + 4 decoy processes: tick jitter",
         *(f"  speed-up {r['speedup']:>4.0f}                   p50 {r['jitter_p50_ms']:>6.2f} ms"
           f"   p99 {r['jitter_p99_ms']:>6.2f} ms   late actions {r['late_actions']}"

@@ -3,14 +3,15 @@
 from __future__ import annotations
 
 import argparse
-import asyncio
 import logging
 import sys
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, get_args
 
+from comms import loop as event_loop
 from comms.errors import CommsError
+from comms.loop import EventLoop
 from experiments.config import SCHEMES, ExperimentConfig, load_config
 from experiments.errors import ExperimentError
 
@@ -164,6 +165,10 @@ def build_parser() -> argparse.ArgumentParser:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("-v", "--verbose", action="count", default=0, help="more logging")
+    parser.add_argument("--event-loop", choices=get_args(EventLoop), default=None,
+                        help="event loop of this process and its children (default asyncio, or "
+                        "$DECOYNET_EVENT_LOOP; uvloop: a faster message bridge, coarser "
+                        "real-time timers)")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     p = sub.add_parser("run", help="run the world and N decoy processes over Zenoh",
@@ -335,7 +340,7 @@ def _cmd_world(args: argparse.Namespace) -> int:
     from experiments.processes import until_signal, world_process
 
     cfg = _config_from(args)
-    report = asyncio.run(until_signal(world_process(cfg, args.run_id, _session_from(args),
+    report = event_loop.run(until_signal(world_process(cfg, args.run_id, _session_from(args),
                                                     args.out)))
     return 0 if report.get("complete") else 1
 
@@ -344,7 +349,7 @@ def _cmd_agent(args: argparse.Namespace) -> int:
     from experiments.processes import agent_process, until_signal
 
     ids = _parse_ids(args.id)
-    stats = asyncio.run(until_signal(agent_process(args.run_id, ids, _session_from(args),
+    stats = event_loop.run(until_signal(agent_process(args.run_id, ids, _session_from(args),
                                                    args.checkpoint_dir)))
     log.info("decoys %s done: %s", ids, stats)
     return 0
@@ -381,7 +386,14 @@ def _print_metrics(episodes: list[Any], cfg: ExperimentConfig) -> None:
 def _cmd_run(args: argparse.Namespace) -> int:
     from experiments.inprocess import run_inprocess
     from experiments.metrics import episode_metrics, summarise
-    from experiments.processes import LaunchOptions, launch, new_run_id, run_json, until_signal
+    from experiments.processes import (
+        LAUNCHER_LOOP,
+        LaunchOptions,
+        launch,
+        new_run_id,
+        run_json,
+        until_signal,
+    )
     from experiments.records import write_json
 
     cfg = _config_from(args)
@@ -401,7 +413,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
                              secure=args.secure,
                              on_progress=lambda m: print(m, file=sys.stderr))
         try:
-            result = asyncio.run(until_signal(launch(cfg, opts)))
+            result = event_loop.run(until_signal(launch(cfg, opts)), loop=LAUNCHER_LOOP)
         except KeyboardInterrupt:
             print(f"interrupted: what was recorded is in {out} (marked incomplete)",
                   file=sys.stderr)
@@ -448,7 +460,7 @@ def _cmd_secure(args: argparse.Namespace) -> int:
 def _cmd_watch(args: argparse.Namespace) -> int:
     from experiments.watch import watch
 
-    return asyncio.run(watch(args.connect, args.run_id, args.every, args.duration))
+    return event_loop.run(watch(args.connect, args.run_id, args.every, args.duration))
 
 
 COMMANDS = {
@@ -474,6 +486,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         format="%(asctime)s %(levelname)s %(name)s: %(message)s",
     )
     try:
+        if args.event_loop is not None:
+            event_loop.choose(args.event_loop)
         return COMMANDS[args.command](args)
     except (ExperimentError, CommsError, ValueError) as exc:
         print(f"decoynet {args.command}: error: {exc}", file=sys.stderr)

@@ -1,8 +1,15 @@
-"""An echo process for the round-trip benchmark: ``python -m experiments.echo ENDPOINT PREFIX``.
+"""Child processes of the messaging benchmarks, on the same callback-to-asyncio bridge as
+the decoy processes.
 
-It answers every payload on ``PREFIX/ping`` with the same payload on ``PREFIX/pong``,
-through the same callback-to-asyncio bridge as the decoy processes, and exits on an empty
-payload.
+``python -m experiments.echo rtt ENDPOINT PREFIX`` answers every payload on
+``PREFIX/ping`` with the same payload on ``PREFIX/pong``, and exits on an empty payload.
+
+``python -m experiments.echo tick ENDPOINT PREFIX I N STATE_BYTES ACTION_BYTES`` is decoy
+I of N in a lock-step tick with no work in it: on each payload on ``PREFIX/obs/I`` it
+publishes a state of ``STATE_BYTES`` to the other decoys (each subscribes to every other's
+key, as a decoy does) and an action of ``ACTION_BYTES`` to the world. On an empty
+observation it reports, on ``PREFIX/done/I``, the CPU seconds it used and the states it
+heard, then exits.
 """
 
 from __future__ import annotations
@@ -10,7 +17,11 @@ from __future__ import annotations
 import asyncio
 import sys
 
+import msgpack
+
+from comms import loop as event_loop
 from comms.session import SessionConfig
+from comms.transport import Subscription, process_cpu_s
 from comms.zenoh_transport import ZenohTransport
 
 
@@ -26,5 +37,43 @@ async def echo(endpoint: str, prefix: str) -> None:
         token.close()
 
 
+async def tick_agent(endpoint: str, prefix: str, i: int, n: int, state_bytes: int,
+                     action_bytes: int) -> None:
+    """Decoy ``i`` of the no-work lock-step tick."""
+    session = SessionConfig(connect=(endpoint,), listen=("tcp/127.0.0.1:0",))
+    async with ZenohTransport.open(session) as t:
+        obs = t.subscribe(f"{prefix}/obs/{i}")
+        peers = [t.subscribe(f"{prefix}/state/{j}") for j in range(n) if j != i]
+        heard = 0
+
+        async def listen(sub: Subscription) -> None:
+            nonlocal heard
+            while True:
+                await sub.get()
+                heard += 1
+
+        readers = [asyncio.create_task(listen(s)) for s in peers]
+        token = t.declare_token(f"{prefix}/ready/{i}")
+        state, action = b"s" * state_bytes, b"a" * action_bytes
+        cpu0 = process_cpu_s()
+        first = True
+        async for d in obs:
+            if first:
+                cpu0, first = process_cpu_s(), False
+            if not d.payload:
+                break
+            t.publish(f"{prefix}/state/{i}", state)
+            t.publish(f"{prefix}/action/{i}", action)
+        cpu = process_cpu_s() - cpu0
+        for r in readers:
+            r.cancel()
+        t.publish(f"{prefix}/done/{i}", msgpack.packb({"cpu_s": cpu, "heard": heard}))
+        token.close()
+        await asyncio.sleep(0.2)  # let the report leave before the session closes
+
+
 if __name__ == "__main__":
-    asyncio.run(echo(sys.argv[1], sys.argv[2]))
+    if sys.argv[1] == "rtt":
+        event_loop.run(echo(sys.argv[2], sys.argv[3]))
+    else:
+        event_loop.run(tick_agent(sys.argv[2], sys.argv[3], *map(int, sys.argv[4:8])))

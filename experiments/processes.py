@@ -38,6 +38,7 @@ from agents.node import AgentProcess
 from comms.codec import decode
 from comms.errors import MalformedMessage
 from comms.keys import Keys
+from comms.loop import EventLoop
 from comms.messages import EpisodeEnd
 from comms.session import SessionConfig
 from comms.transport import Subscription
@@ -51,6 +52,11 @@ from world.node import WorldNode
 from world.recorder import TraceWriter
 
 log = logging.getLogger(__name__)
+
+#: The launcher runs on asyncio's own loop: it puts its children in one process group,
+#: which uvloop's subprocess API cannot do. It is off every tick's path (the world and the
+#: decoys exchange their messages directly), so its loop costs a run nothing.
+LAUNCHER_LOOP: EventLoop = "asyncio"
 T = TypeVar("T")
 
 

@@ -31,11 +31,12 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
+from comms import loop as event_loop
 from experiments.config import build_config, format_validation_error, read_toml, set_dotted
 from experiments.errors import ConfigError
 from experiments.inprocess import run_inprocess
 from experiments.metrics import episode_metrics
-from experiments.processes import LaunchOptions, launch
+from experiments.processes import LAUNCHER_LOOP, LaunchOptions, launch
 
 METRICS = ("reached", "time_to_honeypot_s", "worst_case_miss_m", "max_separation_m",
            "closest_approach_m")
@@ -103,7 +104,6 @@ def _done_cells(path: Path) -> set[str]:
 def run_sweep(spec: SweepSpec, out: Path,
               progress: Callable[[str], None] | None = None) -> Path:
     """Run every unfinished cell; return the results table's path."""
-    import asyncio
 
     out.mkdir(parents=True, exist_ok=True)
     results = out / "results.csv"
@@ -132,8 +132,9 @@ def run_sweep(spec: SweepSpec, out: Path,
                 episodes = episode_metrics(cfg.world, run_inprocess(cfg.world, cfg.learner,
                                                                     seeds))
             else:
-                result = asyncio.run(launch(cfg, LaunchOptions(
-                    out=out / "runs" / name, agents_per_process=spec.agents_per_process)))
+                opts = LaunchOptions(out=out / "runs" / name,
+                                     agents_per_process=spec.agents_per_process)
+                result = event_loop.run(launch(cfg, opts), loop=LAUNCHER_LOOP)
                 episodes = result.episodes
                 links = result.world.get("links", {})
                 late = [e.get("late_actions", 0) for e in result.world.get("episodes", [])]

@@ -11,6 +11,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
+import time
 from collections import Counter
 from dataclasses import dataclass, field
 from typing import Any
@@ -22,12 +23,16 @@ from comms.errors import MalformedMessage
 from comms.keys import Keys
 from comms.messages import Action, EpisodeEnd, Info, LinkReport, Observation, Shutdown, Start
 from comms.params import RuntimeParams
-from comms.transport import Delivery, Subscription, Transport, peak_rss_mib
+from comms.transport import Delivery, Subscription, Transport, peak_rss_mib, process_cpu_s
 from world import dynamics as dyn
 from world.params import WorldParams
 from world.recorder import TraceWriter
 
 log = logging.getLogger(__name__)
+
+#: The world's clock for ticks, deadlines and jitter. Not the event loop's ``time()``:
+#: uvloop's is cached once per loop iteration, to the millisecond.
+clock = time.perf_counter
 
 
 class NotReady(TimeoutError):
@@ -45,6 +50,7 @@ class EpisodeReport:
     late_by_agent: list[int] = field(default_factory=list)
     max_tick_jitter_ms: float = 0.0
     wall_s: float = 0.0
+    cpu_s: float = 0.0
 
     @property
     def ticks_per_s(self) -> float:
@@ -65,6 +71,7 @@ class WorldReport:
     decoy_published: int = 0
     decoy_published_bytes: int = 0
     decoy_peak_rss_mib: float = 0.0
+    decoy_cpu_s: float = 0.0
     world_published: int = 0
     world_published_bytes: int = 0
     world_peak_rss_mib: float = 0.0
@@ -89,6 +96,8 @@ class WorldReport:
                 "decoys_published_bytes": self.decoy_published_bytes,
                 "world_peak_rss_mib": self.world_peak_rss_mib,
                 "decoy_peak_rss_mib": self.decoy_peak_rss_mib,
+                "world_cpu_s": sum(e.cpu_s for e in self.episodes),
+                "decoys_cpu_s": self.decoy_cpu_s,
             },
         }
 
@@ -103,6 +112,7 @@ class WorldReport:
         self.decoy_published += report.published
         self.decoy_published_bytes += report.published_bytes
         self.decoy_peak_rss_mib = max(self.decoy_peak_rss_mib, report.peak_rss_mib)
+        self.decoy_cpu_s += report.cpu_s
         keys = ("sent", "delivered", "dropped", "duplicated", "delayed")
         for src, *counts in report.rows:
             row = self.links.setdefault(f"{src}->{report.agent}", dict.fromkeys(keys, 0))
@@ -264,7 +274,7 @@ class WorldNode:
         n = self.world.n_agents
         everyone = set(range(n))
         try:
-            async with asyncio.timeout_at(deadline):
+            async with asyncio.timeout(max(0.0, deadline - clock())):
                 # Lock-step waits for the decoys that are present, not for those gone.
                 while until_deadline or not (self._present & everyone) <= got.keys():
                     d = await self._actions.get()
@@ -304,15 +314,15 @@ class WorldNode:
         rep = EpisodeReport(episode=episode, seed=seed, late_by_agent=[0] * n)
         self.report.episodes.append(rep)
         self.t.publish(self.keys.control, encode(Start(episode=episode, seed=seed)))
-        loop = asyncio.get_running_loop()
         period = w.dt_s / self.runtime.speed
-        t0 = loop.time()
+        t0 = clock()
+        cpu0 = process_cpu_s()
         state = dyn.initial(w, batch=1)
         self._now_episode = episode
         for tick in range(w.max_ticks + 1):
             self._now_tick = tick
             if self.runtime.realtime:
-                jitter = (loop.time() - (t0 + tick * period)) * 1e3
+                jitter = (clock() - (t0 + tick * period)) * 1e3
                 self.report.tick_jitter_ms.append(jitter)
                 rep.max_tick_jitter_ms = max(rep.max_tick_jitter_ms, jitter)
             self._observe(episode, state)
@@ -323,7 +333,7 @@ class WorldNode:
                 got = await self._collect(episode, tick, t0 + (tick + 1) * period - margin,
                                           True)
             else:
-                deadline = loop.time() + self.runtime.action_deadline_s
+                deadline = clock() + self.runtime.action_deadline_s
                 got = await self._collect(episode, tick, deadline, False)
             late = [i not in got for i in range(n)]
             for i in range(n):
@@ -339,18 +349,19 @@ class WorldNode:
                 headings[0, i] = act.heading
             state = dyn.step(w, state, np.asarray(headings))
             if self.runtime.realtime:
-                await _until(loop, t0 + (tick + 1) * period)
-        rep.wall_s = loop.time() - t0
+                await _until(t0 + (tick + 1) * period)
+        rep.wall_s = clock() - t0
+        rep.cpu_s = process_cpu_s() - cpu0
         self.t.publish(self.keys.control, encode(EpisodeEnd(episode=episode, ticks=rep.ticks)))
         log.info("episode %d ended after %d ticks (%d late actions)", episode, rep.ticks,
                  rep.late_actions)
 
 
-async def _until(loop: asyncio.AbstractEventLoop, when: float) -> None:
-    """Return at loop time ``when``, to a few microseconds: the loop's timers round to the
-    millisecond, so the last stretch is spun."""
-    early = when - loop.time() - 0.0015
+async def _until(when: float) -> None:
+    """Return at :func:`clock` time ``when``, to a few microseconds: event-loop timers round
+    to the millisecond, so the last stretch is spun."""
+    early = when - clock() - 0.0015
     if early > 0:
         await asyncio.sleep(early)
-    while loop.time() < when:
+    while clock() < when:
         pass

@@ -5,12 +5,21 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from experiments.bench import format_bench, zenoh_rtt
+from experiments.bench import format_bench, tick_floor, zenoh_rtt
 
 
 async def test_round_trip_through_the_bridge() -> None:
     rtt = await zenoh_rtt(n=50)
     assert rtt["n"] == 50 and 0 < rtt["median"] <= rtt["p99"]
+
+
+async def test_the_no_work_tick_moves_every_message_of_a_tick() -> None:
+    floor = await tick_floor(n_agents=3, ticks=40, warmup=10)
+    # Each decoy hears each other decoy's state on every tick, warm-up included.
+    assert floor["states_heard"] == 3 * 2 * 50
+    assert floor["msgs_per_tick"] == 9 and floor["deliveries_per_tick"] == 12
+    assert floor["ticks_per_s"] > 0 and floor["cpu_ms_per_tick"] > 0
+    assert floor["bytes"]["obs"] > floor["bytes"]["action"] > 0
 
 
 def test_the_report_names_every_target() -> None:

@@ -1,0 +1,61 @@
+"""The event loop every decoynet process runs on: asyncio's own, or uvloop.
+
+Each message a process receives crosses from a Zenoh thread into the event loop. uvloop's
+cross-thread wake-up is cheaper than the standard loop's self-pipe (the round trip through
+the bridge drops by about a fifth here), but its clock and timers move in whole
+milliseconds, which costs real-time runs their sub-millisecond tick accuracy; asyncio's loop
+is the default. The choice is one environment variable, ``DECOYNET_EVENT_LOOP``
+(``asyncio`` or ``uvloop``), set by ``decoynet --event-loop`` and inherited by every child
+process a launcher starts.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import importlib.util
+import os
+from collections.abc import Callable, Coroutine
+from typing import Any, Literal, TypeVar, get_args
+
+EventLoop = Literal["asyncio", "uvloop"]
+ENV = "DECOYNET_EVENT_LOOP"
+T = TypeVar("T")
+
+
+def available() -> tuple[EventLoop, ...]:
+    """The event loops this machine can run."""
+    if importlib.util.find_spec("uvloop") is not None:
+        return ("asyncio", "uvloop")
+    return ("asyncio",)
+
+
+def chosen() -> EventLoop:
+    """The loop named by ``DECOYNET_EVENT_LOOP``, else asyncio's."""
+    name = os.environ.get(ENV, "")
+    if not name:
+        return available()[0]
+    if name not in get_args(EventLoop):
+        raise ValueError(f"{ENV}={name!r}: expected one of {', '.join(get_args(EventLoop))}")
+    if name not in available():
+        raise ValueError(f"{ENV}={name!r}, but uvloop is not installed (pip install uvloop)")
+    return name
+
+
+def choose(name: EventLoop) -> None:
+    """Use ``name`` in this process and in every process it starts from now on."""
+    os.environ[ENV] = name
+    chosen()  # fail now, not in a child
+
+
+def _factory(name: EventLoop) -> Callable[[], asyncio.AbstractEventLoop]:
+    if name == "uvloop":
+        import uvloop
+
+        return uvloop.new_event_loop
+    return asyncio.new_event_loop
+
+
+def run(main: Coroutine[Any, Any, T], loop: EventLoop | None = None) -> T:
+    """``asyncio.run(main)`` on ``loop``, by default the chosen one."""
+    with asyncio.Runner(loop_factory=_factory(loop or chosen())) as runner:
+        return runner.run(main)
