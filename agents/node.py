@@ -250,17 +250,28 @@ class AgentProcess:
             if self.keys.agent_of(d.key) != msg.agent or msg.agent >= n:
                 self.stats.rejected["wrong_key"] += 1
                 continue
-            delivered = False
-            for i in self.ids:
-                if i == msg.agent:
-                    continue
-                box = self._inbox(i, msg.episode)
-                if msg.tick > box.tick + 2:  # no decoy is more than a tick ahead
-                    self.stats.rejected["future_tick"] += 1
-                    continue
-                delivered |= box.arrive(msg)
-            if delivered:
-                self._changed.notify()
+            self._arrive(msg)
+
+    def _arrive(self, msg: AgentState) -> None:
+        """A state from decoy ``msg.agent`` reaches the decoys this process hosts."""
+        delivered = False
+        for i in self.ids:
+            if i == msg.agent:
+                continue
+            box = self._inbox(i, msg.episode)
+            if msg.tick > box.tick + 2:  # no decoy is more than a tick ahead
+                self.stats.rejected["future_tick"] += 1
+                continue
+            delivered |= box.arrive(msg)
+        if delivered:
+            self._changed.notify()
+
+    def _share(self, state: AgentState) -> None:
+        """Send a hosted decoy's state to the others: over the network to other processes,
+        directly to the decoys hosted here (the same links and faults apply to both)."""
+        self.t.publish(self.keys.state(state.agent), encode(state), remote_only=True)
+        if len(self.ids) > 1:
+            self._arrive(state)
 
     async def _watch_world(self, sub: Subscription) -> None:
         seen = False
@@ -374,7 +385,7 @@ class AgentProcess:
             )
             box.own = sensed
             if predicted is None or not _same_state(predicted, sensed):
-                self.t.publish(self.keys.state(i), encode(sensed))
+                self._share(sensed)
             # Just (re)joined: what the others sent before now never reached this decoy.
             waits = self.info.n_agents > 1 and not fresh
             missing = await self._wait_peers(box, obs.tick) if waits else 0
@@ -410,7 +421,7 @@ class AgentProcess:
             # decoys then have it while the world steps, one network hop sooner; should the
             # world not apply this heading, the sensed state is sent when it differs.
             predicted = _predicted_state(memory, obs, heading, self._relayed(box, obs.tick))
-            self.t.publish(self.keys.state(i), encode(predicted))
+            self._share(predicted)
             if obs.tick % 64 == 0:
                 box.forget(obs.tick - 64)
                 for key in [k for k in self._inboxes if k[0] == i and k[1] < obs.episode]:

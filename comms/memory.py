@@ -55,11 +55,11 @@ class MemoryTransport:
         self.published = 0
         self.published_bytes = 0
 
-    def publish(self, key: str, payload: bytes) -> None:
+    def publish(self, key: str, payload: bytes, remote_only: bool = False) -> None:
         self.published += 1
         self.published_bytes += len(payload)
         for expr, sub in list(self._hub.subs):
-            if key_matches(expr, key):
+            if key_matches(expr, key) and not (remote_only and sub in self._mine):
                 sub.push(Delivery(key, payload))
 
     def subscribe(self, key_expr: str, maxsize: int = DEFAULT_QUEUE) -> Subscription:

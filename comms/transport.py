@@ -94,8 +94,9 @@ class Transport(Protocol):
     published: int
     published_bytes: int
 
-    def publish(self, key: str, payload: bytes) -> None:
-        """Send ``payload`` on ``key``."""
+    def publish(self, key: str, payload: bytes, remote_only: bool = False) -> None:
+        """Send ``payload`` on ``key``; with ``remote_only``, not to this transport's own
+        subscriptions (a process that hears itself wastes a wake-up per message)."""
 
     def subscribe(self, key_expr: str, maxsize: int = DEFAULT_QUEUE) -> Subscription:
         """Deliver every payload published on a key matching ``key_expr``."""

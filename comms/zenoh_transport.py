@@ -63,7 +63,7 @@ class ZenohTransport:
     def __init__(self, session: Any, loop: asyncio.AbstractEventLoop) -> None:
         self._session: Any = session
         self._loop = loop
-        self._publishers: dict[str, Any] = {}
+        self._publishers: dict[tuple[str, bool], Any] = {}
         self._declared: list[Any] = []
         self._subs: list[Subscription] = []
         self._tokens: list[_ZenohToken] = []
@@ -92,15 +92,18 @@ class ZenohTransport:
         """This session's Zenoh id."""
         return str(self._session.zid())
 
-    def publish(self, key: str, payload: bytes) -> None:
-        """Put ``payload`` on ``key`` (reliable, blocking on congestion, not batched)."""
-        pub = self._publishers.get(key)
+    def publish(self, key: str, payload: bytes, remote_only: bool = False) -> None:
+        """Put ``payload`` on ``key`` (reliable, blocking on congestion, not batched); with
+        ``remote_only``, to other sessions only."""
+        pub = self._publishers.get((key, remote_only))
         try:
             if pub is None:
+                where = zenoh.Locality.REMOTE if remote_only else zenoh.Locality.ANY
                 pub = self._session.declare_publisher(
-                    key, congestion_control=zenoh.CongestionControl.BLOCK, express=True
+                    key, congestion_control=zenoh.CongestionControl.BLOCK, express=True,
+                    allowed_destination=where,
                 )
-                self._publishers[key] = pub
+                self._publishers[(key, remote_only)] = pub
             pub.put(payload)
         except zenoh.ZError as exc:
             raise TransportError(f"cannot publish on {key}: {exc}") from exc
