@@ -5,6 +5,7 @@ from __future__ import annotations
 import asyncio
 import platform
 import time
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -97,12 +98,12 @@ def _message_sizes(n_agents: int) -> tuple[int, int, int]:
     from world.params import WorldParams
 
     s = dyn.initial(WorldParams(n_agents=n_agents))
-    common = {"episode": 0, "tick": 100, "agent": 1, "ft": s.ft[0, 1],
-              "heading": int(s.ft_heading[0, 1]), "attacker": s.attacker[0, 1],
-              "gamma": float(s.gamma[0, 1]), "los": float(s.los[0, 1])}
+    common = {"episode": 0, "tick": 100, "agent": 0, "ft": s.ft[0, 0],
+              "heading": int(s.ft_heading[0, 0]), "attacker": s.attacker[0, 0],
+              "gamma": float(s.gamma[0, 0]), "los": float(s.los[0, 0])}
     obs = Observation(**common, ship=s.ship[0], honeypot=s.honeypot[0])
     state = AgentState(**common)
-    action = Action(episode=0, tick=100, agent=1, heading=3, reward=-123.4, max_regret=5.6,
+    action = Action(episode=0, tick=100, agent=0, heading=3, reward=-123.4, max_regret=5.6,
                     fallback=False, stale_peers=0)
     return len(encode(obs)), len(encode(state)), len(encode(action))
 
@@ -233,24 +234,34 @@ def scaling(ns: tuple[int, ...] = (4, 8, 16, 32, 64), max_time_s: float = 5.0,
     return rows
 
 
-def run_bench(seeds: int = 100, scale: bool = True) -> dict[str, Any]:
+def run_bench(seeds: int = 100, scale: bool = True,
+              on_progress: Callable[[str], None] = lambda _: None) -> dict[str, Any]:
     """Every benchmark, in one run on this machine."""
+    on_progress(f"in-process engine and decoynet table at {seeds} seeds")
     result: dict[str, Any] = {"machine": machine(), "inprocess": bench_inprocess(seeds)}
+    on_progress("Zenoh round trip; lock-step episodes; the no-work tick")
     rtt = event_loop.run(zenoh_rtt())
     result["zenoh_rtt_us"] = rtt
     ls = event_loop.run(lockstep(4), loop=LAUNCHER_LOOP)
     ls["tick_over_rtt"] = (1e6 / ls["ticks_per_s"]) / rtt["median"]
     result["lockstep"] = ls
-    floor = event_loop.run(tick_floor(4))
-    floor["tick_over_rtt"] = 1e3 * floor["tick_ms"] / rtt["median"]
-    result["floor"] = floor
+    floors = []
+    for n in (1, 2, 4):
+        floor = event_loop.run(tick_floor(n))
+        floor["tick_over_rtt"] = 1e3 * floor["tick_ms"] / rtt["median"]
+        floors.append(floor)
+    result["floor"] = floors[-1]
+    result["floor_by_n"] = floors
     tasks = event_loop.run(lockstep(4, agents_per_process=4), loop=LAUNCHER_LOOP)
     tasks["tick_over_rtt"] = (1e6 / tasks["ticks_per_s"]) / rtt["median"]
     result["lockstep_tasks"] = tasks
-    runs = [event_loop.run(lockstep(4, realtime_speed=s), loop=LAUNCHER_LOOP) for s in (1.0, 10.0)]
+    on_progress("real-time episodes at speed-up 1 and 10")
+    runs = [event_loop.run(lockstep(4, realtime_speed=s), loop=LAUNCHER_LOOP)
+            for s in (1.0, 10.0)]
     result["realtime"] = runs[0]
     result["realtime_runs"] = runs
     if scale:
+        on_progress("scaling: N = 4, 8, 16, 32, 64")
         result["scaling"] = scaling()
     return result
 
@@ -310,6 +321,13 @@ def format_bench(result: dict[str, Any]) -> str:
           for label, d in (("one process per decoy", result["lockstep"]),
                            ("messages only (no work)", result.get("floor")))
           if d is not None and "cpu_ms_per_tick" in d),
+        *(["the no-work tick against the number of decoy processes (2 CPUs here)",
+            f"  {'decoys':>6} {'processes':>9} {'ticks/s':>8} {'round trips':>11} "
+            f"{'CPU ms/tick':>11} {'cores busy':>10}"]
+          + [f"  {f['n_agents']:>6} {f['n_agents'] + 1:>9} {f['ticks_per_s']:>8.0f} "
+             f"{f['tick_over_rtt']:>11.1f} {f['cpu_ms_per_tick']:>11.2f} "
+             f"{f['cpu_ms_per_tick'] / f['tick_ms']:>10.2f}"
+             for f in result.get("floor_by_n", [])]),
         "real time, world + 4 decoy processes: tick jitter",
         *(f"  speed-up {r['speedup']:>4.0f}                   p50 {r['jitter_p50_ms']:>6.2f} ms"
           f"   p99 {r['jitter_p99_ms']:>6.2f} ms   late actions {r['late_actions']}"

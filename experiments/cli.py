@@ -270,9 +270,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--episodes", type=_positive, help="override episodes")
 
     p = sub.add_parser("bench", help="benchmark the engine; print figures and write JSON",
-                       description="Measure the in-process engine (agent-steps per second, "
-                       "wall time of Table 1 at 100 seeds).")
+                       description="Measure, in one run on this machine: the in-process engine "
+                       "(agent-steps per second, wall time of Table 1), the Zenoh round trip "
+                       "through the asyncio bridge, lock-step ticks per second for the world "
+                       "and 4 decoy processes beside the same tick with no work in it, CPU per "
+                       "tick per process, real-time tick jitter, and scaling to 64 decoys. "
+                       "Prints a table with each target met or missed; takes about 5 minutes.")
     p.add_argument("--seeds", type=_positive, default=100, help="seeds for the table timing")
+    p.add_argument("--no-scaling", action="store_true",
+                   help="skip the scaling runs (N = 4 ... 64), about 3 minutes of the total")
     p.add_argument("--json", type=Path, metavar="PATH", help="write the figures as JSON")
     return parser
 
@@ -318,7 +324,8 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     from experiments.bench import format_bench, run_bench
     from experiments.records import write_json
 
-    result = run_bench(seeds=args.seeds)
+    result = run_bench(seeds=args.seeds, scale=not args.no_scaling,
+                       on_progress=lambda m: print(f"bench: {m}", file=sys.stderr))
     print(format_bench(result))
     if args.json:
         write_json(args.json, result)

@@ -153,6 +153,8 @@ class WorldNode:
         self._actions: Subscription | None = None
         self._present: set[int] = set()
         self._all_left = asyncio.Event()
+        self._link_report = asyncio.Event()
+        self._reported: dict[int, set[int]] = {}
         self._now_episode = -1
         self._now_tick = 0
 
@@ -182,11 +184,21 @@ class WorldNode:
                     reason="" if self.report.complete else "interrupted",
                 )))
                 if self.report.complete:
+                    # Every decoy still here reports its links for the last episode before
+                    # it leaves; its report and its leaving travel separately, so wait for
+                    # both.
+                    last = self.n_episodes - 1
+                    staying = set(self._present)
                     with contextlib.suppress(TimeoutError):
                         async with asyncio.timeout(self.runtime.leave_timeout_s):
                             await self._all_left.wait()
+                            while not staying <= self._reported.get(last, set()):
+                                self._link_report.clear()
+                                await self._link_report.wait()
                 announcer.cancel()
                 counter.cancel()
+                while (d := links.get_nowait()) is not None:  # what is queued still counts
+                    self._on_links(d)
                 self.report.world_published = self.t.published
                 self.report.world_published_bytes = self.t.published_bytes
                 self.report.world_peak_rss_mib = peak_rss_mib()
@@ -221,15 +233,20 @@ class WorldNode:
 
     async def _count_links(self, sub: Subscription) -> None:
         async for d in sub:
-            try:
-                msg = decode(d.payload, d.key)
-            except MalformedMessage as exc:
-                self.report.rejected[exc.reason] += 1
-                continue
-            if isinstance(msg, LinkReport) and self.keys.agent_of(d.key) == msg.agent:
-                self.report.add_links(msg)
-            else:
-                self.report.rejected["wrong_key"] += 1
+            self._on_links(d)
+
+    def _on_links(self, d: Delivery) -> None:
+        try:
+            msg = decode(d.payload, d.key)
+        except MalformedMessage as exc:
+            self.report.rejected[exc.reason] += 1
+            return
+        if isinstance(msg, LinkReport) and self.keys.agent_of(d.key) == msg.agent:
+            self.report.add_links(msg)
+            self._reported.setdefault(msg.episode, set()).add(msg.agent)
+            self._link_report.set()
+        else:
+            self.report.rejected["wrong_key"] += 1
 
     async def _wait_ready(self, ready: Subscription, n: int) -> None:
         seen: set[int] = set()

@@ -15,6 +15,7 @@ async def test_round_trip_through_the_bridge() -> None:
 
 async def test_the_no_work_tick_moves_every_message_of_a_tick() -> None:
     floor = await tick_floor(n_agents=3, ticks=40, warmup=10)
+    assert (await tick_floor(n_agents=1, ticks=5, warmup=1))["states_heard"] == 0
     # Each decoy hears each other decoy's state on every tick, warm-up included.
     assert floor["states_heard"] == 3 * 2 * 50
     assert floor["msgs_per_tick"] == 9 and floor["deliveries_per_tick"] == 12
