@@ -9,6 +9,7 @@ messages are due at each tick, so that a decoy waits for those and no others.
 
 from __future__ import annotations
 
+import bisect
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -56,6 +57,7 @@ class Inbox:
     network: NetworkParams
     links: UnreliableLinks | None
     history: dict[int, dict[int, Heard]] = field(default_factory=dict)
+    heard_ticks: dict[int, list[int]] = field(default_factory=dict)  # sorted keys of history
     arrived: set[tuple[int, int]] = field(default_factory=set)
     pending: list[tuple[int, AgentState]] = field(default_factory=list)
     counts: dict[int, LinkCount] = field(default_factory=dict)
@@ -125,7 +127,10 @@ class Inbox:
         return True
 
     def _keep(self, heard: Heard) -> None:
-        self.history.setdefault(heard.agent, {})[heard.tick] = heard
+        states = self.history.setdefault(heard.agent, {})
+        if heard.tick not in states:
+            bisect.insort(self.heard_ticks.setdefault(heard.agent, []), heard.tick)
+        states[heard.tick] = heard
 
     def latest(self, j: int, tick: int) -> Heard | None:
         """The freshest state of decoy j heard for a tick no later than ``tick``.
@@ -133,11 +138,11 @@ class Inbox:
         A decoy may already have shared its state for the next tick; it is not used before
         its time, so what a decoy knows at a tick never depends on scheduling.
         """
-        states = self.history.get(j)
-        if not states:
+        ticks = self.heard_ticks.get(j)
+        if not ticks:
             return None
-        best = max((t for t in states if t <= tick), default=None)
-        return None if best is None else states[best]
+        k = bisect.bisect_right(ticks, tick)
+        return self.history[j][ticks[k - 1]] if k else None
 
     def advance(self, tick: int) -> None:
         """Move to ``tick``: deliver what the links held back until now."""
@@ -201,7 +206,9 @@ class Inbox:
     def forget(self, before: int) -> None:
         """Drop bookkeeping older than tick ``before`` (keeping each decoy's latest)."""
         self.arrived = {a for a in self.arrived if a[1] >= before}
-        for states in self.history.values():
-            old = sorted(t for t in states if t < before)
-            for t in old[:-1]:
+        for j, states in self.history.items():
+            ticks = self.heard_ticks[j]
+            k = max(0, bisect.bisect_left(ticks, before) - 1)  # keep the latest before
+            for t in ticks[:k]:
                 del states[t]
+            del ticks[:k]

@@ -353,6 +353,7 @@ class AgentProcess:
         predicted: AgentState | None = None
         last_tick = -1
         realtime = self.info.realtime
+        ideal = self.network.ideal
         while True:
             obs = await queue.get()
             if realtime:  # act on the freshest observation; skip those overtaken
@@ -413,7 +414,7 @@ class AgentProcess:
             self.t.publish(self.keys.action(i), encode(Action(
                 episode=obs.episode, tick=obs.tick, agent=i, heading=heading, reward=reward,
                 max_regret=max_regret, fallback=fallback, stale_peers=missing,
-                ages=box.ages(obs.tick) if not self.network.ideal else (),
+                ages=box.ages(obs.tick) if not ideal else (),
                 link_events=box.take_events(),
             )))
             # Share the next state now: the FT moves as this decoy steers it and its attacker
