@@ -29,6 +29,7 @@ from agents.regret import (
     discounted_update,
     instant_regret,
     matching_weights,
+    pick,
     sample,
 )
 from world.dynamics import (
@@ -157,6 +158,13 @@ def _others_max_separation(ft: F64, agents: I64) -> F64:
     """
     b, n = ft.shape[:2]
     pair = norm(ft[:, :, None, :] - ft[:, None, :, :])
+    if agents.size == 1:  # one decoy (a decoy process): leave its row and column out
+        i = int(agents[0])
+        kept = np.delete(np.delete(pair, i, axis=1), i, axis=2)
+        if kept.size == 0:
+            return np.zeros((b, 1))
+        direct: F64 = kept.max(axis=(1, 2))[:, None]
+        return direct
     flat = pair.reshape(b, n * n)
     best = np.argmax(flat, axis=-1)
     widest = flat[np.arange(b), best]
@@ -327,7 +335,7 @@ def learn(
     look, gate, aset, weights, regret, count, fell_back = _next_policy(
         learner, params, state_next, agents, regret, count, r
     )
-    reward = np.take_along_axis(u, played[..., None], axis=-1)[..., 0]
+    reward = pick(u, played)
     max_regret = np.where(aset, regret, -np.inf).max(axis=-1)
     new = replace(
         memory, regret=regret, count=count, t=t, action_set=aset, weights=weights, gate=gate,

@@ -18,6 +18,14 @@ F64 = NDArray[np.float64]
 Mask = NDArray[np.bool_]
 
 
+def pick(values: F64, index: NDArray[np.int64]) -> F64:
+    """``values[..., index[...]]``: one entry of the last axis per leading index."""
+    k = values.shape[-1]
+    flat = np.ascontiguousarray(values).reshape(-1, k)
+    picked: F64 = flat[np.arange(flat.shape[0]), index.reshape(-1)].reshape(index.shape)
+    return picked
+
+
 def instant_regret(payoffs: F64, played: NDArray[np.int64]) -> F64:
     """Immediate regret ``R(θ) = U(θ, a₋ᵢ) − U(a)`` (paper, after eq. (3)).
 
@@ -25,8 +33,8 @@ def instant_regret(payoffs: F64, played: NDArray[np.int64]) -> F64:
         payoffs: ``U(θ, a₋ᵢ)`` for every action θ, shape ``(..., K)``.
         played: index of the action played, shape ``(...)``.
     """
-    played_payoff = np.take_along_axis(payoffs, played[..., None], axis=-1)
-    return payoffs - played_payoff
+    played_payoff = pick(payoffs, np.broadcast_to(played, payoffs.shape[:-1]))
+    return payoffs - played_payoff[..., None]
 
 
 def discounted_update(average: F64, regret: F64, rho: F64 | float, where: Mask | None) -> F64:

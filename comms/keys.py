@@ -20,6 +20,7 @@ key                                         message                             
 
 from __future__ import annotations
 
+import functools
 import re
 from dataclasses import dataclass
 
@@ -120,10 +121,12 @@ class Keys:
         return None
 
 
+@functools.lru_cache(maxsize=1 << 16)
 def key_matches(expr: str, key: str) -> bool:
     """Whether ``key`` matches the key expression ``expr``.
 
-    ``*`` matches exactly one chunk and ``**`` zero or more chunks, as in Zenoh.
+    ``*`` matches exactly one chunk and ``**`` zero or more chunks, as in Zenoh. A run uses
+    a few hundred keys, so the answers are cached.
     """
     return _match(expr.split("/"), key.split("/"))
 

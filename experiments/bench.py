@@ -165,6 +165,37 @@ async def tick_floor(n_agents: int = 4, ticks: int = 2000, warmup: int = 200) ->
                                              "action": action_b}}
 
 
+async def work_in_memory(n_agents: int = 4, episodes: int = 2) -> dict[str, Any]:
+    """The work of a lock-step tick without the network: the world node and one decoy
+    process per decoy, all in this process and event loop over the in-memory transport,
+    recording the trace as a run does; CPU per tick."""
+    import tempfile
+    from pathlib import Path
+
+    from agents.node import AgentProcess
+    from comms.memory import MemoryHub, MemoryTransport
+    from world.node import WorldNode
+    from world.recorder import TraceWriter
+
+    cfg = ExperimentConfig.model_validate({"episodes": episodes,
+                                           "world": {"n_agents": n_agents}})
+    hub = MemoryHub()
+    with tempfile.TemporaryDirectory(prefix="decoynet-bench-") as tmp:
+        trace = TraceWriter(Path(tmp) / "trace.csv")
+        world = WorldNode(MemoryTransport(hub), "bench", cfg.world,
+                          cfg.learner.model_dump(mode="json"), cfg.seed, cfg.episodes,
+                          cfg.runtime, trace, cfg.network.model_dump(mode="json"))
+        decoys = [AgentProcess(MemoryTransport(hub), "bench", [i]) for i in range(n_agents)]
+        async with asyncio.TaskGroup() as tg:
+            for d in decoys:
+                tg.create_task(d.serve())
+            report = await tg.create_task(world.serve())
+        trace.close()
+    ticks = sum(e.ticks + 1 for e in report.episodes)
+    cpu = sum(e.cpu_s for e in report.episodes)
+    return {"n_agents": n_agents, "ticks": ticks, "cpu_ms_per_tick": 1e3 * cpu / ticks}
+
+
 async def lockstep(n_agents: int = 4, agents_per_process: int = 1,
                    realtime_speed: float | None = None,
                    max_time_s: float | None = None) -> dict[str, Any]:
@@ -252,6 +283,7 @@ def run_bench(seeds: int = 100, scale: bool = True,
         floors.append(floor)
     result["floor"] = floors[-1]
     result["floor_by_n"] = floors
+    result["work_in_memory"] = event_loop.run(work_in_memory(4))
     tasks = event_loop.run(lockstep(4, agents_per_process=4), loop=LAUNCHER_LOOP)
     tasks["tick_over_rtt"] = (1e6 / tasks["ticks_per_s"]) / rtt["median"]
     result["lockstep_tasks"] = tasks
@@ -328,6 +360,9 @@ def format_bench(result: dict[str, Any]) -> str:
              f"{f['tick_over_rtt']:>11.1f} {f['cpu_ms_per_tick']:>11.2f} "
              f"{f['cpu_ms_per_tick'] / f['tick_ms']:>10.2f}"
              for f in result.get("floor_by_n", [])]),
+        *([f"  {'the work alone: world + 4 decoys in one process, in-memory transport':<68}"
+           f" {result['work_in_memory']['cpu_ms_per_tick']:>5.2f} ms"]
+          if "work_in_memory" in result else []),
         "real time, world + 4 decoy processes: tick jitter",
         *(f"  speed-up {r['speedup']:>4.0f}                   p50 {r['jitter_p50_ms']:>6.2f} ms"
           f"   p99 {r['jitter_p99_ms']:>6.2f} ms   late actions {r['late_actions']}"

@@ -34,7 +34,10 @@ def dot(a: F64, b: F64) -> F64:
 
 def unit(angle: F64) -> F64:
     """Unit vectors ``(cos a, sin a)`` of shape ``angle.shape + (2,)``."""
-    return np.stack((np.cos(angle), np.sin(angle)), axis=-1)
+    out = np.empty((*np.shape(angle), 2))
+    np.cos(angle, out=out[..., 0])
+    np.sin(angle, out=out[..., 1])
+    return out
 
 
 def wrap(angle: F64) -> F64:
