@@ -61,6 +61,7 @@ class Inbox:
     arrived: set[tuple[int, int]] = field(default_factory=set)
     pending: list[tuple[int, AgentState]] = field(default_factory=list)
     counts: dict[int, LinkCount] = field(default_factory=dict)
+    untallied: list[tuple[int, int, Verdict | None]] = field(default_factory=list)
     events: list[tuple[int, int, str, int]] = field(default_factory=list)
     tick: int = -1
     own: AgentState | None = None
@@ -73,15 +74,18 @@ class Inbox:
         return c
 
     def arrive(self, msg: AgentState) -> bool:
-        """A message from the network; True if it was delivered now."""
+        """A message from the network; True if it was delivered now.
+
+        A message is counted (and its link events logged) once this decoy reaches its
+        tick: a state sent ahead for a tick the episode never has is not counted, so the
+        counts never depend on how late in an episode's last tick a message arrived.
+        """
         src = msg.agent
         if self.links is None:
-            self._count(src).sent += 1
-            return self._deliver(msg)
+            self._tally(msg.tick, src, None)
+            return self._deliver(msg, count=False)
         if not self.links.adj[src, self.me]:
             return False
-        count = self._count(src)
-        count.sent += 1
         verdict = self.links.decide(src, self.me, msg.tick)
         if verdict.deliver and self.network.topology.name == "range":
             own = self.own
@@ -91,23 +95,38 @@ class Inbox:
                 self.network.topology.radius_m,
             ):
                 verdict = Verdict(False, "out_of_range")
+        self._tally(msg.tick, src, verdict)
         if not verdict.deliver:
-            count.dropped += 1
-            self.events.append((msg.tick, src, verdict.reason, 0))
             return False
         delay = verdict.delay_ticks
-        if delay > 0:
-            count.delayed += 1
-            self.events.append((msg.tick, src, "reordered" if verdict.reordered else "delayed",
-                                delay))
         if verdict.duplicate:
-            count.duplicated += 1
-            self.events.append((msg.tick, src, "duplicated", delay + 1))
             self.pending.append((msg.tick + delay + 1, msg))
         if self.hold is not None and verdict.delay_ms > 0.0:
             self.hold(verdict.delay_ms, msg, delay)  # real time: held on the wall clock
             return False
         return self.route(msg, delay)
+
+    def _tally(self, tick: int, src: int, verdict: Verdict | None) -> None:
+        if tick > self.tick:
+            self.untallied.append((tick, src, verdict))
+            return
+        count = self._count(src)
+        count.sent += 1
+        if verdict is None:  # the ideal network: delivered as sent
+            count.delivered += 1
+            return
+        if not verdict.deliver:
+            count.dropped += 1
+            self.events.append((tick, src, verdict.reason, 0))
+            return
+        delay = verdict.delay_ticks
+        if delay > 0:
+            count.delayed += 1
+            self.events.append((tick, src, "reordered" if verdict.reordered else "delayed",
+                                delay))
+        if verdict.duplicate:
+            count.duplicated += 1
+            self.events.append((tick, src, "duplicated", delay + 1))
 
     def route(self, msg: AgentState, delay_ticks: int) -> bool:
         """Deliver now if due by the current tick, else hold until its tick."""
@@ -116,8 +135,9 @@ class Inbox:
         self.pending.append((msg.tick + delay_ticks, msg))
         return False
 
-    def _deliver(self, msg: AgentState) -> bool:
-        self._count(msg.agent).delivered += 1
+    def _deliver(self, msg: AgentState, count: bool = True) -> bool:
+        if count:
+            self._count(msg.agent).delivered += 1
         self.arrived.add((msg.agent, msg.tick))
         self._keep(msg)
         if self.network.relay:
@@ -147,6 +167,11 @@ class Inbox:
     def advance(self, tick: int) -> None:
         """Move to ``tick``: deliver what the links held back until now."""
         self.tick = tick
+        if self.untallied:
+            now = [u for u in self.untallied if u[0] <= tick]
+            self.untallied = [u for u in self.untallied if u[0] > tick]
+            for u in now:
+                self._tally(*u)
         due = [m for at, m in self.pending if at <= tick]
         self.pending = [(at, m) for at, m in self.pending if at > tick]
         for msg in sorted(due, key=lambda m: m.tick):

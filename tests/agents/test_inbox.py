@@ -1,0 +1,69 @@
+"""What one decoy hears: the freshest state per peer, its bookkeeping, and its counts."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from agents.inbox import Inbox
+from comms.links import FaultParams, UnreliableLinks
+from comms.messages import AgentState
+from comms.params import NetworkParams
+from world.params import WorldParams
+
+
+def _state(agent: int, tick: int) -> AgentState:
+    return AgentState(episode=0, tick=tick, agent=agent, ft=np.array([float(tick), 0.0]),
+                      heading=0, attacker=np.array([0.0, 9000.0]), gamma=0.0, los=0.0)
+
+
+def _ideal(me: int = 0, n: int = 3) -> Inbox:
+    return Inbox(me=me, n=n, world=WorldParams(n_agents=n), network=NetworkParams(),
+                 links=None)
+
+
+def test_the_freshest_state_no_later_than_the_tick_whatever_the_arrival_order() -> None:
+    box = _ideal()
+    box.advance(5)
+    for tick in (3, 5, 1, 6, 4):
+        box.arrive(_state(1, tick))
+    latest = box.latest(1, 5)
+    assert latest is not None and latest.tick == 5  # tick 6 is not used before its time
+    assert box.latest(1, 0) is None and box.latest(2, 5) is None
+    assert box.ages(5) == (0, 0, -1)
+
+
+def test_forgetting_keeps_each_peers_latest_state_before_the_cut() -> None:
+    box = _ideal()
+    box.advance(10)
+    for tick in range(11):
+        box.arrive(_state(1, tick))
+    box.forget(8)
+    assert sorted(box.history[1]) == [7, 8, 9, 10] == box.heard_ticks[1]
+    latest = box.latest(1, 7)
+    assert latest is not None and latest.tick == 7
+
+
+def test_a_state_sent_ahead_is_counted_when_its_tick_comes() -> None:
+    box = _ideal()
+    box.advance(4)
+    box.arrive(_state(1, 4))
+    box.arrive(_state(1, 5))  # a prediction for the next tick
+    assert (box.counts[1].sent, box.counts[1].delivered) == (1, 1)
+    box.advance(5)
+    assert (box.counts[1].sent, box.counts[1].delivered) == (2, 2)
+    box.arrive(_state(1, 6))  # the episode ends at tick 5: never counted
+    assert (box.counts[1].sent, box.counts[1].delivered) == (2, 2)
+
+
+def test_a_faulty_link_counts_a_drop_at_the_messages_tick() -> None:
+    faults = FaultParams.model_validate({"default": {"drop_p": 1.0}})
+    adj = ~np.eye(2, dtype=bool)
+    net = NetworkParams.model_validate({"faults": faults.model_dump()})
+    box = Inbox(me=0, n=2, world=WorldParams(n_agents=2), network=net,
+                links=UnreliableLinks(faults, adj, None, seed=7, dt_s=0.1))
+    box.advance(0)
+    assert not box.arrive(_state(1, 0)) and not box.arrive(_state(1, 1))
+    assert (box.counts[1].sent, box.counts[1].dropped) == (1, 1)
+    assert box.take_events() == ((0, 1, "dropped", 0),)
+    box.advance(1)
+    assert (box.counts[1].sent, box.counts[1].dropped) == (2, 2)
