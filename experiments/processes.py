@@ -39,6 +39,7 @@ from comms.codec import decode
 from comms.errors import MalformedMessage
 from comms.keys import Keys
 from comms.loop import EventLoop
+from comms.loop import chosen as chosen_loop
 from comms.messages import EpisodeEnd
 from comms.session import SessionConfig
 from comms.transport import Subscription
@@ -396,7 +397,7 @@ def _run_record(run_id: str, cfg: ExperimentConfig, status: str) -> dict[str, An
         "run_id": run_id, "seed": cfg.seed, "episodes": cfg.episodes, "status": status,
         "argv": sys.argv, "time": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
         "python": platform.python_version(), "numpy": np.__version__,
-        "host": platform.node(),
+        "host": platform.node(), "event_loop": chosen_loop(),
     }
 
 

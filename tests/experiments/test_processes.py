@@ -14,6 +14,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from comms.loop import ENV, EventLoop, available
 from experiments.config import ExperimentConfig
 from experiments.inprocess import run_inprocess
 from experiments.processes import LaunchOptions, launch
@@ -35,8 +36,15 @@ def _alive(pid: int) -> bool:
 
 @pytest.mark.slow
 @pytest.mark.timeout(180)
-async def test_full_episode_over_processes_equals_in_process(tmp_path: Path, run_id: str) -> None:
-    """The paper scenario, world + 4 decoy processes, equals the in-process runner exactly."""
+@pytest.mark.parametrize("event_loop", ["asyncio", "uvloop"])
+async def test_full_episode_over_processes_equals_in_process(
+    tmp_path: Path, run_id: str, event_loop: EventLoop, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The paper scenario, world + 4 decoy processes, equals the in-process runner exactly,
+    on either event loop."""
+    if event_loop not in available():
+        pytest.skip(f"{event_loop} is not installed")
+    monkeypatch.setenv(ENV, event_loop)  # the children's loop
     cfg = ExperimentConfig.model_validate({"seed": 21})
     result = await launch(cfg, LaunchOptions(out=tmp_path, run_id=run_id))
     assert result.complete
@@ -52,7 +60,8 @@ async def test_full_episode_over_processes_equals_in_process(tmp_path: Path, run
     assert not any(_alive(pid) for role, pid in procs.items() if role != "launcher")
     df = pd.read_csv(tmp_path / "trace.csv")
     assert len(df) == 4 * (int(ref.end_tick[0]) + 1)
-    assert json.loads((tmp_path / "run.json").read_text())["status"] == "complete"
+    record = json.loads((tmp_path / "run.json").read_text())
+    assert record["status"] == "complete" and record["event_loop"] == event_loop
 
 
 @pytest.mark.slow
