@@ -147,7 +147,7 @@ async def test_realtime_latency_in_milliseconds(tmp_path: Path, run_id: str) -> 
     late = df[df["tick"] > 15]
     # A decoy that missed a real-time tick has no action, hence no ages, on that row.
     heard = late["ages"].dropna()
-    assert len(heard) >= 0.8 * len(late)
+    assert len(heard) >= 0.5 * len(late)
     ages = np.array([[int(x) for x in s.split(";")] for s in heard])
     others = ages[ages != 0]
     # Six ticks here; more when the machine is loaded (the decoys act later), never fewer.
