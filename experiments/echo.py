@@ -56,15 +56,21 @@ async def tick_agent(endpoint: str, prefix: str, i: int, n: int, state_bytes: in
         token = t.declare_token(f"{prefix}/ready/{i}")
         state, action = b"s" * state_bytes, b"a" * action_bytes
         cpu0 = process_cpu_s()
-        first = True
+        ticks = 0
         async for d in obs:
-            if first:
-                cpu0, first = process_cpu_s(), False
+            if ticks == 0:
+                cpu0 = process_cpu_s()
             if not d.payload:
                 break
+            ticks += 1
             t.publish(f"{prefix}/state/{i}", state)
             t.publish(f"{prefix}/action/{i}", action)
         cpu = process_cpu_s() - cpu0
+        # The others' last states may still be on their way: wait for them (a little).
+        for _ in range(200):
+            if heard >= (n - 1) * ticks:
+                break
+            await asyncio.sleep(0.01)
         for r in readers:
             r.cancel()
         t.publish(f"{prefix}/done/{i}", msgpack.packb({"cpu_s": cpu, "heard": heard}))
