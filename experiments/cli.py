@@ -269,7 +269,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, help="override seed")
     p.add_argument("--episodes", type=_positive, help="override episodes")
 
-    p = sub.add_parser("bench", help="benchmark the engine; print figures and write JSON",
+    p = sub.add_parser("bench", help="benchmark the engine and the runtime (a table, JSON)",
                        description="Measure, in one run on this machine: the in-process engine "
                        "(agent-steps per second, wall time of Table 1), the Zenoh round trip "
                        "through the asyncio bridge, lock-step ticks per second for the world "
