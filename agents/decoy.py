@@ -158,13 +158,6 @@ def _others_max_separation(ft: F64, agents: I64) -> F64:
     """
     b, n = ft.shape[:2]
     pair = norm(ft[:, :, None, :] - ft[:, None, :, :])
-    if agents.size == 1:  # one decoy (a decoy process): leave its row and column out
-        i = int(agents[0])
-        kept = np.delete(np.delete(pair, i, axis=1), i, axis=2)
-        if kept.size == 0:
-            return np.zeros((b, 1))
-        direct: F64 = kept.max(axis=(1, 2))[:, None]
-        return direct
     flat = pair.reshape(b, n * n)
     best = np.argmax(flat, axis=-1)
     widest = flat[np.arange(b), best]

@@ -174,7 +174,7 @@ async def work_in_memory(n_agents: int = 4, episodes: int = 2) -> dict[str, Any]
 
     from agents.node import AgentProcess
     from comms.memory import MemoryHub, MemoryTransport
-    from world.node import WorldNode
+    from experiments.processes import world_node
     from world.recorder import TraceWriter
 
     cfg = ExperimentConfig.model_validate({"episodes": episodes,
@@ -182,9 +182,7 @@ async def work_in_memory(n_agents: int = 4, episodes: int = 2) -> dict[str, Any]
     hub = MemoryHub()
     with tempfile.TemporaryDirectory(prefix="decoynet-bench-") as tmp:
         trace = TraceWriter(Path(tmp) / "trace.csv")
-        world = WorldNode(MemoryTransport(hub), "bench", cfg.world,
-                          cfg.learner.model_dump(mode="json"), cfg.seed, cfg.episodes,
-                          cfg.runtime, trace, cfg.network.model_dump(mode="json"))
+        world = world_node(cfg, "bench", MemoryTransport(hub), trace)
         decoys = [AgentProcess(MemoryTransport(hub), "bench", [i]) for i in range(n_agents)]
         async with asyncio.TaskGroup() as tg:
             for d in decoys:

@@ -55,8 +55,7 @@ async def tick_agent(endpoint: str, prefix: str, i: int, n: int, state_bytes: in
         readers = [asyncio.create_task(listen(s)) for s in peers]
         token = t.declare_token(f"{prefix}/ready/{i}")
         state, action = b"s" * state_bytes, b"a" * action_bytes
-        cpu0 = process_cpu_s()
-        ticks = 0
+        cpu0, ticks = 0.0, 0
         async for d in obs:
             if ticks == 0:
                 cpu0 = process_cpu_s()

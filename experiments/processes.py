@@ -42,7 +42,7 @@ from comms.loop import EventLoop
 from comms.loop import chosen as chosen_loop
 from comms.messages import EpisodeEnd
 from comms.session import SessionConfig
-from comms.transport import Subscription
+from comms.transport import Subscription, Transport
 from comms.zenoh_transport import ZenohTransport
 from experiments.config import ExperimentConfig
 from experiments.errors import ExperimentError
@@ -101,6 +101,15 @@ async def until_signal(coro: Awaitable[T]) -> T:
             loop.remove_signal_handler(sig)
 
 
+def world_node(cfg: ExperimentConfig, run: str, transport: Transport,
+               trace: TraceWriter | None) -> WorldNode:
+    """The world node of run ``run`` for ``cfg`` on ``transport`` (a custom topology's file
+    is read here, once, and travels inlined to the decoys)."""
+    network = cfg.network.model_copy(update={"topology": cfg.network.topology.inlined()})
+    return WorldNode(transport, run, cfg.world, cfg.learner.model_dump(mode="json"), cfg.seed,
+                     cfg.episodes, cfg.runtime, trace, network.model_dump(mode="json"))
+
+
 async def world_process(
     cfg: ExperimentConfig, run: str, session: SessionConfig, out: Path | None
 ) -> dict[str, Any]:
@@ -109,12 +118,9 @@ async def world_process(
     if trace is not None and out is not None and not cfg.network.ideal:
         trace.log_links(out / "links.csv")
     node: WorldNode | None = None
-    network = cfg.network.model_copy(update={"topology": cfg.network.topology.inlined()})
     try:
         async with ZenohTransport.open(session) as transport:
-            node = WorldNode(transport, run, cfg.world, cfg.learner.model_dump(mode="json"),
-                             cfg.seed, cfg.episodes, cfg.runtime, trace,
-                             network.model_dump(mode="json"))
+            node = world_node(cfg, run, transport, trace)
             report = await node.serve()
             return report.as_dict()
     finally:

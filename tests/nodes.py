@@ -13,8 +13,9 @@ from comms.transport import Transport
 from comms.zenoh_transport import ZenohTransport
 from experiments.config import ExperimentConfig
 from experiments.inprocess import Trace
+from experiments.processes import world_node
 from experiments.records import read_trace
-from world.node import WorldNode, WorldReport
+from world.node import WorldReport
 from world.recorder import TraceWriter
 
 
@@ -43,9 +44,7 @@ async def run_nodes(
     writer = TraceWriter(out / "trace.csv")
     if not cfg.network.ideal:
         writer.log_links(out / "links.csv")
-    network = cfg.network.model_copy(update={"topology": cfg.network.topology.inlined()})
-    world = WorldNode(world_t, run, cfg.world, cfg.learner.model_dump(mode="json"), cfg.seed,
-                      cfg.episodes, cfg.runtime, writer, network.model_dump(mode="json"))
+    world = world_node(cfg, run, world_t, writer)
     procs = [AgentProcess(t, run, ids) for t, ids in zip(agent_ts, groups, strict=True)]
     async with asyncio.timeout(120), asyncio.TaskGroup() as tg:
         if agents_first:
