@@ -263,6 +263,40 @@ def scaling(ns: tuple[int, ...] = (4, 8, 16, 32, 64), max_time_s: float = 5.0,
     return rows
 
 
+def dask_sweep(cells: int = 40, seeds: int = 10, workers: int = 2) -> dict[str, Any]:
+    """A ``cells``-cell in-process sweep (the attack bearing all round, ``seeds`` each) on
+    the local executor and on a local Dask cluster of ``workers`` processes; the cluster's
+    start is timed apart from the sweep."""
+    import tempfile
+    from pathlib import Path
+
+    from experiments.executors import DaskExecutor, LocalExecutor
+    from experiments.sweep import SweepSpec, run_sweep
+
+    bearings = [float(b) for b in np.linspace(0.0, 360.0, cells, endpoint=False)]
+    spec = SweepSpec(mode="inprocess", seeds=seeds,
+                     grid={"world.attack_bearing_deg": bearings})
+    quiet: Callable[[str], None] = lambda _: None  # noqa: E731
+    out: dict[str, Any] = {"cells": cells, "seeds_per_cell": seeds, "workers": workers}
+    with tempfile.TemporaryDirectory(prefix="decoynet-bench-") as tmp:
+        t0 = time.perf_counter()
+        run_sweep(spec, Path(tmp) / "local", quiet, LocalExecutor())
+        out["local_s"] = time.perf_counter() - t0
+        try:
+            import distributed
+        except ImportError:
+            return {**out, "dask_s": None, "speedup": None}
+        t0 = time.perf_counter()
+        with distributed.LocalCluster(n_workers=workers, threads_per_worker=1,  # type: ignore[no-untyped-call]
+                                      processes=True, dashboard_address=None) as cluster:
+            out["cluster_start_s"] = time.perf_counter() - t0
+            t0 = time.perf_counter()
+            run_sweep(spec, Path(tmp) / "dask", quiet, DaskExecutor(cluster.scheduler_address))
+            out["dask_s"] = time.perf_counter() - t0
+    out["speedup"] = out["local_s"] / out["dask_s"]
+    return out
+
+
 def run_bench(seeds: int = 100, scale: bool = True,
               on_progress: Callable[[str], None] = lambda _: None) -> dict[str, Any]:
     """Every benchmark, in one run on this machine."""
@@ -290,6 +324,8 @@ def run_bench(seeds: int = 100, scale: bool = True,
             for s in (1.0, 10.0)]
     result["realtime"] = runs[0]
     result["realtime_runs"] = runs
+    on_progress("a 40-cell in-process sweep, local executor and 2 Dask workers")
+    result["dask_sweep"] = dask_sweep()
     if scale:
         on_progress("scaling: N = 4, 8, 16, 32, 64")
         result["scaling"] = scaling()
@@ -365,6 +401,10 @@ def format_bench(result: dict[str, Any]) -> str:
         *(f"  speed-up {r['speedup']:>4.0f}                   p50 {r['jitter_p50_ms']:>6.2f} ms"
           f"   p99 {r['jitter_p99_ms']:>6.2f} ms   late actions {r['late_actions']}"
           for r in result["realtime_runs"]),
+        *([f"sweep of {d['cells']} in-process cells ({d['seeds_per_cell']} seeds each): "
+           f"local {d['local_s']:.1f} s, {d['workers']} Dask workers {d['dask_s']:.1f} s "
+           f"(speed-up {d['speedup']:.2f}; the cluster started in {d['cluster_start_s']:.1f} s)"]
+          if (d := result.get("dask_sweep")) and d.get("dask_s") else []),
         "targets",
         *targets(result),
         *(["scaling (5 s of simulated time; tasks: N/4 decoys in each of 4 processes)",

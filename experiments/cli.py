@@ -14,6 +14,7 @@ from comms.errors import CommsError
 from comms.loop import EventLoop
 from experiments.config import SCHEMES, ExperimentConfig, load_config
 from experiments.errors import ExperimentError
+from experiments.executors import ExecutorName
 
 log = logging.getLogger(__name__)
 
@@ -233,15 +234,26 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--for", dest="duration", type=float, metavar="S",
                    help="stop after S seconds (default: when the run ends)")
 
-    p = sub.add_parser("sweep", help="run a grid of multi-process runs; table and plots",
+    p = sub.add_parser("sweep", help="run a grid of runs, here or on a Dask cluster; table "
+                       "and plots",
                        description="Run every cell of a sweep file's grid (for example "
-                       "topology × loss × latency × seeds) as world + decoy processes, append "
-                       "the results to OUT/results.csv (an interrupted sweep resumes), and "
-                       "plot the success rate and Table 1's metrics against each dimension.")
+                       "topology × loss × latency × seeds) as world + decoy processes (or in "
+                       "process), one after another here or each as a task on a Dask "
+                       "cluster; append the results to OUT/results.csv (an interrupted sweep "
+                       "resumes the cells finished with the same configuration), and plot "
+                       "the success rate and Table 1's metrics against each dimension.")
     p.add_argument("file", type=Path, metavar="FILE.toml",
                    help="sweep file (see experiments/default_sweep.toml)")
     p.add_argument("--out", type=Path, help="output folder (default runs/sweep-<name>)")
     p.add_argument("--plots-only", action="store_true", help="only redraw the plots")
+    p.add_argument("--executor", choices=get_args(ExecutorName),
+                   help="where the cells run: one after another here (local, the default), "
+                   "or each as a task on a Dask cluster (dask; needs decoynet[dask])")
+    p.add_argument("--scheduler", metavar="ADDRESS",
+                   help="dask: submit to the cluster at this scheduler, e.g. "
+                   "tcp://10.0.0.5:8786 (default: start a local cluster)")
+    p.add_argument("--workers", type=_positive, metavar="N",
+                   help="dask: worker processes of the local cluster (default 2)")
 
     p = sub.add_parser("table", help="reproduce Table 1 (three schemes over many seeds)",
                        description="Run the three schemes of Table 1 in process, vectorised "
@@ -440,15 +452,26 @@ def _cmd_run(args: argparse.Namespace) -> int:
 def _cmd_sweep(args: argparse.Namespace) -> int:
     from experiments.sweep import load_sweep, plot_sweep, run_sweep
 
-    spec = load_sweep(args.file)
+    spec = load_sweep(args.file, executor=args.executor, scheduler=args.scheduler,
+                      workers=args.workers)
     out = args.out or Path("runs") / f"sweep-{args.file.stem}"
     results = out / "results.csv"
+    failed = 0
     if not args.plots_only:
-        results = run_sweep(spec, out)
+        report = run_sweep(spec, out)
+        results, failed = report.results, len(report.failed)
+        if report.retried:
+            print(f"{report.retried} cell(s) ran again after their worker died",
+                  file=sys.stderr)
+        for cell, error in report.failed:
+            print(f"decoynet sweep: cell {cell} failed: {error}", file=sys.stderr)
     for path in plot_sweep(results, out):
         print(path)
     print(results)
-    return 0
+    if failed:
+        print(f"decoynet sweep: {failed} cell(s) failed; their rows are missing, and a rerun "
+              "into the same --out tries them again", file=sys.stderr)
+    return 1 if failed else 0
 
 
 def _cmd_secure(args: argparse.Namespace) -> int:

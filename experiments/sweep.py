@@ -1,10 +1,13 @@
-"""``decoynet sweep FILE.toml``: a grid of multi-process runs, resumable, one results table.
+"""``decoynet sweep FILE.toml``: a grid of runs, resumable, one results table.
 
 A sweep file::
 
     seeds = 3                 # episodes per cell, seeded first_seed, first_seed + 1, ...
     first_seed = 0
     agents_per_process = 1
+    executor = "local"        # or "dask": each cell one task on a Dask cluster
+    # scheduler = "tcp://10.0.0.5:8786"   # dask: an existing cluster (default: a local one)
+    # workers = 2                         # dask: processes of the local cluster
 
     [base]                    # an experiment config, as for `decoynet run --config`
     world = { n_agents = 4 }
@@ -14,33 +17,48 @@ A sweep file::
     "network.faults.default.drop_p" = [0.0, 0.5, 0.9]
 
 Every cell of the grid (the product of the lists) runs as world + decoy processes over
-Zenoh. Each finished cell appends its rows (one per episode) to ``results.csv`` in the
-output folder, so that an interrupted sweep, run again, skips what it finished.
+Zenoh (or in process, ``mode = "inprocess"``). Each finished cell appends its rows (one
+per episode) to ``results.csv`` with the hash of its resolved configuration, so that an
+interrupted sweep, run again, skips the cells it finished with the same configuration,
+and runs again those whose configuration changed. Once every cell is done, the table is
+rewritten in grid order: the same sweep gives the same rows under every executor.
 """
 
 from __future__ import annotations
 
 import csv
+import hashlib
 import itertools
 import json
 import sys
 import time
 from collections.abc import Callable
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from comms import loop as event_loop
-from experiments.config import build_config, format_validation_error, read_toml, set_dotted
+from experiments.config import (
+    ExperimentConfig,
+    build_config,
+    format_validation_error,
+    read_toml,
+    set_dotted,
+)
 from experiments.errors import ConfigError
+from experiments.executors import Executor, ExecutorName, executor
 from experiments.inprocess import run_inprocess
 from experiments.metrics import episode_metrics
 from experiments.processes import LAUNCHER_LOOP, LaunchOptions, launch
+from experiments.records import csv_text, write_atomic
 
 METRICS = ("reached", "time_to_honeypot_s", "worst_case_miss_m", "max_separation_m",
            "closest_approach_m")
 LINKS = ("sent", "delivered", "dropped", "duplicated", "delayed")
+#: Columns of results.csv that are neither a grid dimension nor a metric.
+BOOKKEEPING = ("cell", "config_hash", "seed", "late_actions", "wall_s")
 
 
 class SweepSpec(BaseModel):
@@ -54,8 +72,19 @@ class SweepSpec(BaseModel):
     mode: Literal["processes", "inprocess"] = Field(
         "processes", description="world + decoy processes over Zenoh, or the in-process "
         "runner (seeds vectorised; for grids of world and learner settings, no network)")
+    executor: ExecutorName = Field(
+        "local", description="run the cells one after another here, or as Dask tasks")
+    scheduler: str | None = Field(
+        None, description="dask: a scheduler address, tcp://HOST:8786 (None: a local cluster)")
+    workers: int = Field(2, ge=1, le=4096, description="dask: local cluster processes")
     base: dict[str, Any] = Field(default_factory=dict)
     grid: dict[str, list[Any]] = Field(default_factory=dict)
+
+    @model_validator(mode="after")
+    def _scheduler_needs_dask(self) -> SweepSpec:
+        if self.scheduler is not None and self.executor != "dask":
+            raise ValueError("scheduler is for executor = \"dask\"")
+        return self
 
     def cells(self) -> list[dict[str, Any]]:
         """Every combination of the grid's values, as dotted overrides."""
@@ -63,10 +92,18 @@ class SweepSpec(BaseModel):
         return [dict(zip(keys, values, strict=True))
                 for values in itertools.product(*(self.grid[k] for k in keys))]
 
+    @property
+    def columns(self) -> list[str]:
+        """The header of results.csv."""
+        return ["cell", "config_hash", *self.grid, "seed", *METRICS,
+                *(f"links_{k}" for k in LINKS), "late_actions", "wall_s"]
 
-def load_sweep(path: Path) -> SweepSpec:
-    """Read and validate a sweep file; every cell's config is checked before any runs."""
+
+def load_sweep(path: Path, **overrides: Any) -> SweepSpec:
+    """Read and validate a sweep file (``overrides``: fields set on the command line);
+    every cell's config is checked before any runs."""
     data = read_toml(path, "sweep")
+    data.update({k: v for k, v in overrides.items() if v is not None})
     try:
         spec = SweepSpec.model_validate(data)
     except ValidationError as exc:
@@ -79,7 +116,8 @@ def load_sweep(path: Path) -> SweepSpec:
     return spec
 
 
-def cell_config(spec: SweepSpec, cell: dict[str, Any], source: str = "sweep") -> Any:
+def cell_config(spec: SweepSpec, cell: dict[str, Any], source: str = "sweep"
+                ) -> ExperimentConfig:
     """The experiment config of one cell."""
     data = json.loads(json.dumps(spec.base))
     for key, value in cell.items():
@@ -94,66 +132,144 @@ def cell_id(cell: dict[str, Any]) -> str:
     return json.dumps(cell, sort_keys=True)
 
 
-def _done_cells(path: Path) -> set[str]:
-    if not path.exists():
-        return set()
-    with path.open(encoding="utf-8", newline="") as fh:
-        return {row["cell"] for row in csv.DictReader(fh)}
+def config_hash(spec: SweepSpec, cell: dict[str, Any]) -> str:
+    """A digest of everything that decides a cell's results: its resolved configuration
+    (base and cell, every field, defaults included) and how it runs."""
+    doc = {"config": cell_config(spec, cell).model_dump(mode="json"), "mode": spec.mode}
+    return hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()[:16]
 
 
-def run_sweep(spec: SweepSpec, out: Path,
-              progress: Callable[[str], None] | None = None) -> Path:
-    """Run every unfinished cell; return the results table's path."""
+def run_cell(spec: SweepSpec, cell: dict[str, Any], out: Path) -> list[list[str]]:
+    """Run one cell here and return its rows of results.csv (one per episode).
 
+    A multi-process cell starts its world and decoy processes on this host, on loopback,
+    with a run id and a port of its own, so cells never hear each other.
+    """
+    cfg = cell_config(spec, cell)
+    t0 = time.monotonic()
+    links: dict[str, Any] = {}
+    late: list[Any] = []
+    if spec.mode == "inprocess":
+        seeds = list(range(spec.first_seed, spec.first_seed + spec.seeds))
+        episodes = episode_metrics(cfg.world, run_inprocess(cfg.world, cfg.learner, seeds))
+    else:
+        name = "cell-" + "-".join(str(v) for v in cell.values()).replace("/", "_")
+        opts = LaunchOptions(out=out / "runs" / name,
+                             agents_per_process=spec.agents_per_process)
+        result = event_loop.run(launch(cfg, opts), loop=LAUNCHER_LOOP)
+        episodes = result.episodes
+        links = result.world.get("links", {})
+        late = [e.get("late_actions", 0) for e in result.world.get("episodes", [])]
+    wall = round(time.monotonic() - t0, 3)
+    rows = []
+    for e, m in enumerate(episodes):
+        d = m.as_dict()
+        rows.append([cell_id(cell), config_hash(spec, cell), *cell.values(),
+                     spec.first_seed + e, *(d[x] for x in METRICS),
+                     *(links.get(x, 0) for x in LINKS), late[e] if e < len(late) else None,
+                     wall])
+    return [["" if v is None else str(v) for v in row] for row in rows]
+
+
+@dataclass
+class SweepReport:
+    """What a sweep did: where its table is, what it ran, reused, retried, lost."""
+
+    results: Path
+    cells: int
+    ran: int = 0
+    reused: int = 0
+    retried: int = 0
+    failed: list[tuple[dict[str, Any], str]] = field(default_factory=list)
+
+
+def _finished(results: Path, spec: SweepSpec) -> tuple[dict[str, list[list[str]]], int]:
+    """The rows of results.csv by config hash, for the cells finished with every seed;
+    and how many rows the file holds in all."""
+    if not results.exists():
+        return {}, 0
+    with results.open(encoding="utf-8", newline="") as fh:
+        reader = csv.reader(fh)
+        header = next(reader, [])
+        table = list(reader)
+    if header != spec.columns:
+        return {}, len(table)  # another grid: nothing to reuse
+    by_hash: dict[str, list[list[str]]] = {}
+    for row in table:
+        by_hash.setdefault(row[1], []).append(row)
+    return {h: rows for h, rows in by_hash.items() if len(rows) == spec.seeds}, len(table)
+
+
+def _write_table(results: Path, spec: SweepSpec, hashes: list[str],
+                 rows: dict[str, list[list[str]]]) -> None:
+    """results.csv in grid order, each cell's rows by seed."""
+    ordered = [r for h in hashes for r in sorted(rows.get(h, []), key=lambda r: int(r[
+        spec.columns.index("seed")]))]
+    write_atomic(results, csv_text(spec.columns, ordered))
+
+
+def run_sweep(spec: SweepSpec, out: Path, progress: Callable[[str], None] | None = None,
+              runner: Executor | None = None) -> SweepReport:
+    """Run every cell not already finished with the same configuration.
+
+    Args:
+        spec: the sweep.
+        out: its folder (results.csv, plots, the run directories of multi-process cells).
+        progress: where progress lines go (default stderr).
+        runner: the executor (default: the one the spec names).
+    """
+    out = out.resolve()
     out.mkdir(parents=True, exist_ok=True)
     results = out / "results.csv"
-    done = _done_cells(results)
     cells = spec.cells()
-    todo = [c for c in cells if cell_id(c) not in done]
-    columns = ["cell", *spec.grid, "seed", *METRICS, *(f"links_{k}" for k in LINKS),
-               "late_actions", "wall_s"]
-    new_file = not results.exists()
-    t_start = time.monotonic()
+    hashes = [config_hash(spec, c) for c in cells]
+    finished, old_rows = _finished(results, spec)
+    rows = {h: r for h, r in finished.items() if h in hashes}
+    todo = [k for k, h in enumerate(hashes) if h not in rows]
+    report = SweepReport(results=results, cells=len(cells), reused=len(cells) - len(todo))
     say = progress or (lambda m: print(m, file=sys.stderr))
-    if done:
-        say(f"resuming: {len(cells) - len(todo)} of {len(cells)} cells already done")
-    with results.open("a", encoding="utf-8", newline="") as fh:
+    if report.reused:
+        say(f"resuming: {report.reused} of {len(cells)} cells already done with the same "
+            "configuration")
+    stale = old_rows - sum(len(r) for r in rows.values())
+    if stale:
+        kept = results.with_name("results.stale.csv")
+        results.replace(kept)
+        say(f"{stale} rows of {results} are of another configuration (or an unfinished "
+            f"cell): moved to {kept.name}, and their cells run again")
+    _write_table(results, spec, hashes, rows)
+    t_start = time.monotonic()
+    with (runner or executor(spec.executor, spec.scheduler, spec.workers)) as ex, \
+            results.open("a", encoding="utf-8", newline="") as fh:
         writer = csv.writer(fh, lineterminator="\n")
-        if new_file:
-            writer.writerow(columns)
-        for k, cell in enumerate(todo):
-            cfg = cell_config(spec, cell)
-            name = "cell-" + "-".join(str(v) for v in cell.values()).replace("/", "_")
-            t0 = time.monotonic()
-            links: dict[str, Any] = {}
-            late: list[Any] = []
-            if spec.mode == "inprocess":
-                seeds = list(range(spec.first_seed, spec.first_seed + spec.seeds))
-                episodes = episode_metrics(cfg.world, run_inprocess(cfg.world, cfg.learner,
-                                                                    seeds))
+        jobs = [(spec, cells[k], out) for k in todo]
+        for done, outcome in enumerate(ex.map(run_cell, jobs), start=1):
+            k = todo[outcome.index]
+            report.retried += outcome.retried
+            if outcome.error is not None:
+                report.failed.append((cells[k], outcome.error))
+                say(f"cell {_short(cells[k])} failed: {outcome.error}")
             else:
-                opts = LaunchOptions(out=out / "runs" / name,
-                                     agents_per_process=spec.agents_per_process)
-                result = event_loop.run(launch(cfg, opts), loop=LAUNCHER_LOOP)
-                episodes = result.episodes
-                links = result.world.get("links", {})
-                late = [e.get("late_actions", 0) for e in result.world.get("episodes", [])]
-            wall = time.monotonic() - t0
-            for e, m in enumerate(episodes):
-                d = m.as_dict()
-                writer.writerow([cell_id(cell), *cell.values(), spec.first_seed + e,
-                                 *(d[x] if d[x] is not None else "" for x in METRICS),
-                                 *(links.get(x, 0) for x in LINKS),
-                                 late[e] if e < len(late) else "", round(wall, 3)])
-            fh.flush()
-            elapsed = time.monotonic() - t_start
-            eta = elapsed / (k + 1) * (len(todo) - k - 1)
-            reached = sum(m.reached for m in episodes)
-            finished = len(cells) - len(todo) + k + 1
-            bar = "#" * round(20 * finished / len(cells))
-            say(f"[{bar:<20}] {finished}/{len(cells)} {_short(cell)}: reached "
-                f"{reached}/{len(episodes)} in {wall:.1f} s (ETA {eta / 60:.1f} min)")
-    return results
+                rows[hashes[k]] = outcome.value
+                writer.writerows(outcome.value)
+                fh.flush()
+                report.ran += 1
+            say(_progress_line(cells[k], outcome.value, report, done, len(todo),
+                               time.monotonic() - t_start, outcome.retried))
+    _write_table(results, spec, hashes, rows)
+    return report
+
+
+def _progress_line(cell: dict[str, Any], rows: list[list[str]] | None, report: SweepReport,
+                   done: int, todo: int, elapsed_s: float, retried: bool) -> str:
+    finished = report.reused + done
+    bar = "#" * round(20 * finished / max(report.cells, 1))
+    eta = elapsed_s / done * (todo - done)
+    what = "failed" if rows is None else (
+        f"reached {sum(r[3 + len(cell)] == 'True' for r in rows)}/{len(rows)}")
+    again = ", retried on another worker" if retried else ""
+    return (f"[{bar:<20}] {finished}/{report.cells} {_short(cell)}: {what}{again} "
+            f"(ETA {eta / 60:.1f} min)")
 
 
 def _short(cell: dict[str, Any]) -> str:
@@ -172,8 +288,8 @@ def plot_sweep(results: Path, out: Path) -> list[Path]:
         rows = list(csv.DictReader(fh))
     if not rows:
         return []
-    dims = [c for c in rows[0] if c not in ("cell", "seed", *METRICS, "late_actions",
-                                              "wall_s") and not c.startswith("links_")]
+    dims = [c for c in rows[0]
+            if c not in (*BOOKKEEPING, *METRICS) and not c.startswith("links_")]
     panels = (("reached", "success rate"), ("time_to_honeypot_s", "time to honeypot (s)"),
               ("worst_case_miss_m", "worst-case miss (m)"),
               ("max_separation_m", "max separation (m)"))

@@ -69,3 +69,24 @@ def test_the_default_sweep_is_valid() -> None:
     assert len(spec.cells()) == 36
     assert len(load_sweep(Path(__file__).parents[2] / "experiments" / "bearing_sweep.toml")
                .cells()) == 13
+
+
+def test_a_cell_is_reused_only_with_the_same_resolved_configuration(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    spec = tmp_path / "b.toml"
+    grid = '[grid]\n"world.attack_bearing_deg" = [180.0, 225.0]\n'
+    spec.write_text('mode = "inprocess"\nseeds = 2\n' + grid)
+    out = tmp_path / "o"
+    assert main(["sweep", str(spec), "--out", str(out)]) == 0
+    first = pd.read_csv(out / "results.csv")
+    capsys.readouterr()
+    spec.write_text('mode = "inprocess"\nseeds = 2\n[base]\nlearner = { rho = 0.95 }\n' + grid)
+    assert main(["sweep", str(spec), "--out", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert "already done" not in err and "moved to results.stale.csv" in err
+    second = pd.read_csv(out / "results.csv")
+    assert len(second) == 4 and set(second["config_hash"]).isdisjoint(first["config_hash"])
+    assert (second["time_to_honeypot_s"] != first["time_to_honeypot_s"]).any()
+    pd.testing.assert_frame_equal(pd.read_csv(out / "results.stale.csv"), first)
+    assert main(["sweep", str(spec), "--out", str(out)]) == 0
+    assert "2 of 2 cells already done" in capsys.readouterr().err
