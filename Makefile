@@ -23,9 +23,9 @@ table: $(STAMP)
 	$(BIN)/decoynet table --seeds 100 --json runs/table1.json
 
 figures: $(STAMP)
-	$(BIN)/decoynet figures --scenario behind --out docs/figures/behind
-	$(BIN)/decoynet figures --scenario front --out docs/figures/front
-	$(BIN)/decoynet figures --scenario curved --out docs/figures/curved
+	$(BIN)/decoynet figures --set world.scenario=behind --out docs/figures/behind
+	$(BIN)/decoynet figures --set world.scenario=front --out docs/figures/front
+	$(BIN)/decoynet figures --set world.scenario=curved --out docs/figures/curved
 
 bench: $(STAMP)
 	$(BIN)/decoynet bench --json runs/bench.json

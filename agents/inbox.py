@@ -1,34 +1,32 @@
-"""What one decoy hears from the others in one episode, through its incoming links.
+"""What one agent hears from the others in one episode, through its incoming links.
 
-Every state message from decoy ``src`` passes the link ``src → me``: the seeded
+Every share from agent ``src`` passes the link ``src → me``: the seeded
 :class:`~comms.links.UnreliableLinks` decides whether it is lost, delayed (delivered a
-number of ticks later), duplicated or reordered. The inbox keeps, for each other decoy,
-the freshest state delivered (and its age), and knows, in lock-step, exactly which
-messages are due at each tick, so that a decoy waits for those and no others.
+number of ticks later), duplicated or reordered. The inbox keeps, for each other agent,
+the freshest share delivered (and its age), and knows, in lock-step, exactly which
+messages are due at each tick, so that an agent waits for those and no others. Under a
+range-limited topology a share is heard only within ``radius_m`` of the sender: both
+shares then carry a ``position`` field.
 """
 
 from __future__ import annotations
 
 import bisect
-import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-import numpy as np
-
+from agents.protocol import Heard
 from comms.links import UnreliableLinks, Verdict
-from comms.messages import AgentState, PeerState
+from comms.messages import LINK_COUNTS, Relayed, Share
 from comms.params import NetworkParams
 from comms.topology import in_range
-from world.dynamics import heading_steps
-from world.params import WorldParams
 
-Heard = AgentState | PeerState
+Kept = Share | Relayed
 
 
 @dataclass
 class LinkCount:
-    """Counts of one incoming link."""
+    """Counts of one incoming link, named as :data:`~comms.messages.LINK_COUNTS`."""
 
     sent: int = 0
     delivered: int = 0
@@ -37,35 +35,29 @@ class LinkCount:
     delayed: int = 0
 
     def row(self, src: int) -> tuple[int, int, int, int, int, int]:
-        return (src, self.sent, self.delivered, self.dropped, self.duplicated, self.delayed)
-
-
-def decoy_position(ft: np.ndarray, attacker: np.ndarray, offset_m: float) -> np.ndarray:
-    """The decoy on the segment FT → attacker, ``offset_m`` from its FT."""
-    d = attacker - ft
-    length = math.hypot(float(d[0]), float(d[1]))
-    return ft + offset_m * d / length if length > 0.0 else ft.copy()
+        """``(src, *LINK_COUNTS)``, a row of a :class:`~comms.messages.LinkReport`."""
+        sent, delivered, dropped, duplicated, delayed = (getattr(self, k) for k in LINK_COUNTS)
+        return (src, sent, delivered, dropped, duplicated, delayed)
 
 
 @dataclass
 class Inbox:
-    """The incoming side of decoy ``me`` in one episode."""
+    """The incoming side of agent ``me`` in one episode."""
 
     me: int
     n: int
-    world: WorldParams
     network: NetworkParams
     links: UnreliableLinks | None
-    history: dict[int, dict[int, Heard]] = field(default_factory=dict)
+    history: dict[int, dict[int, Kept]] = field(default_factory=dict)
     heard_ticks: dict[int, list[int]] = field(default_factory=dict)  # sorted keys of history
     arrived: set[tuple[int, int]] = field(default_factory=set)
-    pending: list[tuple[int, AgentState]] = field(default_factory=list)
+    pending: list[tuple[int, Share]] = field(default_factory=list)
     counts: dict[int, LinkCount] = field(default_factory=dict)
     untallied: list[tuple[int, int, Verdict | None]] = field(default_factory=list)
     events: list[tuple[int, int, str, int]] = field(default_factory=list)
     tick: int = -1
-    own: AgentState | None = None
-    hold: Callable[[float, AgentState, int], None] | None = None
+    own: Share | None = None
+    hold: Callable[[float, Share, int], None] | None = None
 
     def _count(self, src: int) -> LinkCount:
         c = self.counts.get(src)
@@ -73,7 +65,7 @@ class Inbox:
             c = self.counts[src] = LinkCount()
         return c
 
-    def arrive(self, msg: AgentState) -> bool:
+    def arrive(self, msg: Share) -> bool:
         """A message from the network; True if it was delivered now.
 
         A message is counted (and its link events logged) once this decoy reaches its
@@ -87,14 +79,8 @@ class Inbox:
         if not self.links.adj[src, self.me]:
             return False
         verdict = self.links.decide(src, self.me, msg.tick)
-        if verdict.deliver and self.network.topology.name == "range":
-            own = self.own
-            if own is not None and not in_range(
-                decoy_position(msg.ft, msg.attacker, self.world.decoy_offset_m),
-                decoy_position(own.ft, own.attacker, self.world.decoy_offset_m),
-                self.network.topology.radius_m,
-            ):
-                verdict = Verdict(False, "out_of_range")
+        if verdict.deliver and self.network.topology.name == "range" and not self._in_range(msg):
+            verdict = Verdict(False, "out_of_range")
         self._tally(msg.tick, src, verdict)
         if not verdict.deliver:
             return False
@@ -105,6 +91,15 @@ class Inbox:
             self.hold(verdict.delay_ms, msg, delay)  # real time: held on the wall clock
             return False
         return self.route(msg, delay)
+
+    def _in_range(self, msg: Share) -> bool:
+        """Whether the sender was within the radius (a share without a position, or before
+        this agent has one, always is)."""
+        theirs = msg.data.get("position")
+        mine = None if self.own is None else self.own.data.get("position")
+        if theirs is None or mine is None:
+            return True
+        return bool(in_range(theirs, mine, self.network.topology.radius_m))
 
     def _tally(self, tick: int, src: int, verdict: Verdict | None) -> None:
         if tick > self.tick:
@@ -128,14 +123,14 @@ class Inbox:
             count.duplicated += 1
             self.events.append((tick, src, "duplicated", delay + 1))
 
-    def route(self, msg: AgentState, delay_ticks: int) -> bool:
+    def route(self, msg: Share, delay_ticks: int) -> bool:
         """Deliver now if due by the current tick, else hold until its tick."""
         if msg.tick + delay_ticks <= self.tick:
             return self._deliver(msg)
         self.pending.append((msg.tick + delay_ticks, msg))
         return False
 
-    def _deliver(self, msg: AgentState, count: bool = True) -> bool:
+    def _deliver(self, msg: Share, count: bool = True) -> bool:
         if count:
             self._count(msg.agent).delivered += 1
         self.arrived.add((msg.agent, msg.tick))
@@ -146,17 +141,17 @@ class Inbox:
                     self._keep(peer)
         return True
 
-    def _keep(self, heard: Heard) -> None:
+    def _keep(self, heard: Kept) -> None:
         states = self.history.setdefault(heard.agent, {})
         if heard.tick not in states:
             bisect.insort(self.heard_ticks.setdefault(heard.agent, []), heard.tick)
         states[heard.tick] = heard
 
-    def latest(self, j: int, tick: int) -> Heard | None:
-        """The freshest state of decoy j heard for a tick no later than ``tick``.
+    def latest(self, j: int, tick: int) -> Kept | None:
+        """The freshest share of agent j heard for a tick no later than ``tick``.
 
-        A decoy may already have shared its state for the next tick; it is not used before
-        its time, so what a decoy knows at a tick never depends on scheduling.
+        An agent may already have shared its forecast for the next tick; it is not used
+        before its time, so what an agent knows at a tick never depends on scheduling.
         """
         ticks = self.heard_ticks.get(j)
         if not ticks:
@@ -198,30 +193,29 @@ class Inbox:
             expected = {e for e in expected if e[1] < tick}  # range is decided on arrival
         return len(expected - self.arrived)
 
+    def heard(self, tick: int) -> dict[int, Heard]:
+        """Each peer's freshest share for a tick no later than ``tick``, with its age."""
+        return {j: Heard(k.data, k.tick, tick - k.tick) for j, k in self.heard_latest(tick)}
+
     def ages(self, tick: int) -> tuple[int, ...]:
-        """Per decoy, how many ticks old the freshest state heard is (-1: never; 0: me)."""
+        """Per agent, how many ticks old the freshest share heard is (-1: never; 0: me)."""
         out = []
         for j in range(self.n):
             heard = self.latest(j, tick)
             out.append(0 if j == self.me else -1 if heard is None else tick - heard.tick)
         return tuple(out)
 
-    def estimate(
-        self, j: int, tick: int
-    ) -> tuple[np.ndarray, int, np.ndarray, float, float] | None:
-        """Decoy j's state at ``tick`` as this decoy believes it: the freshest heard, or
-        extrapolated from it along its last heading and speed (dead reckoning)."""
-        heard = self.latest(j, tick)
-        if heard is None:
-            return None
-        ft, att = heard.ft, heard.attacker
-        age = tick - heard.tick
-        if age > 0 and self.network.peer_estimate == "dead_reckoning":
-            step = heading_steps(self.world)[heard.heading]
-            ft = ft + age * step
-            v = self.world.dt_s * self.world.attacker_speed_mps
-            att = att + age * v * np.array([math.cos(heard.gamma), math.sin(heard.gamma)])
-        return ft, heard.heading, att, heard.gamma, heard.los
+    def relayable(self, tick: int) -> tuple[Relayed, ...]:
+        """The freshest shares of the others, to forward when the run relays."""
+        if not self.network.relay:
+            return ()
+        return tuple(Relayed(tick=k.tick, agent=j, data=k.data)
+                     for j, k in self.heard_latest(tick))
+
+    def heard_latest(self, tick: int) -> list[tuple[int, Kept]]:
+        """``(j, share)`` for every other agent heard from by ``tick``."""
+        return [(j, k) for j in range(self.n)
+                if j != self.me and (k := self.latest(j, tick)) is not None]
 
     def take_events(self) -> tuple[tuple[int, int, str, int], ...]:
         """The link events since the last call."""

@@ -54,6 +54,10 @@ class LearnerParams(BaseModel):
     initial_policy: Literal["uniform", "dirichlet"] = Field(
         "uniform", description="initial policy over the feasible headings"
     )
+    peer_estimate: Literal["last", "dead_reckoning"] = Field(
+        "last", description="a silent peer: its last state as heard, or extrapolated along "
+        "its last heading and speed"
+    )
 
     @field_validator("rho")
     @classmethod

@@ -124,6 +124,14 @@ class RegretMatcher:
         """The average regret vector ``R̄`` (a copy)."""
         return self._average.copy()
 
+    def restore(self, average: F64, t: int) -> None:
+        """Resume from a saved :attr:`average_regret` after ``t`` updates (a checkpoint)."""
+        avg = np.asarray(average, dtype=np.float64)
+        if avg.shape != (self.n_actions,) or t < 0:
+            raise ValueError(f"a saved regret vector of shape ({self.n_actions},) and t >= 0 "
+                             f"is needed, got {avg.shape} and {t}")
+        self._average, self._t = avg.copy(), int(t)
+
     def _mask(self, mask: Mask | None) -> Mask:
         if mask is None:
             return np.ones(self.n_actions, dtype=bool)

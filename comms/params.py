@@ -42,18 +42,13 @@ class RuntimeParams(BaseModel):
 
 
 class NetworkParams(BaseModel):
-    """The agent-to-agent network: its topology, its faults, and what a decoy does with
-    what it does not hear."""
+    """The agent-to-agent network: its topology, its faults, and whether agents relay."""
 
     model_config = ConfigDict(frozen=True, extra="forbid")
 
     topology: TopologyParams = Field(default_factory=TopologyParams)
     faults: FaultParams = Field(default_factory=FaultParams)
-    peer_estimate: Literal["last", "dead_reckoning"] = Field(
-        "last", description="a silent peer: its last state as heard, or extrapolated along "
-        "its last heading and speed"
-    )
-    relay: bool = Field(False, description="decoys forward the freshest states they hold")
+    relay: bool = Field(False, description="agents forward the freshest shares they hold")
 
     @property
     def ideal(self) -> bool:

@@ -91,21 +91,21 @@ async def zenoh_rtt(n: int = 2000, payload_bytes: int = 64) -> dict[str, float]:
 
 
 def _message_sizes(n_agents: int) -> tuple[int, int, int]:
-    """Encoded sizes of a tick's observation, state and action in the paper scenario."""
+    """Encoded sizes of a tick's observation, share and action in the paper scenario."""
     from comms.codec import encode
-    from comms.messages import Action, AgentState, Observation
-    from world import dynamics as dyn
+    from comms.messages import Action, Observation, Share
+    from world.honeypot import HoneypotWorld
     from world.params import WorldParams
 
-    s = dyn.initial(WorldParams(n_agents=n_agents))
-    common = {"episode": 0, "tick": 100, "agent": 0, "ft": s.ft[0, 0],
-              "heading": int(s.ft_heading[0, 0]), "attacker": s.attacker[0, 0],
-              "gamma": float(s.gamma[0, 0]), "los": float(s.los[0, 0])}
-    obs = Observation(**common, ship=s.ship[0], honeypot=s.honeypot[0])
-    state = AgentState(**common)
-    action = Action(episode=0, tick=100, agent=0, heading=3, reward=-123.4, max_regret=5.6,
-                    fallback=False, stale_peers=0)
-    return len(encode(obs)), len(encode(state)), len(encode(action))
+    world = HoneypotWorld(WorldParams(n_agents=n_agents))
+    obs = world.observe(0)
+    tag = {"schema_name": world.schema.name, "schema_version": world.schema.version,
+           "episode": 0, "tick": 100, "agent": 0}
+    share = {k: obs[k] for k in ("ft", "heading", "attacker", "gamma", "los")}
+    return (len(encode(Observation(**tag, data=obs))),
+            len(encode(Share(**tag, data={**share, "position": obs["ft"]}))),
+            len(encode(Action(**tag, data={"heading": 3}, report={
+                "reward": -123.4, "max_regret": 5.6, "fallback": False}))))
 
 
 async def tick_floor(n_agents: int = 4, ticks: int = 2000, warmup: int = 200) -> dict[str, Any]:
@@ -174,21 +174,21 @@ async def work_in_memory(n_agents: int = 4, episodes: int = 2) -> dict[str, Any]
 
     from agents.node import AgentProcess
     from comms.memory import MemoryHub, MemoryTransport
-    from experiments.processes import world_node
-    from world.recorder import TraceWriter
+    from experiments.processes import make_agent, world_node
 
     cfg = ExperimentConfig.model_validate({"episodes": episodes,
                                            "world": {"n_agents": n_agents}})
     hub = MemoryHub()
     with tempfile.TemporaryDirectory(prefix="decoynet-bench-") as tmp:
-        trace = TraceWriter(Path(tmp) / "trace.csv")
-        world = world_node(cfg, "bench", MemoryTransport(hub), trace)
-        decoys = [AgentProcess(MemoryTransport(hub), "bench", [i]) for i in range(n_agents)]
+        world = world_node(cfg, "bench", MemoryTransport(hub), Path(tmp))
+        decoys = [AgentProcess(MemoryTransport(hub), "bench", [i], make_agent)
+                  for i in range(n_agents)]
         async with asyncio.TaskGroup() as tg:
             for d in decoys:
                 tg.create_task(d.serve())
             report = await tg.create_task(world.serve())
-        trace.close()
+        if world.trace is not None:
+            world.trace.close()
     ticks = sum(e.ticks + 1 for e in report.episodes)
     cpu = sum(e.cpu_s for e in report.episodes)
     return {"n_agents": n_agents, "ticks": ticks, "cpu_ms_per_tick": 1e3 * cpu / ticks}

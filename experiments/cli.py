@@ -73,7 +73,8 @@ def _add_network_args(p: argparse.ArgumentParser) -> None:
                    help="bursty loss, as netem's gemodel (fractions)")
     g.add_argument("--relay", action="store_true", help="decoys relay what they heard")
     g.add_argument("--dead-reckoning", action="store_true",
-                   help="extrapolate silent peers along their last heading")
+                   help="honeypot: extrapolate silent peers along their last heading "
+                   "(learner.peer_estimate)")
 
 
 def _network_overrides(args: argparse.Namespace) -> dict[str, Any]:
@@ -98,7 +99,7 @@ def _network_overrides(args: argparse.Namespace) -> dict[str, Any]:
     if getattr(args, "relay", False):
         out["network.relay"] = True
     if getattr(args, "dead_reckoning", False):
-        out["network.peer_estimate"] = "dead_reckoning"
+        out["learner.peer_estimate"] = "dead_reckoning"
     return out
 
 
@@ -114,19 +115,38 @@ def _add_runtime_args(p: argparse.ArgumentParser) -> None:
 def _add_config_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--config", type=Path, metavar="FILE.toml",
                    help="experiment config (TOML); see `decoynet config` for every field")
-    p.add_argument("--scenario", choices=["behind", "front", "curved"],
-                   help="override world.scenario")
-    p.add_argument("--bearing", type=float, metavar="DEG",
-                   help="override world.attack_bearing_deg (compass bearing of the attack)")
-    p.add_argument("--agents", type=int, metavar="N", help="override world.n_agents")
+    p.add_argument("--scenario", metavar="NAME",
+                   help="the scenario: honeypot (default), matrix, pettingzoo, or "
+                   "package.module:attribute naming your own")
+    p.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
+                   help="set any config field, e.g. --set world.scenario=front or --set "
+                   "learner.rho=0.95 (VALUE as in TOML; repeatable)")
+    p.add_argument("--agents", type=int, metavar="N",
+                   help="override world.n_agents (in a world that has it)")
+
+
+def _set_overrides(pairs: Sequence[str]) -> dict[str, Any]:
+    """``--set FIELD=VALUE`` pairs as dotted overrides, each VALUE read as TOML (a bare
+    word as text)."""
+    import tomllib
+
+    out: dict[str, Any] = {}
+    for pair in pairs:
+        field, eq, text = pair.partition("=")
+        if not eq or not field.strip():
+            raise ExperimentError(f"--set takes FIELD=VALUE, got {pair!r}")
+        try:
+            value: Any = tomllib.loads(f"v = {text}")["v"]
+        except tomllib.TOMLDecodeError:
+            value = text
+        out[field.strip()] = value
+    return out
 
 
 def _config_from(args: argparse.Namespace) -> ExperimentConfig:
     overrides: dict[str, Any] = {}
     if getattr(args, "scenario", None):
-        overrides["world.scenario"] = args.scenario
-    if getattr(args, "bearing", None) is not None:
-        overrides["world.attack_bearing_deg"] = args.bearing
+        overrides["scenario"] = args.scenario
     if getattr(args, "agents", None) is not None:
         overrides["world.n_agents"] = args.agents
     if getattr(args, "seed", None) is not None:
@@ -140,6 +160,7 @@ def _config_from(args: argparse.Namespace) -> ExperimentConfig:
     if getattr(args, "deadline", None) is not None:
         overrides["runtime.action_deadline_s"] = args.deadline
     overrides.update(_network_overrides(args))
+    overrides.update(_set_overrides(getattr(args, "set", [])))
     return load_config(getattr(args, "config", None), overrides)
 
 
@@ -180,7 +201,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, help="run directory (default runs/<run id>)")
     p.add_argument("--json", type=Path, metavar="PATH", help="write the metrics as JSON")
     p.add_argument("--inprocess", action="store_true",
-                   help="run the same config in process instead, for comparison")
+                   help="run the same world and agents in this process, over the in-memory "
+                   "transport: the same network, faults and run directory, no Zenoh")
     p.add_argument("--listen", metavar="ENDPOINT",
                    help="expose the run on this endpoint (a router; `decoynet watch` there)")
     p.add_argument("--agents-per-process", type=_positive, default=1, metavar="K",
@@ -374,42 +396,32 @@ def _cmd_agent(args: argparse.Namespace) -> int:
     return 0
 
 
-def _paper_row(cfg: ExperimentConfig) -> str | None:
-    from experiments.config import PAPER_TABLE1
-
-    lp = cfg.learner
-    if cfg.world.scenario != "behind" or cfg.world.n_agents != 4:
-        return None
-    name = ("non_cooperative" if lp.reward == "non_cooperative" else
-            "rm_rho_1_over_t" if lp.rho is None else "rm_rho_0.95" if lp.rho == 0.95 else None)
-    if name is None:
-        return None
-    p = PAPER_TABLE1[name]
-    t = "not reached" if p["time_mean"] is None else f"{p['time_mean']} ± {p['time_std']} s"
-    return (f"{'paper':>7} {name:>8}: time {t}, worst miss {p['miss_mean']} ± "
-            f"{p['miss_std']} m, max separation {p['sep_mean']} ± {p['sep_std']} m")
-
-
-def _print_metrics(episodes: list[Any], cfg: ExperimentConfig) -> None:
-    print(f"{'episode':>7} {'reached':>8} {'time to honeypot':>17} {'worst miss':>11} "
-          f"{'max separation':>15}")
+def _print_metrics(episodes: list[dict[str, Any]], cfg: ExperimentConfig) -> None:
+    """One line per episode with the scenario's metrics, then its notes."""
+    names = list(cfg.plugin.metric_names) or (list(episodes[0]) if episodes else [])
+    print(f"{'episode':>7} " + " ".join(f"{n:>20}" for n in names))
     for k, e in enumerate(episodes):
-        t = "not reached" if e.time_to_honeypot_s is None else f"{e.time_to_honeypot_s:.1f} s"
-        print(f"{k:>7} {e.reached!s:>8} {t:>17} {e.worst_case_miss_m:>9.1f} m "
-              f"{e.max_separation_m:>13.1f} m")
-    paper = _paper_row(cfg)
-    if paper:
-        print(paper)
+        print(f"{k:>7} " + " ".join(f"{_fmt(e.get(n)):>20}" for n in names))
+    notes = cfg.plugin.notes
+    for line in notes(cfg.world, cfg.learner) if notes else []:
+        print(line)
+
+
+def _fmt(value: Any) -> str:
+    if value is None:
+        return "-"
+    if isinstance(value, float):
+        return f"{value:.4g}" if abs(value) < 1e-2 else f"{value:.1f}"
+    return str(value)
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from experiments.inprocess import run_inprocess
-    from experiments.metrics import episode_metrics, summarise
     from experiments.processes import (
         LAUNCHER_LOOP,
         LaunchOptions,
         launch,
         new_run_id,
+        run_in_memory,
         run_json,
         until_signal,
     )
@@ -417,36 +429,25 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
     cfg = _config_from(args)
     run_id = args.run_id or new_run_id()
-    seeds = list(range(cfg.seed, cfg.seed + cfg.episodes))
-    if args.inprocess:
-        trace = run_inprocess(cfg.world, cfg.learner, seeds)
-        episodes = episode_metrics(cfg.world, trace)
-        doc: dict[str, Any] = {"seed": cfg.seed, "inprocess": True,
-                               "episodes": [e.as_dict() for e in episodes]}
-        complete = True
-    else:
-        out = args.out or Path("runs") / run_id
-        opts = LaunchOptions(out=out, listen=args.listen, run_id=run_id,
-                             agents_per_process=args.agents_per_process, verbose=args.verbose,
-                             restart=args.restart, restart_limit=args.restart_limit,
-                             secure=args.secure,
-                             on_progress=lambda m: print(m, file=sys.stderr))
-        try:
-            result = event_loop.run(until_signal(launch(cfg, opts)), loop=LAUNCHER_LOOP)
-        except KeyboardInterrupt:
-            print(f"interrupted: what was recorded is in {out} (marked incomplete)",
-                  file=sys.stderr)
-            return 130
-        episodes, complete = result.episodes, result.complete
-        doc = run_json(cfg, result)
-        print(f"run directory: {out}", file=sys.stderr)
-    _print_metrics(episodes, cfg)
-    if len(episodes) > 1:
-        s = summarise(episodes)
-        print(f"mean over {len(episodes)} episodes: reached {s['reached_fraction']:.0%}")
+    out = args.out or Path("runs") / run_id
+    opts = LaunchOptions(out=out, listen=args.listen, run_id=run_id,
+                         agents_per_process=args.agents_per_process, verbose=args.verbose,
+                         restart=args.restart, restart_limit=args.restart_limit,
+                         secure=args.secure, on_progress=lambda m: print(m, file=sys.stderr))
+    job = (run_in_memory(cfg, out, run_id, args.agents_per_process) if args.inprocess
+           else launch(cfg, opts))
+    try:
+        result = event_loop.run(until_signal(job), loop=LAUNCHER_LOOP)
+    except KeyboardInterrupt:
+        print(f"interrupted: what was recorded is in {out} (marked incomplete)",
+              file=sys.stderr)
+        return 130
+    doc = run_json(cfg, result)
+    print(f"run directory: {out}", file=sys.stderr)
+    _print_metrics(result.episodes, cfg)
     if args.json:
         write_json(args.json, doc)
-    return 0 if complete else 1
+    return 0 if result.complete else 1
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
@@ -465,7 +466,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
                   file=sys.stderr)
         for cell, error in report.failed:
             print(f"decoynet sweep: cell {cell} failed: {error}", file=sys.stderr)
-    for path in plot_sweep(results, out):
+    for path in plot_sweep(spec, results, out):
         print(path)
     print(results)
     if failed:

@@ -1,15 +1,17 @@
-"""Experiment configuration: world + learner + seeding, from TOML or defaults.
+"""Experiment configuration: scenario, world, learner, seeding, runtime and network, from
+TOML or defaults.
 
 A TOML file mirrors :class:`ExperimentConfig`::
 
+    scenario = "honeypot"     # or "matrix", "pettingzoo", "package.module:attribute"
     seed = 0
     episodes = 1
 
-    [world]
+    [world]                   # the scenario's world parameters
     scenario = "behind"
     n_agents = 4
 
-    [learner]
+    [learner]                 # the scenario's learner parameters
     rho = 0.95
 
 Unknown keys and out-of-range values are refused with an error that names the field.
@@ -21,11 +23,13 @@ import tomllib
 from pathlib import Path
 from typing import Any
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic_core import InitErrorDetails
 
 from agents.params import LearnerParams
 from comms.params import NetworkParams, RuntimeParams
 from experiments.errors import ConfigError
+from experiments.scenarios import Scenario, ScenarioError, resolve
 from world.params import WorldParams
 
 #: The three schemes of Table 1, as overrides of the learner parameters.
@@ -53,16 +57,60 @@ PAPER_TABLE1: dict[str, dict[str, float | None]] = {
 
 
 class ExperimentConfig(BaseModel):
-    """One experiment: the world, the learners, the seed and the number of episodes."""
+    """One experiment: the scenario, its world and learners, the seed and the number of
+    episodes, and how the runtime and the network carry it.
+
+    ``world`` and ``learner`` are validated by the scenario's own models
+    (:attr:`~experiments.scenarios.Scenario.world_params`, ``learner_params``).
+    """
 
     model_config = ConfigDict(frozen=True, extra="forbid")
 
+    scenario: str = Field(
+        "honeypot", description="the scenario: honeypot, matrix, pettingzoo, or "
+        "package.module:attribute naming your own")
     seed: int = Field(0, ge=0, description="root seed of the run")
     episodes: int = Field(1, ge=1, le=100_000, description="episodes, seeds seed … seed+K−1")
-    world: WorldParams = Field(default_factory=WorldParams)
-    learner: LearnerParams = Field(default_factory=LearnerParams)
+    world: Any = Field(default_factory=WorldParams, description="the scenario's world")
+    learner: Any = Field(default_factory=LearnerParams, description="the scenario's learners")
     runtime: RuntimeParams = Field(default_factory=RuntimeParams)
     network: NetworkParams = Field(default_factory=NetworkParams)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _scenario_tables(cls, data: Any) -> Any:
+        if not isinstance(data, dict):
+            return data
+        name = data.get("scenario", "honeypot")
+        try:
+            plugin = resolve(name)
+        except ScenarioError as exc:
+            raise ValidationError.from_exception_data("ExperimentConfig", [
+                {"type": "value_error", "loc": ("scenario",), "input": name,
+                 "ctx": {"error": exc}}]) from None
+        out = dict(data)
+        errors: list[InitErrorDetails] = []
+        for table, model in (("world", plugin.world_params), ("learner", plugin.learner_params)):
+            value = data.get(table, {})
+            if isinstance(value, model):
+                continue
+            try:
+                out[table] = model.model_validate(value)
+            except ValidationError as exc:
+                errors += _located(table, exc)
+        if errors:
+            raise ValidationError.from_exception_data("ExperimentConfig", errors)
+        return out
+
+    @property
+    def plugin(self) -> Scenario:
+        """The scenario's plug-in."""
+        return resolve(self.scenario)
+
+    @property
+    def n_agents(self) -> int:
+        """How many agents the world has."""
+        return int(self.world.n_agents)
 
     def with_scheme(self, scheme: str) -> ExperimentConfig:
         """This config with the learner overridden by one of Table 1's schemes."""
@@ -70,6 +118,13 @@ class ExperimentConfig(BaseModel):
             raise ConfigError(f"unknown scheme {scheme!r}; choose one of {sorted(SCHEMES)}")
         learner = self.learner.model_copy(update=SCHEMES[scheme])
         return self.model_copy(update={"learner": LearnerParams(**learner.model_dump())})
+
+
+def _located(table: str, exc: ValidationError) -> list[InitErrorDetails]:
+    """The errors of a scenario's table, located under ``table``."""
+    return [{"type": e["type"], "loc": (table, *e["loc"]), "input": e["input"],
+             **({"ctx": e["ctx"]} if "ctx" in e else {})}  # type: ignore[typeddict-item]
+            for e in exc.errors()]
 
 
 def format_validation_error(exc: ValidationError, source: str) -> str:

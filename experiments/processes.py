@@ -1,7 +1,8 @@
-"""Process entry points (``decoynet world``, ``decoynet agent``) and the launcher.
+"""Process entry points (``decoynet world``, ``decoynet agent``) and the launcher, for any
+scenario.
 
 The launcher (``decoynet run``) opens a Zenoh router on one endpoint (which also lets
-anyone watch the run), starts the world and the decoy processes in a process group of
+anyone watch the run), starts the world and the agent processes in a process group of
 their own, connected to it as peers that then link to each other directly, waits for
 them, and writes the run directory:
 
@@ -9,9 +10,10 @@ them, and writes the run directory:
 ``config.toml``    the resolved configuration
 ``run.json``       run id, seed, command line, versions, status (complete or not)
 ``processes.json`` role → pid, written as soon as the children start
-``trace.csv``      every state, action and reward, per (episode, tick, agent)
+``trace.csv``      what the world records, every action and report, per (episode, tick,
+                   agent)
 ``world.json``     the world's report: late actions and rejected messages
-``metrics.json``   Table 1's metrics per episode
+``metrics.json``   the scenario's metrics per episode
 ``logs/``          each child's output
 =================  ==========================================================
 """
@@ -35,21 +37,23 @@ from pathlib import Path
 from typing import Any, Literal, TypeVar
 
 from agents.node import AgentProcess
+from agents.protocol import Agent
 from comms.codec import decode
 from comms.errors import MalformedMessage
 from comms.keys import Keys
 from comms.loop import EventLoop
 from comms.loop import chosen as chosen_loop
-from comms.messages import EpisodeEnd
+from comms.messages import EpisodeEnd, Info
 from comms.session import SessionConfig
 from comms.transport import Subscription, Transport
 from comms.zenoh_transport import ZenohTransport
 from experiments.config import ExperimentConfig
 from experiments.errors import ExperimentError
-from experiments.metrics import EpisodeMetrics, episode_metrics
-from experiments.records import read_trace, write_atomic, write_json
+from experiments.records import write_atomic, write_json
+from experiments.scenarios import resolve
 from experiments.toml_out import to_toml
 from world.node import WorldNode
+from world.protocol import World
 from world.recorder import TraceWriter
 
 log = logging.getLogger(__name__)
@@ -101,40 +105,63 @@ async def until_signal(coro: Awaitable[T]) -> T:
             loop.remove_signal_handler(sig)
 
 
-def world_node(cfg: ExperimentConfig, run: str, transport: Transport,
-               trace: TraceWriter | None) -> WorldNode:
-    """The world node of run ``run`` for ``cfg`` on ``transport`` (a custom topology's file
-    is read here, once, and travels inlined to the decoys)."""
+def run_info(cfg: ExperimentConfig, run: str, world: World) -> Info:
+    """The configuration the world announces to every agent of run ``run`` (a custom
+    topology's file is read here, once, and travels inlined)."""
     network = cfg.network.model_copy(update={"topology": cfg.network.topology.inlined()})
-    return WorldNode(transport, run, cfg.world, cfg.learner.model_dump(mode="json"), cfg.seed,
-                     cfg.episodes, cfg.runtime, trace, network.model_dump(mode="json"))
+    rt = cfg.runtime
+    return Info(
+        run=run, scenario=cfg.scenario, schema_name=world.schema.name,
+        schema_version=world.schema.version, n_agents=world.n_agents, episodes=cfg.episodes,
+        seed=cfg.seed, world=cfg.world.model_dump(mode="json"),
+        learner=cfg.learner.model_dump(mode="json"), realtime=rt.realtime, speed=rt.speed,
+        dt_s=world.dt_s, peer_deadline_s=rt.peer_deadline_s,
+        network=network.model_dump(mode="json"), rejoin=rt.rejoin,
+        checkpoint_every=rt.checkpoint_every)
+
+
+def world_node(cfg: ExperimentConfig, run: str, transport: Transport,
+               out: Path | None) -> WorldNode:
+    """The world node of run ``run`` for ``cfg`` on ``transport``, recording its trace (and,
+    on a faulty network, its link events) in ``out``; the caller closes ``node.trace``."""
+    world = cfg.plugin.world(cfg.world)
+    trace = None
+    if out is not None:
+        trace = TraceWriter(out / "trace.csv", world.schema, world.n_agents)
+        if not cfg.network.ideal:
+            trace.log_links(out / "links.csv")
+    return WorldNode(transport, world, run_info(cfg, run, world), cfg.runtime, trace)
+
+
+def make_agent(info: Info, agent: int) -> Agent:
+    """Agent ``agent`` of the run ``info`` describes, made by its scenario's plug-in."""
+    plugin = resolve(info.scenario)
+    return plugin.agent(plugin.world_params.model_validate(info.world),
+                        plugin.learner_params.model_validate(info.learner), agent)
 
 
 async def world_process(
     cfg: ExperimentConfig, run: str, session: SessionConfig, out: Path | None
 ) -> dict[str, Any]:
     """``decoynet world``: serve one run; write ``trace.csv`` and ``world.json`` in ``out``."""
-    trace = TraceWriter(out / "trace.csv") if out is not None else None
-    if trace is not None and out is not None and not cfg.network.ideal:
-        trace.log_links(out / "links.csv")
     node: WorldNode | None = None
     try:
         async with ZenohTransport.open(session) as transport:
-            node = world_node(cfg, run, transport, trace)
+            node = world_node(cfg, run, transport, out)
             report = await node.serve()
             return report.as_dict()
     finally:
-        if trace is not None:
-            trace.close()
+        if node is not None and node.trace is not None:
+            node.trace.close()
         if out is not None and node is not None:
             write_json(out / "world.json", node.report.as_dict())
 
 
 async def agent_process(run: str, ids: Sequence[int], session: SessionConfig,
                         checkpoint_dir: Path | None = None) -> dict[str, Any]:
-    """``decoynet agent``: host decoys ``ids`` until the world shuts the run down."""
+    """``decoynet agent``: host agents ``ids`` until the world shuts the run down."""
     async with ZenohTransport.open(session) as transport:
-        stats = await AgentProcess(transport, run, ids, checkpoint_dir).serve()
+        stats = await AgentProcess(transport, run, ids, make_agent, checkpoint_dir).serve()
     return {"rejected": dict(stats.rejected), "stale_peer_ticks": stats.stale_peer_ticks,
             "episodes": stats.episodes}
 
@@ -162,7 +189,7 @@ class LaunchResult:
     run_id: str
     out: Path
     complete: bool
-    episodes: list[EpisodeMetrics] = field(default_factory=list)
+    episodes: list[dict[str, Any]] = field(default_factory=list)
     world: dict[str, Any] = field(default_factory=dict)
     endpoint: str = ""
     failures: list[str] = field(default_factory=list)
@@ -192,7 +219,7 @@ async def launch(cfg: ExperimentConfig, opts: LaunchOptions) -> LaunchResult:
     endpoint = opts.listen or f"{proto}/127.0.0.1:{free_port()}"
     child_session = ["--connect", endpoint, "--listen", f"{proto}/127.0.0.1:0"]
     verbose = ["-v"] * opts.verbose
-    n = cfg.world.n_agents
+    n = cfg.n_agents
     k = max(1, opts.agents_per_process)
     if opts.secure is not None and k > 1:
         raise ExperimentError("--secure gives each decoy its own certificate: use one decoy "
@@ -260,6 +287,44 @@ async def launch(cfg: ExperimentConfig, opts: LaunchOptions) -> LaunchResult:
                                       "failures": children.failures})
     if children.failures:
         raise ChildFailed("\n".join(children.failures))
+    return result
+
+
+async def run_in_memory(cfg: ExperimentConfig, out: Path, run_id: str | None = None,
+                        agents_per_process: int = 1) -> LaunchResult:
+    """Run ``cfg`` in this process: the same world node and agent processes as
+    :func:`launch`, over the in-memory transport, with the same network, faults and run
+    directory; a lock-step run gives the same trace as over Zenoh."""
+    from comms.memory import MemoryHub, MemoryTransport
+
+    run_id = run_id or new_run_id()
+    write_json(out / "run.json", {**_run_record(run_id, cfg, "running"), "transport": "memory"})
+    write_atomic(out / "config.toml", to_toml(cfg.model_dump(mode="json")))
+    hub = MemoryHub()
+    node = world_node(cfg, run_id, MemoryTransport(hub), out)
+    n, k = cfg.n_agents, max(1, agents_per_process)
+    procs = [AgentProcess(MemoryTransport(hub), run_id, list(range(s, min(s + k, n))),
+                          make_agent, out / "checkpoints") for s in range(0, n, k)]
+    status = "failed"
+    try:
+        async with asyncio.TaskGroup() as tg:
+            for proc in procs:
+                tg.create_task(proc.serve(), name=f"agents-{proc.ids[0]}")
+            await asyncio.sleep(0)
+            report = await tg.create_task(node.serve(), name="world")
+        status = "complete" if report.complete else "incomplete"
+    except (asyncio.CancelledError, KeyboardInterrupt):
+        status = "interrupted"
+        raise
+    finally:
+        if node.trace is not None:
+            node.trace.close()
+        result = LaunchResult(run_id=run_id, out=out, complete=status == "complete",
+                              world=node.report.as_dict())
+        write_json(out / "world.json", result.world)
+        _collect(cfg, result, out)
+        write_json(out / "run.json", {**_run_record(run_id, cfg, status),
+                                      "transport": "memory"})
     return result
 
 
@@ -372,11 +437,10 @@ def _collect(cfg: ExperimentConfig, result: LaunchResult, out: Path) -> LaunchRe
     trace_path = out / "trace.csv"
     if trace_path.exists():
         try:
-            trace, _ = read_trace(trace_path, cfg.world, cfg.learner, cfg.seed)
+            result.episodes = cfg.plugin.metrics(cfg.world, cfg.learner, trace_path, cfg.seed)
         except ValueError as exc:
             log.warning("no metrics: %s", exc)
             return result
-        result.episodes = episode_metrics(cfg.world, trace)
         write_json(out / "metrics.json", run_json(cfg, result))
     return result
 
@@ -388,7 +452,8 @@ def run_json(cfg: ExperimentConfig, result: LaunchResult) -> dict[str, Any]:
         "seed": cfg.seed,
         "run_id": result.run_id,
         "complete": result.complete,
-        "episodes": [e.as_dict() for e in result.episodes],
+        "scenario": cfg.scenario,
+        "episodes": result.episodes,
         "late_actions": late,
         "rejected": result.world.get("rejected", {}),
         "outages": result.world.get("outages", []),

@@ -22,8 +22,9 @@ from numpy.typing import NDArray
 from agents.params import LearnerParams
 from experiments.inprocess import Trace, observe
 from world.dynamics import WorldState
+from world.honeypot import schema
 from world.params import WorldParams
-from world.recorder import TRACE_COLUMNS as RAW_COLUMNS
+from world.recorder import trace_columns
 
 TRACE_COLUMNS: tuple[str, ...] = (
     "tick", "time_s", "agent", "ship_x", "ship_y", "honeypot_x", "honeypot_y", "ft_x", "ft_y",
@@ -109,15 +110,17 @@ def read_trace(
     killed while writing), is dropped. Returns the trace and the episode numbers.
     """
     n = world.n_agents
-    index = {name: k for k, name in enumerate(RAW_COLUMNS)}
+    raw_columns = trace_columns(schema(world), n)
+    index = {name: k for k, name in enumerate(raw_columns)}
     episodes: dict[int, dict[int, list[list[str]]]] = {}
     with path.open(encoding="utf-8", newline="") as fh:
         reader = csv.reader(fh)
         header = next(reader, None)
-        if header is None or tuple(header) != RAW_COLUMNS:
-            raise ValueError(f"{path} is not a decoynet trace (header {header!r})")
+        if header is None or tuple(header) != raw_columns:
+            raise ValueError(f"{path} is not a trace of this honeypot world "
+                             f"(header {header!r})")
         for row in reader:
-            if len(row) != len(RAW_COLUMNS):
+            if len(row) != len(raw_columns):
                 continue
             e, t = int(row[0]), int(row[1])
             episodes.setdefault(e, {}).setdefault(t, []).append(row)
@@ -152,8 +155,7 @@ def read_trace(
         arrays["reward"][0] = np.nan
         arrays["max_regret"] = col("max_regret")
         arrays["max_regret"][0] = np.nan
-        arrays["fallback"] = col("fallback", np.int64).astype(bool)
-        arrays["action"] = col("action", np.int64)
+        arrays["fallback"] = np.nan_to_num(col("fallback")).astype(bool)
         per_episode.append(arrays)
         ends.append(len(ticks) - 1)
     t_max = max(ends)
@@ -165,7 +167,6 @@ def read_trace(
             pad = np.repeat(a[-1:], t_max - end, axis=0)
             padded.append(np.concatenate([a, pad]) if t_max > end else a)
         stacked[key] = np.stack(padded, axis=1)
-    stacked.pop("action")
     trace = Trace(
         dt_s=world.dt_s, n_headings=world.n_headings,
         seeds=first_seed + np.array(sorted(episodes), dtype=np.int64),

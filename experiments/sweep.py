@@ -16,8 +16,11 @@ A sweep file::
     "network.topology.name" = ["complete", "ring", "line"]
     "network.faults.default.drop_p" = [0.0, 0.5, 0.9]
 
-Every cell of the grid (the product of the lists) runs as world + decoy processes over
-Zenoh (or in process, ``mode = "inprocess"``). Each finished cell appends its rows (one
+Every cell of the grid (the product of the lists) runs as world + agent processes over
+Zenoh (``mode = "processes"``), as the same world and agents in one process over the
+in-memory transport (``"memory"``: the same network and faults, no Zenoh), or, for the
+honeypot on the paper's network, through the vectorised batch runner (``"inprocess"``).
+Each finished cell appends its rows (one
 per episode) to ``results.csv`` with the hash of its resolved configuration, so that an
 interrupted sweep, run again, skips the cells it finished with the same configuration,
 and runs again those whose configuration changed. Once every cell is done, the table is
@@ -40,6 +43,7 @@ from typing import Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from comms import loop as event_loop
+from comms.messages import LINK_COUNTS
 from experiments.config import (
     ExperimentConfig,
     build_config,
@@ -51,14 +55,13 @@ from experiments.errors import ConfigError
 from experiments.executors import Executor, ExecutorName, executor
 from experiments.inprocess import run_inprocess
 from experiments.metrics import episode_metrics
-from experiments.processes import LAUNCHER_LOOP, LaunchOptions, launch
+from experiments.processes import LAUNCHER_LOOP, LaunchOptions, launch, run_in_memory
 from experiments.records import csv_text, write_atomic
+from experiments.scenarios import resolve
 
-METRICS = ("reached", "time_to_honeypot_s", "worst_case_miss_m", "max_separation_m",
-           "closest_approach_m")
-LINKS = ("sent", "delivered", "dropped", "duplicated", "delayed")
 #: Columns of results.csv that are neither a grid dimension nor a metric.
 BOOKKEEPING = ("cell", "config_hash", "seed", "late_actions", "wall_s")
+Mode = Literal["processes", "memory", "inprocess"]
 
 
 class SweepSpec(BaseModel):
@@ -69,9 +72,10 @@ class SweepSpec(BaseModel):
     seeds: int = Field(3, ge=1, le=10_000, description="episodes per cell")
     first_seed: int = Field(0, ge=0)
     agents_per_process: int = Field(1, ge=1)
-    mode: Literal["processes", "inprocess"] = Field(
-        "processes", description="world + decoy processes over Zenoh, or the in-process "
-        "runner (seeds vectorised; for grids of world and learner settings, no network)")
+    mode: Mode = Field(
+        "processes", description="world + agent processes over Zenoh; the same in one "
+        "process over the in-memory transport (memory); or the honeypot's vectorised batch "
+        "runner (inprocess: seeds in one batch, the paper's network only)")
     executor: ExecutorName = Field(
         "local", description="run the cells one after another here, or as Dask tasks")
     scheduler: str | None = Field(
@@ -93,10 +97,15 @@ class SweepSpec(BaseModel):
                 for values in itertools.product(*(self.grid[k] for k in keys))]
 
     @property
+    def metrics(self) -> tuple[str, ...]:
+        """The scenario's metrics, one column each."""
+        return resolve(self.base.get("scenario", "honeypot")).metric_names
+
+    @property
     def columns(self) -> list[str]:
         """The header of results.csv."""
-        return ["cell", "config_hash", *self.grid, "seed", *METRICS,
-                *(f"links_{k}" for k in LINKS), "late_actions", "wall_s"]
+        return ["cell", "config_hash", *self.grid, "seed", *self.metrics,
+                *(f"links_{k}" for k in LINK_COUNTS), "late_actions", "wall_s"]
 
 
 def load_sweep(path: Path, **overrides: Any) -> SweepSpec:
@@ -112,7 +121,12 @@ def load_sweep(path: Path, **overrides: Any) -> SweepSpec:
         if not values:
             raise ConfigError(f"{path}: grid.{key} has no values")
     for cell in spec.cells():
-        cell_config(spec, cell, str(path))
+        cfg = cell_config(spec, cell, str(path))
+        if spec.mode == "inprocess" and (cfg.scenario != "honeypot" or not cfg.network.ideal):
+            raise ConfigError(f"{path}: cell {cell}: mode \"inprocess\" is the honeypot's "
+                              "batch runner on the paper's network; use mode = \"memory\"")
+        if cfg.scenario != spec.base.get("scenario", "honeypot"):
+            raise ConfigError(f"{path}: cell {cell}: the scenario is set in [base]")
     return spec
 
 
@@ -151,23 +165,25 @@ def run_cell(spec: SweepSpec, cell: dict[str, Any], out: Path) -> list[list[str]
     late: list[Any] = []
     if spec.mode == "inprocess":
         seeds = list(range(spec.first_seed, spec.first_seed + spec.seeds))
-        episodes = episode_metrics(cfg.world, run_inprocess(cfg.world, cfg.learner, seeds))
+        episodes = [e.as_dict() for e in episode_metrics(
+            cfg.world, run_inprocess(cfg.world, cfg.learner, seeds))]
     else:
         name = "cell-" + "-".join(str(v) for v in cell.values()).replace("/", "_")
-        opts = LaunchOptions(out=out / "runs" / name,
-                             agents_per_process=spec.agents_per_process)
-        result = event_loop.run(launch(cfg, opts), loop=LAUNCHER_LOOP)
+        where = out / "runs" / name
+        job = (run_in_memory(cfg, where, agents_per_process=spec.agents_per_process)
+               if spec.mode == "memory" else
+               launch(cfg, LaunchOptions(out=where, agents_per_process=spec.agents_per_process)))
+        result = event_loop.run(job, loop=LAUNCHER_LOOP)
         episodes = result.episodes
         links = result.world.get("links", {})
         late = [e.get("late_actions", 0) for e in result.world.get("episodes", [])]
     wall = round(time.monotonic() - t0, 3)
     rows = []
-    for e, m in enumerate(episodes):
-        d = m.as_dict()
+    for e, d in enumerate(episodes):
         rows.append([cell_id(cell), config_hash(spec, cell), *cell.values(),
-                     spec.first_seed + e, *(d[x] for x in METRICS),
-                     *(links.get(x, 0) for x in LINKS), late[e] if e < len(late) else None,
-                     wall])
+                     spec.first_seed + e, *(d.get(x) for x in spec.metrics),
+                     *(links.get(x, 0) for x in LINK_COUNTS),
+                     late[e] if e < len(late) else None, wall])
     return [["" if v is None else str(v) for v in row] for row in rows]
 
 
@@ -276,8 +292,13 @@ def _short(cell: dict[str, Any]) -> str:
     return " ".join(f"{k.rsplit('.', 1)[-1]}={v}" for k, v in cell.items())
 
 
-def plot_sweep(results: Path, out: Path) -> list[Path]:
-    """Success rate and Table 1's metrics against each grid dimension (PNG)."""
+#: Titles of the honeypot's metrics in the plots (other metrics go by their names).
+TITLES = {"reached": "success rate", "time_to_honeypot_s": "time to honeypot (s)",
+          "worst_case_miss_m": "worst-case miss (m)", "max_separation_m": "max separation (m)"}
+
+
+def plot_sweep(spec: SweepSpec, results: Path, out: Path) -> list[Path]:
+    """The scenario's first four metrics against each grid dimension (PNG)."""
     import matplotlib as mpl
 
     mpl.use("Agg")
@@ -288,17 +309,17 @@ def plot_sweep(results: Path, out: Path) -> list[Path]:
         rows = list(csv.DictReader(fh))
     if not rows:
         return []
-    dims = [c for c in rows[0]
-            if c not in (*BOOKKEEPING, *METRICS) and not c.startswith("links_")]
-    panels = (("reached", "success rate"), ("time_to_honeypot_s", "time to honeypot (s)"),
-              ("worst_case_miss_m", "worst-case miss (m)"),
-              ("max_separation_m", "max separation (m)"))
+    dims = [d for d in spec.grid if d in rows[0]]
+    panels = [(m, TITLES.get(m, m)) for m in spec.metrics[:4] if m in rows[0]]
+    scenario = spec.base.get("scenario", "honeypot")
     paths = []
     for dim in dims:
         others = [d for d in dims if d != dim]
         group = others[0] if others else None
         xs = sorted({r[dim] for r in rows}, key=_order)
-        fig, axes = plt.subplots(1, 4, figsize=(16, 3.8), dpi=110)
+        fig, axes = plt.subplots(1, len(panels), figsize=(4 * len(panels), 3.8), dpi=110,
+                                 squeeze=False)
+        axes = axes[0]
         for ax, (metric, label) in zip(axes, panels, strict=True):
             for g in sorted({r[group] for r in rows} if group else {""}, key=_order):
                 ys = []
@@ -314,7 +335,7 @@ def plot_sweep(results: Path, out: Path) -> list[Path]:
             ax.grid(alpha=0.3)
         if group:
             axes[0].legend(fontsize=7)
-        fig.suptitle(f"honeypot ambush vs {dim} (mean over seeds and the other dimensions)")
+        fig.suptitle(f"{scenario} vs {dim} (mean over seeds and the other dimensions)")
         fig.tight_layout()
         path = out / f"sweep_{dim.rsplit('.', 1)[-1]}.png"
         fig.savefig(path)

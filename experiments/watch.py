@@ -1,62 +1,97 @@
-"""``decoynet watch``: a live view of a run, from any machine that reaches its endpoint."""
+"""``decoynet watch``: a live view of a run, from any machine that reaches its endpoint.
+
+It shows, for any scenario, the episode and tick and each agent's latest report (what its
+learner says of the last step); for a built-in scenario, also its own status line (the
+honeypot's: miss distances, FT separation, distance to the honeypot).
+"""
 
 from __future__ import annotations
 
 import asyncio
-import itertools
-import math
 import sys
-
-import numpy as np
+from collections.abc import Callable
+from dataclasses import dataclass, field
 
 from comms.codec import decode
 from comms.errors import MalformedMessage
 from comms.keys import PREFIX
-from comms.messages import Observation, Shutdown
+from comms.messages import Action, Observation, Shutdown
+from comms.payload import Payload
 from comms.session import SessionConfig
 from comms.zenoh_transport import ZenohTransport
-from world.geometry import line_miss, unit
+from experiments.scenarios import BUILTIN, ScenarioError, resolve
 
 
-def status_line(run: str, latest: dict[int, Observation]) -> str:
-    """One line: tick, miss distance per decoy, FT separation, distance to the honeypot."""
-    obs = [latest[i] for i in sorted(latest)]
-    tick = max(o.tick for o in obs)
-    miss = [float(line_miss(o.ship, o.attacker, unit(np.array(o.gamma)))) for o in obs]
-    sep = max((math.dist(a.ft, b.ft) for a, b in itertools.combinations(obs, 2)), default=0.0)
-    hp = [math.dist(o.ft, o.honeypot) for o in obs]
-    return (f"{run} ep {obs[0].episode} tick {tick:5d} | miss " +
-            " ".join(f"{d:7.1f}" for d in miss) + f" m | separation {sep:6.1f} m | honeypot " +
-            " ".join(f"{d:6.1f}" for d in hp) + " m")
+@dataclass
+class RunView:
+    """What a watcher knows of one run."""
+
+    run: str
+    episode: int = 0
+    tick: int = 0
+    schema: str = ""
+    obs: dict[int, Payload] = field(default_factory=dict)
+    reports: dict[int, Payload] = field(default_factory=dict)
+
+    def take(self, msg: Observation | Action) -> None:
+        """Fold one observation or action into the view."""
+        if (msg.episode, msg.tick) >= (self.episode, self.tick):
+            self.episode, self.tick = msg.episode, msg.tick
+        self.schema = msg.schema_name
+        if isinstance(msg, Observation):
+            self.obs[msg.agent] = msg.data
+        elif msg.report:
+            self.reports[msg.agent] = msg.report
+
+    def line(self) -> str:
+        """One line: episode, tick, the scenario's status, each agent's report."""
+        parts = [f"{self.run} ep {self.episode} tick {self.tick:5d}"]
+        status = _status(self.schema)
+        if status is not None and self.obs:
+            parts.append(status(self.obs))
+        for i in sorted(self.reports):
+            values = " ".join(f"{k}={_short(v)}" for k, v in self.reports[i].items())
+            parts.append(f"agent {i}: {values}")
+        return " | ".join(parts)
+
+
+def _status(schema: str) -> Callable[[dict[int, Payload]], str] | None:
+    if schema not in BUILTIN:
+        return None
+    try:
+        return resolve(schema).status
+    except ScenarioError:
+        return None
+
+
+def _short(value: object) -> str:
+    return f"{value:.1f}" if isinstance(value, float) else str(value)
 
 
 async def watch(endpoint: str, run: str, every_s: float, duration_s: float | None) -> int:
     """Print a status line every ``every_s`` seconds until the run shuts down."""
     session = SessionConfig(mode="client", connect=(endpoint,))
     async with ZenohTransport.open(session) as t:
-        obs_sub = t.subscribe(f"{PREFIX}/{run}/world/**")
-        latest: dict[tuple[str, int], Observation] = {}
+        world = t.subscribe(f"{PREFIX}/{run}/world/**")
+        actions = t.subscribe(f"{PREFIX}/{run}/agent/*/action")
+        views: dict[str, RunView] = {}
         loop = asyncio.get_running_loop()
         stop_at = None if duration_s is None else loop.time() + duration_s
-        next_print = loop.time() + every_s
         print(f"watching {endpoint} (run {run})", file=sys.stderr)
         while stop_at is None or loop.time() < stop_at:
-            try:
-                async with asyncio.timeout_at(next_print):
-                    d = await obs_sub.get()
+            await asyncio.sleep(every_s)
+            for sub in (world, actions):
+                while (d := sub.get_nowait()) is not None:
                     try:
                         msg = decode(d.payload, d.key)
                     except MalformedMessage:
                         continue
                     run_id = d.key.split("/")[2]
-                    if isinstance(msg, Observation):
-                        latest[(run_id, msg.agent)] = msg
+                    if isinstance(msg, Observation | Action):
+                        views.setdefault(run_id, RunView(run_id)).take(msg)
                     elif isinstance(msg, Shutdown):
                         print(f"{run_id}: run over (complete={msg.complete})")
                         return 0
-            except TimeoutError:
-                next_print = loop.time() + every_s
-                for run_id in sorted({r for r, _ in latest}):
-                    mine = {i: o for (r, i), o in latest.items() if r == run_id}
-                    print(status_line(run_id, mine), flush=True)
+            for run_id in sorted(views):
+                print(views[run_id].line(), flush=True)
     return 0

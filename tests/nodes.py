@@ -8,15 +8,15 @@ from contextlib import AsyncExitStack
 from pathlib import Path
 
 from agents.node import AgentProcess
+from comms.messages import Action
 from comms.session import SessionConfig
 from comms.transport import Transport
 from comms.zenoh_transport import ZenohTransport
 from experiments.config import ExperimentConfig
 from experiments.inprocess import Trace
-from experiments.processes import world_node
+from experiments.processes import make_agent, world_node
 from experiments.records import read_trace
 from world.node import WorldReport
-from world.recorder import TraceWriter
 
 
 async def zenoh_team(
@@ -41,11 +41,9 @@ async def run_nodes(
     agents_first: bool = True,
 ) -> tuple[WorldReport, Trace]:
     """Serve one run: a world node on ``world_t``, decoy group k on ``agent_ts[k]``."""
-    writer = TraceWriter(out / "trace.csv")
-    if not cfg.network.ideal:
-        writer.log_links(out / "links.csv")
-    world = world_node(cfg, run, world_t, writer)
-    procs = [AgentProcess(t, run, ids) for t, ids in zip(agent_ts, groups, strict=True)]
+    world = world_node(cfg, run, world_t, out)
+    procs = [AgentProcess(t, run, ids, make_agent)
+             for t, ids in zip(agent_ts, groups, strict=True)]
     async with asyncio.timeout(120), asyncio.TaskGroup() as tg:
         if agents_first:
             for p in procs:
@@ -56,6 +54,13 @@ async def run_nodes(
             await asyncio.sleep(0.05)
             for p in procs:
                 tg.create_task(p.serve())
-    writer.close()
+    if world.trace is not None:
+        world.trace.close()
     trace, _ = read_trace(out / "trace.csv", cfg.world, cfg.learner, cfg.seed)
     return report_task.result(), trace
+
+
+def honeypot_action(episode: int, tick: int, agent: int, heading: int) -> Action:
+    """An action of the honeypot scenario, as a decoy (or a forger) sends it."""
+    return Action(schema_name="honeypot", schema_version=1, episode=episode, tick=tick,
+                  agent=agent, data={"heading": heading})

@@ -1,9 +1,10 @@
-"""The world process: a thin asyncio shell around :mod:`world.dynamics`.
+"""The world process: a thin asyncio shell around any :class:`~world.protocol.World`.
 
-It tells each decoy only what that decoy senses (the HVA, the honeypot, its own FT and
-its own attacker), collects every decoy's heading, steps the dynamics and records the
-trace. Readiness is a handshake of liveliness tokens: the world announces the run's
-configuration to every decoy that appears, and starts when every decoy says it is ready.
+It tells each agent only what that agent senses, collects every agent's action, steps the
+world and records the trace. It never looks inside a payload beyond checking it against
+the scenario's schema. Readiness is a handshake of liveliness tokens: the world announces
+the run's configuration to every agent that appears, and starts when every agent says it
+is ready.
 """
 
 from __future__ import annotations
@@ -16,16 +17,23 @@ from collections import Counter
 from dataclasses import dataclass, field
 from typing import Any
 
-import numpy as np
-
 from comms.codec import decode, encode
 from comms.errors import MalformedMessage
 from comms.keys import Keys
-from comms.messages import Action, EpisodeEnd, Info, LinkReport, Observation, Shutdown, Start
+from comms.messages import (
+    LINK_COUNTS,
+    Action,
+    EpisodeEnd,
+    Info,
+    LinkReport,
+    Observation,
+    Shutdown,
+    Start,
+)
 from comms.params import RuntimeParams
+from comms.payload import check
 from comms.transport import Delivery, Subscription, Transport, peak_rss_mib, process_cpu_s
-from world import dynamics as dyn
-from world.params import WorldParams
+from world.protocol import World
 from world.recorder import TraceWriter
 
 log = logging.getLogger(__name__)
@@ -103,8 +111,7 @@ class WorldReport:
 
     def link_totals(self) -> dict[str, int]:
         """Counts over every link and episode."""
-        keys = ("sent", "delivered", "dropped", "duplicated", "delayed")
-        return {k: sum(v[k] for v in self.links.values()) for k in keys}
+        return {k: sum(v[k] for v in self.links.values()) for k in LINK_COUNTS}
 
     def add_links(self, report: LinkReport) -> None:
         """Add one decoy's counts of its incoming links, and what its process refused."""
@@ -113,43 +120,36 @@ class WorldReport:
         self.decoy_published_bytes += report.published_bytes
         self.decoy_peak_rss_mib = max(self.decoy_peak_rss_mib, report.peak_rss_mib)
         self.decoy_cpu_s += report.cpu_s
-        keys = ("sent", "delivered", "dropped", "duplicated", "delayed")
         for src, *counts in report.rows:
-            row = self.links.setdefault(f"{src}->{report.agent}", dict.fromkeys(keys, 0))
-            for k, c in zip(keys, counts, strict=True):
+            row = self.links.setdefault(f"{src}->{report.agent}", dict.fromkeys(LINK_COUNTS, 0))
+            for k, c in zip(LINK_COUNTS, counts, strict=True):
                 row[k] += c
 
 
 class WorldNode:
-    """Serves one run: handshake, episodes, shutdown."""
+    """Serves one run of ``world``: handshake, episodes, shutdown.
 
-    def __init__(
-        self,
-        transport: Transport,
-        run: str,
-        world: WorldParams,
-        learner: dict[str, Any],
-        seed: int,
-        episodes: int,
-        runtime: RuntimeParams,
-        trace: TraceWriter | None = None,
-        network: dict[str, Any] | None = None,
-    ) -> None:
+    Args:
+        transport: the network.
+        world: the scenario's world.
+        info: the run's configuration, announced to every agent that appears.
+        runtime: lock-step or real time, and the deadlines.
+        trace: where each tick is recorded (None: nowhere).
+    """
+
+    def __init__(self, transport: Transport, world: World, info: Info,
+                 runtime: RuntimeParams, trace: TraceWriter | None = None) -> None:
         self.t = transport
-        self.keys = Keys(run)
+        self.keys = Keys(info.run)
         self.world = world
+        self.schema = world.schema
+        self.n_agents = world.n_agents
         self.runtime = runtime
         self.trace = trace
-        self.seed = seed
-        self.n_episodes = episodes
+        self.seed = info.seed
+        self.n_episodes = info.episodes
         self.report = WorldReport()
-        self.info = encode(Info(
-            run=run, n_agents=world.n_agents, episodes=episodes, seed=seed,
-            world=world.model_dump(mode="json"), learner=learner, realtime=runtime.realtime,
-            speed=runtime.speed,
-            peer_deadline_s=runtime.peer_deadline_s, network=network or {},
-            rejoin=runtime.rejoin, checkpoint_every=runtime.checkpoint_every,
-        ))
+        self.info = encode(info)
         self._actions: Subscription | None = None
         self._present: set[int] = set()
         self._all_left = asyncio.Event()
@@ -164,7 +164,7 @@ class WorldNode:
         After the shutdown the world waits (briefly) for the decoys to leave, so that none
         of them sees the world go before it has heard that the run is over.
         """
-        n = self.world.n_agents
+        n = self.n_agents
         self._actions = self.t.subscribe(self.keys.actions)
         alive = self.t.watch_tokens(self.keys.alive_agents)
         ready = self.t.watch_tokens(self.keys.ready_agents)
@@ -271,25 +271,34 @@ class WorldNode:
             log.warning("%s", exc)
             return None
         if not isinstance(msg, Action):
-            self.report.rejected["wrong_kind"] += 1
+            reason: str | None = "wrong_kind"
+        else:
+            reason = self._refusal(msg, key)
+            if reason is None and (msg.episode, msg.tick) != (episode, tick):
+                reason = "stale"
+        if reason is not None:
+            self.report.rejected[reason] += 1
             return None
+        return msg  # type: ignore[return-value]
+
+    def _refusal(self, msg: Action, key: str) -> str | None:
+        """Why an action is refused, whatever its tick, or None."""
         if self.keys.agent_of(key) != msg.agent:
-            self.report.rejected["wrong_key"] += 1
-            return None
-        if msg.agent >= self.world.n_agents or msg.heading >= self.world.n_headings:
-            self.report.rejected["out_of_range"] += 1
-            return None
-        if msg.episode != episode or msg.tick != tick:
-            self.report.rejected["stale"] += 1
-            return None
-        return msg
+            return "wrong_key"
+        if msg.agent >= self.n_agents:
+            return "out_of_range"
+        if (msg.schema_name, msg.schema_version) != (self.schema.name, self.schema.version):
+            return "wrong_schema"
+        if check(msg.data, self.schema.action) or check(msg.report, self.schema.report,
+                                                         partial=True):
+            return "bad_payload"
+        return None
 
     async def _collect(self, episode: int, tick: int, deadline: float,
                        until_deadline: bool) -> dict[int, Action]:
         assert self._actions is not None
         got: dict[int, Action] = {}
-        n = self.world.n_agents
-        everyone = set(range(n))
+        everyone = set(range(self.n_agents))
         try:
             async with asyncio.timeout(max(0.0, deadline - clock())):
                 # Lock-step waits for the decoys that are present, not for those gone.
@@ -315,18 +324,15 @@ class WorldNode:
                 log.warning("decoy %d back at episode %d tick %d", agent, self._now_episode,
                             self._now_tick)
 
-    def _observe(self, episode: int, state: dyn.WorldState) -> None:
-        ship, hp = state.ship[0], state.honeypot[0]
-        for i in range(self.world.n_agents):
+    def _observe(self, episode: int) -> None:
+        w, name, version = self.world, self.schema.name, self.schema.version
+        for i in range(self.n_agents):
             self.t.publish(self.keys.obs(i), encode(Observation(
-                episode=episode, tick=state.tick, agent=i, ship=ship, honeypot=hp,
-                ft=state.ft[0, i], heading=int(state.ft_heading[0, i]),
-                attacker=state.attacker[0, i], gamma=float(state.gamma[0, i]),
-                los=float(state.los[0, i]),
-            )))
+                schema_name=name, schema_version=version, episode=episode, tick=w.tick, agent=i,
+                data=w.observe(i))))
 
     async def _episode(self, episode: int) -> None:
-        w, n = self.world, self.world.n_agents
+        w, n = self.world, self.n_agents
         seed = self.seed + episode
         rep = EpisodeReport(episode=episode, seed=seed, late_by_agent=[0] * n)
         self.report.episodes.append(rep)
@@ -334,37 +340,27 @@ class WorldNode:
         period = w.dt_s / self.runtime.speed
         t0 = clock()
         cpu0 = process_cpu_s()
-        state = dyn.initial(w, batch=1)
+        w.reset(seed)
         self._now_episode = episode
-        for tick in range(w.max_ticks + 1):
-            self._now_tick = tick
+        while True:
+            tick = self._now_tick = w.tick
             if self.runtime.realtime:
                 jitter = (clock() - (t0 + tick * period)) * 1e3
                 self.report.tick_jitter_ms.append(jitter)
                 rep.max_tick_jitter_ms = max(rep.max_tick_jitter_ms, jitter)
-            self._observe(episode, state)
-            if self.runtime.realtime:
-                # Stop collecting a little before the boundary, so that recording and
-                # stepping are done when the next tick is due.
-                margin = min(0.002, period / 4)
-                got = await self._collect(episode, tick, t0 + (tick + 1) * period - margin,
-                                          True)
-            else:
-                deadline = clock() + self.runtime.action_deadline_s
-                got = await self._collect(episode, tick, deadline, False)
+            self._observe(episode)
+            got = await self._actions_for(episode, tick, t0, period)
             late = [i not in got for i in range(n)]
             for i in range(n):
                 rep.late_by_agent[i] += late[i]
             rep.late_actions += sum(late)
             if self.trace is not None:
-                self.trace.write_tick(episode, state, [got.get(i) for i in range(n)], late)
+                self.trace.write_tick(episode, tick, w.record(),
+                                      [got.get(i) for i in range(n)], late)
             rep.ticks = tick
-            if tick == w.max_ticks or dyn.attackers_passed(w, state).all():
+            if w.done():
                 break
-            headings = state.ft_heading.copy()
-            for i, act in got.items():
-                headings[0, i] = act.heading
-            state = dyn.step(w, state, np.asarray(headings))
+            w.step([got[i].data if i in got else None for i in range(n)])
             if self.runtime.realtime:
                 await _until(t0 + (tick + 1) * period)
         rep.wall_s = clock() - t0
@@ -372,6 +368,18 @@ class WorldNode:
         self.t.publish(self.keys.control, encode(EpisodeEnd(episode=episode, ticks=rep.ticks)))
         log.info("episode %d ended after %d ticks (%d late actions)", episode, rep.ticks,
                  rep.late_actions)
+
+    async def _actions_for(self, episode: int, tick: int, t0: float, period: float
+                           ) -> dict[int, Action]:
+        """The actions for ``tick``: in real time, those in before the next tick is due;
+        in lock-step, those of every agent present, up to the deadline."""
+        if self.runtime.realtime:
+            # Stop collecting a little before the boundary, so that recording and stepping
+            # are done when the next tick is due.
+            margin = min(0.002, period / 4)
+            return await self._collect(episode, tick, t0 + (tick + 1) * period - margin, True)
+        return await self._collect(episode, tick, clock() + self.runtime.action_deadline_s,
+                                   False)
 
 
 async def _until(when: float) -> None:

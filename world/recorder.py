@@ -1,27 +1,50 @@
 """The world process's trace: one CSV row per (episode, tick, agent), flushed as it goes.
 
-Floats are written with ``repr`` (the shortest text that reads back to the same float64),
-so a trace read back equals the run bit for bit. Derived quantities (miss distance, range
-gate, FOV) are not recorded: they are recomputed from these raw values when read.
+The columns come from the scenario's schema: ``episode, tick, agent``, what the world
+records per agent (``schema.record``), ``late``, the action's fields (``action_<name>``),
+what the agent reports (``schema.report``), ``stale_peers`` and the age in ticks of the
+freshest share heard from each agent (``age_<j>``: 0 for itself, -1 never heard, empty when
+the network is ideal or the agent was late). Floats are written with ``repr`` (the
+shortest text that reads back to the same float64), so a trace read back equals the run
+bit for bit.
 """
 
 from __future__ import annotations
 
 import csv
 import os
+from collections.abc import Sequence
 from pathlib import Path
 from typing import IO, Any
 
-from world.dynamics import WorldState
+import numpy as np
+from numpy.typing import NDArray
 
-TRACE_COLUMNS: tuple[str, ...] = (
-    "episode", "tick", "agent", "ship_x", "ship_y", "honeypot_x", "honeypot_y", "ft_x", "ft_y",
-    "ft_heading", "attacker_x", "attacker_y", "gamma", "los", "action", "late", "reward",
-    "max_regret", "fallback", "stale_peers", "ages",
-)
+from comms.messages import Action
+from comms.payload import Schema
+
 LINK_COLUMNS: tuple[str, ...] = (
     "episode", "tick", "src", "dst", "msg_tick", "reason", "delay_ticks",
 )
+
+
+def trace_columns(schema: Schema, n_agents: int) -> tuple[str, ...]:
+    """The header of a trace of ``schema`` with ``n_agents`` agents."""
+    return ("episode", "tick", "agent", *schema.record, "late",
+            *(f"action_{k}" for k in schema.action), *schema.report, "stale_peers",
+            *(f"age_{j}" for j in range(n_agents)))
+
+
+def cell(value: Any) -> str:
+    """A value as trace text: floats exactly (``repr``), booleans as 0/1, arrays
+    space-separated."""
+    if isinstance(value, bool | np.bool_):
+        return str(int(value))
+    if isinstance(value, float | np.floating):
+        return repr(float(value))
+    if isinstance(value, np.ndarray):
+        return " ".join(cell(v) for v in value.ravel().tolist())
+    return str(value)
 
 
 class TraceWriter:
@@ -31,12 +54,14 @@ class TraceWriter:
     only ever appended to, and a partial last line is dropped when read.
     """
 
-    def __init__(self, path: Path) -> None:
+    def __init__(self, path: Path, schema: Schema, n_agents: int) -> None:
         path.parent.mkdir(parents=True, exist_ok=True)
         self.path = path
+        self.schema = schema
+        self.n_agents = n_agents
         self._fh: IO[str] | None = path.open("w", encoding="utf-8", newline="")
         self._csv = csv.writer(self._fh, lineterminator="\n")
-        self._csv.writerow(TRACE_COLUMNS)
+        self._csv.writerow(trace_columns(schema, n_agents))
         self.rows = 0
         self._links_fh: IO[str] | None = None
         self._links: Any = None
@@ -47,44 +72,34 @@ class TraceWriter:
         self._links = csv.writer(self._links_fh, lineterminator="\n")
         self._links.writerow(LINK_COLUMNS)
 
-    def write_tick(
-        self,
-        episode: int,
-        state: WorldState,
-        actions: list[Any],
-        late: list[bool],
-    ) -> None:
-        """Write tick ``state.tick`` of batch row 0, one row per agent.
+    def write_tick(self, episode: int, tick: int, record: dict[str, NDArray[np.generic]],
+                   actions: Sequence[Action | None], late: Sequence[bool]) -> None:
+        """Write one tick, one row per agent.
 
         Args:
             episode: the episode number.
-            state: the world state at this tick (batch of one).
-            actions: per agent, the :class:`~comms.messages.Action` received, or None.
+            tick: the tick.
+            record: the world's columns at this tick, one value per agent.
+            actions: per agent, the action received, or None.
             late: per agent, whether its action missed the deadline.
         """
-        assert self._fh is not None, "trace already closed"
-        ship = state.ship[0].tolist()
-        hp = state.honeypot[0].tolist()
-        ft = state.ft[0].tolist()
-        att = state.attacker[0].tolist()
-        heading = state.ft_heading[0].tolist()
-        gamma = state.gamma[0].tolist()
-        los = state.los[0].tolist()
+        if self._fh is None:
+            raise ValueError(f"{self.path}: trace already closed")
+        columns = [[cell(v) for v in np.asarray(record[k]).tolist()] for k in self.schema.record]
+        blank_ages = [""] * self.n_agents
         for i, act in enumerate(actions):
+            data = {} if act is None else act.data
+            report = {} if act is None else act.report
+            ages = blank_ages if act is None or not act.ages else [str(a) for a in act.ages]
             self._csv.writerow((
-                episode, state.tick, i, repr(ship[0]), repr(ship[1]), repr(hp[0]), repr(hp[1]),
-                repr(ft[i][0]), repr(ft[i][1]), heading[i], repr(att[i][0]), repr(att[i][1]),
-                repr(gamma[i]), repr(los[i]),
-                -1 if act is None else act.heading, int(late[i]),
-                "" if act is None or act.reward is None else repr(act.reward),
-                "" if act is None or act.max_regret is None else repr(act.max_regret),
-                0 if act is None else int(act.fallback),
-                0 if act is None else act.stale_peers,
-                "" if act is None else ";".join(map(str, act.ages)),
+                episode, tick, i, *(col[i] for col in columns), int(late[i]),
+                *(cell(data[k]) if k in data else "" for k in self.schema.action),
+                *(cell(report[k]) if k in report else "" for k in self.schema.report),
+                0 if act is None else act.stale_peers, *ages,
             ))
             if act is not None and act.link_events and self._links is not None:
                 for msg_tick, src, reason, delay in act.link_events:
-                    self._links.writerow((episode, state.tick, src, i, msg_tick, reason, delay))
+                    self._links.writerow((episode, tick, src, i, msg_tick, reason, delay))
         self.rows += len(actions)
         self._fh.flush()
         if self._links_fh is not None:

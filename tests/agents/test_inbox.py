@@ -6,19 +6,17 @@ import numpy as np
 
 from agents.inbox import Inbox
 from comms.links import FaultParams, UnreliableLinks
-from comms.messages import AgentState
+from comms.messages import Share
 from comms.params import NetworkParams
-from world.params import WorldParams
 
 
-def _state(agent: int, tick: int) -> AgentState:
-    return AgentState(episode=0, tick=tick, agent=agent, ft=np.array([float(tick), 0.0]),
-                      heading=0, attacker=np.array([0.0, 9000.0]), gamma=0.0, los=0.0)
+def _state(agent: int, tick: int) -> Share:
+    return Share(schema_name="test", schema_version=1, episode=0, tick=tick, agent=agent,
+                 data={"x": float(tick)})
 
 
 def _ideal(me: int = 0, n: int = 3) -> Inbox:
-    return Inbox(me=me, n=n, world=WorldParams(n_agents=n), network=NetworkParams(),
-                 links=None)
+    return Inbox(me=me, n=n, network=NetworkParams(), links=None)
 
 
 def test_the_freshest_state_no_later_than_the_tick_whatever_the_arrival_order() -> None:
@@ -30,6 +28,9 @@ def test_the_freshest_state_no_later_than_the_tick_whatever_the_arrival_order() 
     assert latest is not None and latest.tick == 5  # tick 6 is not used before its time
     assert box.latest(1, 0) is None and box.latest(2, 5) is None
     assert box.ages(5) == (0, 0, -1)
+    heard = box.heard(5)
+    assert list(heard) == [1] and heard[1].tick == 5 and heard[1].data == {"x": 5.0}
+    assert box.heard(7)[1].age == 1  # tick 6 is the freshest by tick 7
 
 
 def test_forgetting_keeps_each_peers_latest_state_before_the_cut() -> None:
@@ -59,7 +60,7 @@ def test_a_faulty_link_counts_a_drop_at_the_messages_tick() -> None:
     faults = FaultParams.model_validate({"default": {"drop_p": 1.0}})
     adj = ~np.eye(2, dtype=bool)
     net = NetworkParams.model_validate({"faults": faults.model_dump()})
-    box = Inbox(me=0, n=2, world=WorldParams(n_agents=2), network=net,
+    box = Inbox(me=0, n=2, network=net,
                 links=UnreliableLinks(faults, adj, None, seed=7, dt_s=0.1))
     box.advance(0)
     assert not box.arrive(_state(1, 0)) and not box.arrive(_state(1, 1))

@@ -11,31 +11,33 @@ from comms.codec import encode
 from comms.keys import Keys
 from comms.memory import MemoryHub, MemoryTransport
 from comms.messages import Info
+from experiments.processes import make_agent
 from world.params import WorldParams
 
 
 def _info(run: str, n: int = 4) -> bytes:
-    return encode(Info(run=run, n_agents=n, episodes=1, seed=0,
+    return encode(Info(run=run, scenario="honeypot", schema_name="honeypot", schema_version=1,
+                       n_agents=n, episodes=1, seed=0,
                        world=WorldParams(n_agents=n).model_dump(mode="json"), learner={}))
 
 
 async def test_an_id_the_run_lacks_is_refused(run_id: str) -> None:
     hub = MemoryHub()
     world = MemoryTransport(hub)
-    proc = AgentProcess(MemoryTransport(hub), run_id, [7])
+    proc = AgentProcess(MemoryTransport(hub), run_id, [7], make_agent)
     task = asyncio.ensure_future(proc.serve())
     await asyncio.sleep(0.01)
     world.publish(Keys(run_id).info, _info(run_id))
     with pytest.raises(ExceptionGroup) as exc:
         await asyncio.wait_for(task, 5)
-    assert exc.group_contains(BadAssignment, match=r"decoys \[7\] requested, but the run has 4")
+    assert exc.group_contains(BadAssignment, match=r"agents \[7\] requested, but the run has 4")
 
 
 async def test_world_leaving_mid_run_stops_the_decoy(run_id: str) -> None:
     hub = MemoryHub()
     world = MemoryTransport(hub)
     token = world.declare_token(Keys(run_id).alive_world)
-    proc = AgentProcess(MemoryTransport(hub), run_id, [0])
+    proc = AgentProcess(MemoryTransport(hub), run_id, [0], make_agent)
     task = asyncio.ensure_future(proc.serve())
     await asyncio.sleep(0.01)
     world.publish(Keys(run_id).info, _info(run_id))
@@ -50,4 +52,4 @@ async def test_world_leaving_mid_run_stops_the_decoy(run_id: str) -> None:
 
 def test_a_process_needs_a_decoy() -> None:
     with pytest.raises(BadAssignment):
-        AgentProcess(MemoryTransport(MemoryHub()), "r", [])
+        AgentProcess(MemoryTransport(MemoryHub()), "r", [], make_agent)

@@ -14,40 +14,62 @@ from hypothesis import strategies as st
 
 from comms.codec import MAX_PAYLOAD_BYTES, decode, encode
 from comms.errors import MalformedMessage
-from comms.messages import Action, AgentState, EpisodeEnd, Info, Observation, Shutdown, Start
+from comms.messages import (
+    Action,
+    EpisodeEnd,
+    Info,
+    Observation,
+    Relayed,
+    Share,
+    Shutdown,
+    Start,
+)
 
 finite = st.floats(-1e9, 1e9, allow_nan=False, allow_infinity=False)
 vec = st.tuples(finite, finite).map(lambda v: np.array(v))
 ids = st.integers(0, 4095)
 ticks = st.integers(0, 10_000_000)
-
-
-def _state(**kw: object) -> dict[str, object]:
-    return kw
-
+names = st.from_regex(r"[a-z_][a-z0-9_]{0,10}", fullmatch=True)
+arrays = st.one_of(
+    vec,
+    st.lists(st.integers(-2**31, 2**31 - 1), max_size=8).map(lambda v: np.array(v, "<i8")),
+    st.lists(st.booleans(), max_size=8).map(lambda v: np.array(v, dtype=bool)),
+)
+payloads = st.dictionaries(
+    names, st.one_of(finite, st.integers(-2**40, 2**40), st.booleans(), st.text(max_size=8),
+                     arrays), max_size=6)
+tagged = {"schema_name": st.sampled_from(["honeypot", "matrix", "pkg.mod:attr"]),
+          "schema_version": st.integers(0, 9), "episode": st.integers(0, 1000), "tick": ticks,
+          "agent": ids, "data": payloads}
 
 messages = st.one_of(
-    st.builds(Observation, episode=st.integers(0, 1000), tick=ticks, agent=ids, ship=vec,
-              honeypot=vec, ft=vec, heading=st.integers(0, 359), attacker=vec, gamma=finite,
-              los=finite),
-    st.builds(AgentState, episode=st.integers(0, 1000), tick=ticks, agent=ids, ft=vec,
-              heading=st.integers(0, 359), attacker=vec, gamma=finite, los=finite),
-    st.builds(Action, episode=st.integers(0, 1000), tick=ticks, agent=ids,
-              heading=st.integers(0, 359), reward=st.none() | finite,
-              max_regret=st.none() | finite, fallback=st.booleans(),
-              stale_peers=st.integers(0, 100)),
+    st.builds(Observation, **tagged),
+    st.builds(Share, **tagged, relayed=st.lists(st.builds(
+        Relayed, tick=ticks, agent=ids, data=payloads), max_size=3).map(tuple)),
+    st.builds(Action, **tagged, report=payloads, stale_peers=st.integers(0, 100),
+              ages=st.lists(st.integers(-1, 99), max_size=5).map(tuple)),
     st.builds(Start, episode=st.integers(0, 1000), seed=st.integers(0, 2**32)),
     st.builds(EpisodeEnd, episode=st.integers(0, 1000), ticks=ticks),
     st.builds(Shutdown, complete=st.booleans(), reason=st.text(max_size=40)),
-    st.builds(Info, run=st.just("r"), n_agents=st.integers(1, 64), episodes=st.integers(1, 9),
+    st.builds(Info, run=st.just("r"), scenario=st.just("honeypot"),
+              schema_name=st.just("honeypot"), schema_version=st.just(1),
+              n_agents=st.integers(1, 64), episodes=st.integers(1, 9),
               seed=st.integers(0, 99), world=st.just({"n_agents": 4}), learner=st.just({})),
 )
 
 
 def _same(a: object, b: object) -> bool:
     if isinstance(a, np.ndarray):
-        return isinstance(b, np.ndarray) and np.array_equal(a, b)
-    return a == b
+        return (isinstance(b, np.ndarray) and a.dtype == b.dtype and a.shape == b.shape
+                and np.array_equal(a, b))
+    if isinstance(a, dict):
+        return isinstance(b, dict) and a.keys() == b.keys() and all(
+            _same(a[k], b[k]) for k in a)
+    if isinstance(a, tuple) and a and isinstance(a[0], Relayed):
+        return isinstance(b, tuple) and len(a) == len(b) and all(
+            _same(x.data, y.data) and (x.tick, x.agent) == (y.tick, y.agent)
+            for x, y in zip(a, b, strict=True))
+    return a == b and type(a) is type(b)
 
 
 @given(messages)
@@ -60,18 +82,28 @@ def test_round_trip(msg: Any) -> None:
 
 def test_wire_format_is_plain_msgpack() -> None:
     """Any msgpack library decodes a message with the README's table of fields."""
-    raw = msgpack.unpackb(encode(AgentState(episode=0, tick=5, agent=2, ft=np.array([1.5, -2.0]),
-                                            heading=9, attacker=np.array([3.0, 4.0]),
-                                            gamma=0.5, los=0.25)))
-    assert raw["kind"] == "state" and raw["v"] == 1
-    assert raw["ft"]["dtype"] == "<f8" and raw["ft"]["shape"] == [2]
-    assert np.frombuffer(raw["ft"]["data"], "<f8").tolist() == [1.5, -2.0]
+    raw = msgpack.unpackb(encode(Share(schema_name="honeypot", schema_version=1, episode=0,
+                                       tick=5, agent=2, data={"ft": np.array([1.5, -2.0]),
+                                                              "heading": 9})))
+    assert raw["kind"] == "state" and raw["v"] == 2
+    assert (raw["schema_name"], raw["schema_version"]) == ("honeypot", 1)
+    ft = raw["data"]["ft"]
+    assert ft["dtype"] == "<f8" and ft["shape"] == [2]
+    assert np.frombuffer(ft["data"], "<f8").tolist() == [1.5, -2.0]
+    assert raw["data"]["heading"] == 9
 
 
-def _obs_dict() -> dict[str, object]:
-    m = Observation(episode=0, tick=1, agent=0, ship=np.zeros(2), honeypot=np.ones(2),
-                    ft=np.zeros(2), heading=9, attacker=np.ones(2), gamma=0.0, los=0.0)
-    return dict(m.model_dump(mode="python"))
+def _obs_dict(**data: object) -> dict[str, object]:
+    m = Observation(schema_name="honeypot", schema_version=1, episode=0, tick=1, agent=0,
+                    data={"ship": np.zeros(2), "gamma": 0.0})
+    d = dict(m.model_dump(mode="python"))
+    d["data"] = {**d["data"], **data}
+    return d
+
+
+def _vec(values: list[float], dtype: str = "<f8") -> dict[str, object]:
+    return {"dtype": dtype, "shape": [len(values)],
+            "data": np.array(values, dtype=dtype).tobytes()}
 
 
 @pytest.mark.parametrize(
@@ -80,15 +112,18 @@ def _obs_dict() -> dict[str, object]:
         (b"\xc1", "msgpack"),
         (msgpack.packb([1, 2]), "not_a_map"),
         (msgpack.packb({"kind": "nope", "v": 1}), "kind"),
-        (msgpack.packb({**_obs_dict(), "v": 2}), "version"),
+        (msgpack.packb({**_obs_dict(), "v": 1}), "version"),
         (msgpack.packb({**_obs_dict(), "tick": -1}), "schema"),
         (msgpack.packb({**_obs_dict(), "extra": 1}), "schema"),
-        (msgpack.packb({**_obs_dict(), "gamma": math.nan}), "schema"),
-        (msgpack.packb({**_obs_dict(), "ship": {"dtype": "<f8", "shape": [2],
-                                                "data": np.array([math.inf, 0.0]).tobytes()}}),
+        (msgpack.packb(_obs_dict(gamma=math.nan)), "schema"),
+        (msgpack.packb(_obs_dict(ship=_vec([math.inf, 0.0]))), "schema"),
+        (msgpack.packb(_obs_dict(ship={**_vec([0.0, 0.0]), "data": b"x" * 8})), "schema"),
+        (msgpack.packb(_obs_dict(ship={**_vec([0.0, 0.0]), "dtype": ">c16"})), "schema"),
+        (msgpack.packb(_obs_dict(ship={**_vec([0.0, 0.0]), "shape": [1 << 20, 1 << 20]})),
          "schema"),
-        (msgpack.packb({**_obs_dict(), "ship": {"dtype": "<f4", "shape": [2], "data": b"x" * 8}}),
-         "schema"),
+        (msgpack.packb(_obs_dict(**{"not a name": 1.0})), "schema"),
+        (msgpack.packb(_obs_dict(ship=[1.0, 2.0])), "schema"),
+        (msgpack.packb({**_obs_dict(), "schema_name": "bad name!"}), "schema"),
         (b"\x00" * (MAX_PAYLOAD_BYTES + 1), "oversized"),
     ],
 )

@@ -13,7 +13,6 @@ import pytest
 from comms import secure
 from comms.codec import encode
 from comms.keys import Keys
-from comms.messages import Action
 from comms.session import SessionConfig
 from comms.transport import Subscription
 from comms.zenoh_transport import ZenohTransport
@@ -21,6 +20,7 @@ from experiments.config import ExperimentConfig
 from experiments.inprocess import run_inprocess
 from experiments.processes import LaunchOptions, free_port, launch
 from experiments.records import read_trace
+from tests.nodes import honeypot_action
 
 
 def _drain(sub: Subscription) -> list[tuple[str, bytes]]:
@@ -91,8 +91,7 @@ async def test_a_secured_run_under_attack_equals_a_clean_one(tmp_path: Path,
                 connect=(endpoint,), config_file=outsider_creds / "agent-0.json5")))
             for tick in range(300):
                 for victim in (0, 2, 3):
-                    forged = encode(Action(episode=0, tick=tick % 100, agent=victim,
-                                           heading=0))
+                    forged = encode(honeypot_action(0, tick % 100, victim, 0))
                     forger.publish(k.action(victim), forged)
                     outsider.publish(k.action(victim), forged)
                     sent += 2

@@ -13,32 +13,39 @@ import numpy as np
 
 from comms.codec import MAX_PAYLOAD_BYTES, encode
 from comms.keys import Keys
-from comms.messages import Action, AgentState, Observation
+from comms.messages import Observation, Share
 from comms.session import SessionConfig
 from comms.zenoh_transport import ZenohTransport
 from experiments.config import ExperimentConfig
 from experiments.inprocess import run_inprocess
-from tests.nodes import run_nodes, zenoh_team
+from tests.nodes import honeypot_action, run_nodes, zenoh_team
 
 
 def _garbage(keys: Keys, rng: random.Random) -> list[tuple[str, bytes]]:
     """Random bytes and crafted invalid messages, for every key of the run."""
     v2 = {"dtype": "<f8", "shape": [2], "data": np.zeros(2).tobytes()}
-    obs = Observation(episode=0, tick=1, agent=1, ship=np.zeros(2), honeypot=np.zeros(2),
-                      ft=np.zeros(2), heading=9, attacker=np.ones(2), gamma=0.0, los=0.0)
-    state = AgentState(episode=0, tick=1, agent=2, ft=np.zeros(2), heading=9,
-                       attacker=np.ones(2), gamma=0.0, los=0.0)
+    tag = {"schema_name": "honeypot", "schema_version": 1, "episode": 0, "tick": 1}
+    own = {"ft": np.zeros(2), "heading": 9, "attacker": np.ones(2), "gamma": 0.0, "los": 0.0}
+    obs = Observation(**tag, agent=1, data={**own, "ship": np.zeros(2),
+                                            "honeypot": np.zeros(2)})
+    state = Share(**tag, agent=2, data={**own, "position": np.zeros(2)})
+    wire = obs.model_dump()
     crafted = [
-        msgpack.packb({"kind": "obs", "v": 1}),  # missing fields
-        msgpack.packb({**obs.model_dump(), "gamma": math.nan}),  # NaN
-        msgpack.packb({**obs.model_dump(), "ft": {**v2, "data": np.array(
-            [math.inf, 0.0]).tobytes()}}),  # infinity in an array
-        msgpack.packb({**obs.model_dump(), "tick": -5}),  # out of range
-        msgpack.packb({"kind": "action", "v": 1, "episode": 0, "tick": 3, "agent": 99_999,
-                       "heading": 3}),  # unknown agent id
-        msgpack.packb({**obs.model_dump(), "v": 7}),  # unknown version
-        msgpack.packb({"kind": "teleport", "v": 1}),  # unknown kind
+        msgpack.packb({"kind": "obs", "v": 2}),  # missing fields
+        msgpack.packb({**wire, "data": {**wire["data"], "gamma": math.nan}}),  # NaN
+        msgpack.packb({**wire, "data": {**wire["data"], "ft": {**v2, "data": np.array(
+            [math.inf, 0.0]).tobytes()}}}),  # infinity in an array
+        msgpack.packb({**wire, "tick": -5}),  # out of range
+        msgpack.packb({"kind": "action", "v": 2, **tag, "tick": 3, "agent": 99_999,
+                       "data": {"heading": 3}}),  # unknown agent id
+        msgpack.packb({**wire, "v": 7}),  # unknown version
+        msgpack.packb({"kind": "teleport", "v": 2}),  # unknown kind
         b"\x00" * (MAX_PAYLOAD_BYTES + 10),  # oversized
+        # Well-formed messages whose payload the scenario refuses.
+        encode(obs.model_copy(update={"schema_name": "another"})),
+        encode(obs.model_copy(update={"data": {**obs.data, "heading": 400}})),
+        encode(state.model_copy(update={"data": {"ft": np.zeros(2)}})),
+        encode(honeypot_action(0, 2, 1, 999)),
     ]
     n = 4
     every_key = [keys.info, keys.control, *(keys.obs(i) for i in range(n)),
@@ -52,7 +59,7 @@ def _garbage(keys: Keys, rng: random.Random) -> list[tuple[str, bytes]]:
     out += [(keys.action(1), encode(state)),  # a state where an action belongs
             (keys.state(1), encode(state)),  # decoy 2's state on decoy 1's key
             (keys.obs(2), encode(obs)),  # decoy 1's observation on decoy 2's key
-            (keys.action(1), encode(Action(episode=0, tick=2, agent=2, heading=0)))]
+            (keys.action(1), encode(honeypot_action(0, 2, 2, 0)))]
     return out
 
 
@@ -89,6 +96,7 @@ async def test_garbage_everywhere_changes_nothing(tmp_path: Path, free_endpoint:
     for reason in ("msgpack", "schema", "kind", "version", "oversized", "wrong_kind",
                    "wrong_key"):
         assert world[reason] > 0, reason
+    assert world["bad_payload"] > 0
     decoys = report.rejected_by_decoys
-    for reason in ("msgpack", "schema", "wrong_key"):
+    for reason in ("msgpack", "schema", "wrong_key", "wrong_schema", "bad_payload"):
         assert decoys[reason] > 0, reason

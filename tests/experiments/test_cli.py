@@ -71,7 +71,7 @@ def test_unknown_field_and_missing_file_are_clear(tmp_path: Path) -> None:
 
 def test_config_round_trips_through_toml(tmp_path: Path,
                                          capsys: pytest.CaptureFixture[str]) -> None:
-    assert main(["config", "--scenario", "front", "--seed", "9"]) == 0
+    assert main(["config", "--set", "world.scenario=front", "--seed", "9"]) == 0
     text = capsys.readouterr().out
     path = tmp_path / "c.toml"
     path.write_text(text)

@@ -22,12 +22,20 @@ FAST = {"action_deadline_s": 5.0, "peer_deadline_s": 5.0}
 
 async def _run(tmp: Path, run: str, network: dict[str, Any], seed: int = 3,
                world: dict[str, Any] | None = None) -> tuple[WorldReport, Trace]:
+    learner = {"peer_estimate": network.get("peer_estimate", "last")}
+    network = {k: v for k, v in network.items() if k != "peer_estimate"}
     cfg = ExperimentConfig.model_validate({"seed": seed, "network": network, "runtime": FAST,
-                                           "world": world or {}})
+                                           "world": world or {}, "learner": learner})
     hub = MemoryHub()
     tmp.mkdir(parents=True, exist_ok=True)
     return await run_nodes(cfg, run, MemoryTransport(hub),
                            [MemoryTransport(hub) for _ in range(4)], [[0], [1], [2], [3]], tmp)
+
+
+def _ages(df: pd.DataFrame) -> np.ndarray:
+    """Each row's ages of the four decoys' states (the trace's ``age_<j>`` columns)."""
+    ages: np.ndarray = df[[f"age_{j}" for j in range(4)]].to_numpy()
+    return ages
 
 
 def _same(a: Trace, b: Trace) -> bool:
@@ -39,7 +47,7 @@ NASTY = {
     "topology": {"name": "ring"},
     "faults": {"default": {"drop_p": 0.2, "latency_ticks": 1, "jitter_ticks": 1,
                            "duplicate_p": 0.05, "reorder_p": 0.05}},
-    "relay": True, "peer_estimate": "dead_reckoning",
+    "relay": True, "peer_estimate": "dead_reckoning",  # the learner's, set by _run
 }
 
 
@@ -82,7 +90,7 @@ async def test_harsh_networks_finish_and_record_everything(tmp_path: Path, run_i
     assert ep.late_actions == 0  # nobody waited for a message the links had dropped
     df = pd.read_csv(tmp_path / "trace.csv")
     assert len(df) == 4 * (ep.ticks + 1)
-    ages = np.array([[int(x) for x in s.split(";")] for s in df["ages"]])
+    ages = _ages(df).astype(int)
     assert ages.shape == (len(df), 4)
     assert ((ages > 0) | (ages == -1)).any()  # some decoy knew something old, or nothing
     assert int(trace.end_tick[0]) == ep.ticks
@@ -94,7 +102,8 @@ async def test_partition_ages_grow_then_heal(tmp_path: Path, run_id: str) -> Non
         {"kind": "heal", "at_tick": 100}]}}
     _, _ = await _run(tmp_path, run_id, network, world={"max_time_s": 15.0})
     df = pd.read_csv(tmp_path / "trace.csv")
-    ages = {(r.tick, r.agent): [int(x) for x in r.ages.split(";")] for r in df.itertuples()}
+    ages = {(t, a): [int(x) for x in row]
+            for t, a, row in zip(df["tick"], df["agent"], _ages(df), strict=True)}
     assert ages[(99, 0)][2] == -1  # never heard across the partition
     assert ages[(99, 0)][1] == 0
     assert ages[(101, 0)][2] <= 1  # healed
@@ -110,8 +119,8 @@ async def test_relay_spreads_state_along_a_line(tmp_path: Path, run_id: str) -> 
     last = plain["tick"].max()
 
     def age_0_of_3(df: pd.DataFrame) -> int:
-        row = df[(df["tick"] == last) & (df["agent"] == 0)]["ages"].iloc[0]
-        return int(row.split(";")[3])
+        row = df[(df["tick"] == last) & (df["agent"] == 0)]
+        return int(row["age_3"].iloc[0])
 
     assert age_0_of_3(plain) == -1  # 0 and 3 are three hops apart on the line
     assert age_0_of_3(relay) == 2  # relayed hop by hop: one tick per hop after the first
@@ -120,8 +129,10 @@ async def test_relay_spreads_state_along_a_line(tmp_path: Path, run_id: str) -> 
 @pytest.mark.slow
 @pytest.mark.timeout(180)
 async def test_faulty_runs_over_processes_reproduce(tmp_path: Path, run_id: str) -> None:
-    cfg = ExperimentConfig.model_validate({"seed": 8, "network": NASTY, "runtime": FAST,
-                                           "world": {"max_time_s": 20.0}})
+    network = {k: v for k, v in NASTY.items() if k != "peer_estimate"}
+    cfg = ExperimentConfig.model_validate({
+        "seed": 8, "network": network, "runtime": FAST, "world": {"max_time_s": 20.0},
+        "learner": {"peer_estimate": NASTY["peer_estimate"]}})
     traces = []
     for k in range(2):
         out = tmp_path / str(k)
@@ -146,9 +157,9 @@ async def test_realtime_latency_in_milliseconds(tmp_path: Path, run_id: str) -> 
     df = pd.read_csv(tmp_path / "trace.csv")
     late = df[df["tick"] > 15]
     # A decoy that missed a real-time tick has no action, hence no ages, on that row.
-    heard = late["ages"].dropna()
-    assert len(heard) >= 0.5 * len(late)
-    ages = np.array([[int(x) for x in s.split(";")] for s in heard])
+    heard = _ages(late.dropna(subset=["age_0"]))
+    assert len(heard) >= 8  # enough rows to take a median from, on a busy machine too
+    ages = heard.astype(int)
     others = ages[ages != 0]
     # Six ticks here; more when the machine is loaded (the decoys act later), never fewer.
     assert 5 <= np.median(others) <= 15

@@ -131,7 +131,7 @@ def test_a_dead_decoy_leaves_the_world_going_and_fails_the_launcher(tmp_path: Pa
     df = pd.read_csv(tmp_path / "trace.csv")
     assert set(df["episode"]) == {0, 1}
     gone = df[(df["agent"] == 2) & (df["episode"] == 1)]
-    assert (gone["action"] == -1).all()  # its FT kept its heading, every tick counted
+    assert gone["action_heading"].isna().all()  # its FT kept its heading, every tick counted
     metrics = json.loads((tmp_path / "metrics.json").read_text())
     assert len(metrics["episodes"]) == 2 and metrics["outages"] == world["outages"]
 
@@ -157,7 +157,7 @@ def test_a_restarted_decoy_rejoins_from_its_checkpoint(tmp_path: Path) -> None:
     assert "from its checkpoint" in (tmp_path / "logs" / "agent-1.log").read_text()
     df = pd.read_csv(tmp_path / "trace.csv")
     after = df[(df["agent"] == 1) & (df["tick"] >= outage["to_tick"])]
-    assert (after["action"] >= 0).mean() > 0.9  # real time: a loaded machine may miss a few
+    assert after["action_heading"].notna().mean() > 0.9  # real time: a busy machine misses a few
     procs = json.loads((tmp_path / "processes.json").read_text())
     assert not any(_alive(pid) for pid in procs.values())
     assert len(run["pids"]["agent-1"]) == 2

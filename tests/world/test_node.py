@@ -12,11 +12,11 @@ import pytest
 from comms.codec import encode
 from comms.keys import Keys
 from comms.memory import MemoryHub, MemoryTransport
-from comms.messages import Action
 from experiments.config import ExperimentConfig
 from experiments.inprocess import run_inprocess
-from tests.nodes import run_nodes, zenoh_team
-from world.node import NotReady, WorldNode
+from experiments.processes import world_node
+from tests.nodes import honeypot_action, run_nodes, zenoh_team
+from world.node import NotReady
 
 SHORT = {"world": {"max_time_s": 3.0}}
 
@@ -91,9 +91,8 @@ async def test_late_and_forged_actions_are_counted_not_applied(tmp_path: Path,
 
     async def forge() -> None:
         for _ in range(200):
-            rogue.publish(keys.action(1), encode(Action(episode=0, tick=10_000, agent=1,
-                                                        heading=0)))
-            rogue.publish(keys.action(1), encode(Action(episode=0, tick=0, agent=2, heading=0)))
+            rogue.publish(keys.action(1), encode(honeypot_action(0, 10_000, 1, 0)))
+            rogue.publish(keys.action(1), encode(honeypot_action(0, 0, 2, 0)))
             rogue.publish(keys.action(1), b"\x00garbage")
             await asyncio.sleep(0.001)
 
@@ -129,7 +128,7 @@ async def test_realtime_ticks_on_the_wall_clock(tmp_path: Path, run_id: str) -> 
 
 async def test_world_gives_up_when_decoys_never_come(run_id: str) -> None:
     cfg = ExperimentConfig.model_validate({"runtime": {"ready_timeout_s": 0.1}})
-    world = WorldNode(MemoryTransport(MemoryHub()), run_id, cfg.world, {}, 0, 1, cfg.runtime)
+    world = world_node(cfg, run_id, MemoryTransport(MemoryHub()), None)
     with pytest.raises(ExceptionGroup) as exc:
         await world.serve()
     assert exc.group_contains(NotReady, match=r"decoys \[0, 1, 2, 3\] not ready")

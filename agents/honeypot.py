@@ -1,0 +1,133 @@
+"""The honeypot decoy as an :class:`~agents.protocol.Agent`: Algorithm 1 of the paper
+(:mod:`agents.decoy`) for one decoy, on the team state it knows.
+
+At each tick the decoy rebuilds the team state from what it senses (its FT and attacker,
+the HVA, the honeypot) and from its peers' freshest shares (as heard, or dead-reckoned
+along their last heading when ``peer_estimate = "dead_reckoning"``), learns from the step
+just taken, and samples its next heading. It shares its FT and attacker, and forecasts
+them one tick ahead: the FT moves as it steers it and the attacker answers by PN, exactly
+as its look-ahead computed (bit for bit).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+
+import numpy as np
+
+from agents import decoy
+from agents.params import LearnerParams
+from agents.protocol import Decision, Heard
+from agents.seeding import agent_draws
+from comms.payload import Payload
+from world import dynamics as dyn
+from world.honeypot import decoy_position, schema
+from world.params import WorldParams
+
+
+class HoneypotDecoy:
+    """Decoy ``agent`` of a team of ``n_agents``."""
+
+    def __init__(self, world: WorldParams, learner: LearnerParams, agent: int) -> None:
+        self.world, self.learner = world, learner
+        self.schema = schema(world)
+        self._me = np.array([agent], dtype=np.int64)
+        self._initial = dyn.initial(world, batch=1)
+        self._memory: decoy.DecoyMemory | None = None
+        self._saved: Payload | None = None
+        self._uniforms = np.zeros(1)
+        self._noise = np.zeros(world.n_headings)
+        self._last_tick = -1
+
+    def start(self, seed: np.random.SeedSequence) -> None:
+        """Draw the episode's initial-policy noise and per-tick uniforms; forget regrets."""
+        draws = agent_draws(seed, self.world.n_headings, self.world.max_ticks)
+        self._uniforms, self._noise = draws.uniforms, draws.initial_noise
+        self._memory, self._saved, self._last_tick = None, None, -1
+
+    def share(self, tick: int, obs: Payload) -> Payload:
+        """Its FT and attacker as sensed, and where the decoy itself is."""
+        own = {k: obs[k] for k in ("ft", "heading", "attacker", "gamma", "los")}
+        return {**own, "position": decoy_position(obs["ft"], obs["attacker"],
+                                                  self.world.decoy_offset_m)}
+
+    def act(self, tick: int, obs: Payload, peers: Mapping[int, Heard]) -> Decision:
+        """Learn from the last step (Algorithm 1 steps 4–7), then sample a heading."""
+        state = self._team_state(tick, obs, peers)
+        gap = tick != self._last_tick + 1
+        self._last_tick = tick
+        lp, w, me = self.learner, self.world, self._me
+        report: Payload = {}
+        if tick == 0:
+            self._memory = decoy.start(lp, w, state, me, self._noise[None, None, :])
+        elif self._memory is None:  # joining mid-episode: from a checkpoint, or anew
+            self._memory = self._resume(state) or decoy.start(
+                lp, w, state, me, self._noise[None, None, :])
+        elif gap:  # ticks were skipped: keep the regrets, look ahead from here
+            m = self._memory
+            self._memory = decoy.resume(lp, w, state, me, m.regret, m.count, m.t)
+        else:
+            played = state.ft_heading[:, me]
+            self._memory, info = decoy.learn(lp, w, self._memory, played, state)
+            report = {"reward": float(info.reward[0, 0]),
+                      "max_regret": float(info.max_regret[0, 0]),
+                      "fallback": bool(info.fallback[0, 0])}
+        u = self._uniforms[min(tick, self._uniforms.size - 1)]
+        heading = int(decoy.choose(self._memory, np.array([[u]]))[0, 0])
+        return Decision({"heading": heading}, report, self._forecast(self._memory, heading))
+
+    def save(self) -> Payload:
+        """The regrets, their counts and the update count (empty before the first act)."""
+        m = self._memory
+        return {} if m is None else {"t": m.t, "regret": m.regret, "count": m.count}
+
+    def load(self, saved: Payload) -> None:
+        """Resume from ``saved`` at the next :meth:`act`."""
+        self._saved = saved
+
+    def _resume(self, state: dyn.WorldState) -> decoy.DecoyMemory | None:
+        saved, self._saved = self._saved, None
+        if not saved:
+            return None
+        return decoy.resume(self.learner, self.world, state, self._me, saved["regret"],
+                            saved["count"], int(saved["t"]))
+
+    def _team_state(self, tick: int, obs: Payload, peers: Mapping[int, Heard]
+                    ) -> dyn.WorldState:
+        """The team as this decoy knows it: itself as sensed, each peer as last heard (or
+        dead-reckoned), a peer never heard at its initial state."""
+        init = self._initial
+        ft, att = init.ft.copy(), init.attacker.copy()
+        heading, gamma, los = init.ft_heading.copy(), init.gamma.copy(), init.los.copy()
+        for j, heard in peers.items():
+            ft[0, j], att[0, j] = self._estimate(heard)
+            d = heard.data
+            heading[0, j], gamma[0, j], los[0, j] = d["heading"], d["gamma"], d["los"]
+        i = int(self._me[0])
+        ft[0, i], att[0, i] = obs["ft"], obs["attacker"]
+        heading[0, i], gamma[0, i], los[0, i] = obs["heading"], obs["gamma"], obs["los"]
+        return dyn.WorldState(
+            tick=tick, ship=obs["ship"][None].copy(), honeypot=obs["honeypot"][None].copy(),
+            ft=ft, ft_heading=heading, attacker=att, gamma=gamma, los=los,
+        )
+
+    def _estimate(self, heard: Heard) -> tuple[np.ndarray, np.ndarray]:
+        """A peer's FT and attacker now: as heard, or extrapolated ``age`` ticks along its
+        last heading and speed (dead reckoning)."""
+        d = heard.data
+        ft, att = d["ft"], d["attacker"]
+        if heard.age > 0 and self.learner.peer_estimate == "dead_reckoning":
+            ft = ft + heard.age * dyn.heading_steps(self.world)[d["heading"]]
+            v = self.world.dt_s * self.world.attacker_speed_mps
+            att = att + heard.age * v * np.array([math.cos(d["gamma"]), math.sin(d["gamma"])])
+        return ft, att
+
+    def _forecast(self, memory: decoy.DecoyMemory, heading: int) -> Payload:
+        """This decoy's share one tick ahead, if the world applies ``heading``."""
+        look = memory.lookahead
+        ft, att = look.ft[0, 0, heading], look.attacker[0, 0, heading]
+        return {"ft": ft, "heading": heading, "attacker": att,
+                "gamma": float(look.gamma[0, 0, heading]),
+                "los": float(look.los[0, 0, heading]),
+                "position": decoy_position(ft, att, self.world.decoy_offset_m)}

@@ -1,0 +1,79 @@
+"""The Agent protocol: what the runtime needs of any learner.
+
+In the manner of dora's operators, simpler: an agent is handed its observation and what
+it last heard from each peer (with the age of each), and returns its action, what it
+reports of its learning, and what it shares with its peers. The agent *process*
+(:mod:`agents.node`) hosts any object with this shape, over any network, topology and
+faults; it never looks inside a payload.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+
+from comms.payload import Payload, Schema
+
+
+@dataclass(frozen=True, slots=True)
+class Heard:
+    """A peer's freshest share: its data, the tick it is for, and its age at the tick
+    asked about (0: current)."""
+
+    data: Payload
+    tick: int
+    age: int
+
+
+@dataclass(frozen=True, slots=True)
+class Decision:
+    """What an agent does at one tick.
+
+    Attributes:
+        action: sent to the world (``schema.action``).
+        report: recorded beside it (``schema.report``).
+        forecast: its share for the next tick, if it already knows it: sent now, so its
+            peers have it one network hop sooner; sent again at the next tick only if what
+            it shares then differs.
+    """
+
+    action: Payload
+    report: Payload = field(default_factory=dict)
+    forecast: Payload | None = None
+
+
+class Agent(Protocol):
+    """One agent of a scenario, episode after episode.
+
+    Attributes:
+        schema: the scenario's payloads.
+    """
+
+    schema: Schema
+
+    def start(self, seed: np.random.SeedSequence) -> None:
+        """A new episode begins for this agent; ``seed`` is all its randomness in it."""
+        ...
+
+    def share(self, tick: int, obs: Payload) -> Payload:
+        """What this agent tells its peers at ``tick``, given what it senses."""
+        ...
+
+    def act(self, tick: int, obs: Payload, peers: Mapping[int, Heard]) -> Decision:
+        """Act on the observation and on the freshest share heard from each peer.
+
+        ``peers`` lacks a peer never heard from. Ticks may be skipped (a real-time run, a
+        rejoin); the agent sees it from ``tick``.
+        """
+        ...
+
+    def save(self) -> Payload:
+        """This agent's learning state, for a checkpoint."""
+        ...
+
+    def load(self, saved: Payload) -> None:
+        """Resume from a checkpoint's :meth:`save`, at the next :meth:`act`."""
+        ...

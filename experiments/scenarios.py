@@ -1,0 +1,81 @@
+"""Scenarios: a world, its agents and what a run of them measures, as one plug-in.
+
+A scenario is chosen in the config (``scenario = "honeypot"``): one of the built-in names
+(:data:`BUILTIN`), or ``"package.module:attribute"`` naming a :class:`Scenario` in the
+user's own code, imported from there; nothing is registered inside decoynet. The runtime
+(world and agent processes, comms, the launcher, the recorder, sweeps) runs any of them.
+"""
+
+from __future__ import annotations
+
+import importlib
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from pydantic import BaseModel
+
+from agents.protocol import Agent
+from comms.payload import Payload
+from world.protocol import World
+
+#: The built-in scenarios, by name.
+BUILTIN: dict[str, str] = {
+    "honeypot": "experiments.honeypot:SCENARIO",
+    "matrix": "experiments.matrix:SCENARIO",
+    "pettingzoo": "experiments.pettingzoo:SCENARIO",
+}
+
+
+class ScenarioError(ValueError):
+    """A scenario name that does not resolve to a :class:`Scenario`."""
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A scenario plug-in.
+
+    Attributes:
+        name: its name in configs and records.
+        world_params: the pydantic model of its ``[world]`` table; its instances have an
+            ``n_agents`` (a field or a property).
+        learner_params: the pydantic model of its ``[learner]`` table.
+        world: makes the world from its parameters.
+        agent: makes agent ``i`` from the world's and the learner's parameters.
+        metrics: per-episode metrics of a recorded run, from its trace: ``(world params,
+            learner params, trace.csv, first seed)`` to one dict per episode.
+        metric_names: the keys of those dicts that sweeps tabulate and plot.
+        notes: lines printed under a run's metrics (the paper's figures, say).
+        status: one line of what the agents sense now, for ``decoynet watch``, from each
+            agent's latest observation.
+    """
+
+    name: str
+    world_params: type[BaseModel]
+    learner_params: type[BaseModel]
+    world: Callable[[Any], World]
+    agent: Callable[[Any, Any, int], Agent]
+    metrics: Callable[[Any, Any, Path, int], list[dict[str, Any]]]
+    metric_names: tuple[str, ...] = ()
+    notes: Callable[[Any, Any], list[str]] | None = None
+    status: Callable[[dict[int, Payload]], str] | None = None
+
+
+def resolve(name: str) -> Scenario:
+    """The scenario called ``name`` (built-in) or found at ``"module:attribute"``."""
+    target = BUILTIN.get(name, name)
+    module_name, _, attribute = target.partition(":")
+    if not attribute:
+        raise ScenarioError(f"unknown scenario {name!r}: use one of {sorted(BUILTIN)} or "
+                            "'package.module:attribute'")
+    try:
+        found = getattr(importlib.import_module(module_name), attribute)
+    except ImportError as exc:
+        raise ScenarioError(f"scenario {name!r}: cannot import {module_name}: {exc}") from exc
+    except AttributeError as exc:
+        raise ScenarioError(f"scenario {name!r}: {module_name} has no {attribute}") from exc
+    if not isinstance(found, Scenario):
+        raise ScenarioError(f"scenario {name!r} is a {type(found).__name__}, not an "
+                            "experiments.scenarios.Scenario")
+    return found

@@ -1,0 +1,109 @@
+"""The Honeypot Ambush as a :class:`~world.protocol.World`: the dynamics of
+:mod:`world.dynamics` for one episode at a time, and the scenario's payloads.
+
+Decoy i senses the HVA (ship), the honeypot, its own FT and its own attacker, nothing of
+the other decoys; it steers its FT by a heading index. A decoy whose action is late or
+missing keeps its FT's heading. The episode ends when every attacker has passed its FT,
+or at ``max_time_s``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+
+from comms.payload import Field, Payload, Schema
+from world import dynamics as dyn
+from world.params import WorldParams
+
+SCHEMA_NAME = "honeypot"
+SCHEMA_VERSION = 1
+
+_VEC = Field("f", (2,))
+_SCALAR = Field("f")
+
+
+def schema(params: WorldParams) -> Schema:
+    """The honeypot's payloads for a world with ``params`` (headings ``0 … K−1``)."""
+    heading = Field("i", (), 0, params.n_headings)
+    own = {"ft": _VEC, "heading": heading, "attacker": _VEC, "gamma": _SCALAR,
+           "los": _SCALAR}
+    return Schema(
+        name=SCHEMA_NAME, version=SCHEMA_VERSION,
+        obs={"ship": _VEC, "honeypot": _VEC, **own},
+        action={"heading": heading},
+        share={**own, "position": _VEC},
+        report={"reward": _SCALAR, "max_regret": _SCALAR, "fallback": Field("b")},
+        record={name: _SCALAR for name in RECORD_COLUMNS} | {"ft_heading": Field("i")},
+    )
+
+
+#: What the world records of each decoy per tick, in this order: the raw state, from which
+#: every derived quantity (miss distance, range gate, FOV) is recomputed when read.
+RECORD_COLUMNS: tuple[str, ...] = (
+    "ship_x", "ship_y", "honeypot_x", "honeypot_y", "ft_x", "ft_y", "ft_heading",
+    "attacker_x", "attacker_y", "gamma", "los",
+)
+
+
+def decoy_position(ft: NDArray[np.float64], attacker: NDArray[np.float64],
+                   offset_m: float) -> NDArray[np.float64]:
+    """The decoy on the segment FT → attacker, ``offset_m`` from its FT."""
+    d = attacker - ft
+    length = math.hypot(float(d[0]), float(d[1]))
+    result: NDArray[np.float64] = ft + offset_m * d / length if length > 0.0 else ft.copy()
+    return result
+
+
+class HoneypotWorld:
+    """One Honeypot Ambush episode at a time (a batch of one of :mod:`world.dynamics`)."""
+
+    def __init__(self, params: WorldParams) -> None:
+        self.params = params
+        self.schema = schema(params)
+        self.n_agents = params.n_agents
+        self.dt_s = params.dt_s
+        self._initial = dyn.initial(params, batch=1)
+        self.state = self._initial
+
+    @property
+    def tick(self) -> int:
+        """Ticks since the episode began."""
+        return self.state.tick
+
+    def reset(self, seed: int) -> None:
+        """Back to t = 0 (the world itself draws nothing: the randomness is the agents')."""
+        self.state = self._initial
+
+    def observe(self, agent: int) -> Payload:
+        """What decoy ``agent`` senses: the HVA, the honeypot, its FT and its attacker."""
+        s = self.state
+        return {"ship": s.ship[0], "honeypot": s.honeypot[0], "ft": s.ft[0, agent],
+                "heading": int(s.ft_heading[0, agent]), "attacker": s.attacker[0, agent],
+                "gamma": float(s.gamma[0, agent]), "los": float(s.los[0, agent])}
+
+    def step(self, actions: Sequence[Payload | None]) -> None:
+        """Every FT takes its decoy's heading (a late decoy's FT keeps its own)."""
+        headings = self.state.ft_heading.copy()
+        for i, action in enumerate(actions):
+            if action is not None:
+                headings[0, i] = action["heading"]
+        self.state = dyn.step(self.params, self.state, headings)
+
+    def done(self) -> bool:
+        """Every attacker has passed its FT, or the episode hit ``max_time_s``."""
+        return self.state.tick >= self.params.max_ticks or bool(
+            dyn.attackers_passed(self.params, self.state).all())
+
+    def record(self) -> dict[str, NDArray[np.generic]]:
+        """The raw state of every decoy's triple at this tick."""
+        s, n = self.state, self.n_agents
+        ship = np.broadcast_to(s.ship[0], (n, 2))
+        hp = np.broadcast_to(s.honeypot[0], (n, 2))
+        return {"ship_x": ship[:, 0], "ship_y": ship[:, 1], "honeypot_x": hp[:, 0],
+                "honeypot_y": hp[:, 1], "ft_x": s.ft[0, :, 0], "ft_y": s.ft[0, :, 1],
+                "ft_heading": s.ft_heading[0], "attacker_x": s.attacker[0, :, 0],
+                "attacker_y": s.attacker[0, :, 1], "gamma": s.gamma[0], "los": s.los[0]}
