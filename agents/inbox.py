@@ -15,6 +15,9 @@ import bisect
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
+import numpy as np
+from numpy.typing import NDArray
+
 from agents.protocol import Heard
 from comms.links import UnreliableLinks, Verdict
 from comms.messages import LINK_COUNTS, Relayed, Share
@@ -56,7 +59,7 @@ class Inbox:
     untallied: list[tuple[int, int, Verdict | None]] = field(default_factory=list)
     events: list[tuple[int, int, str, int]] = field(default_factory=list)
     tick: int = -1
-    own: Share | None = None
+    own_position: NDArray[np.float64] | None = None
     hold: Callable[[float, Share, int], None] | None = None
 
     def _count(self, src: int) -> LinkCount:
@@ -95,8 +98,7 @@ class Inbox:
     def _in_range(self, msg: Share) -> bool:
         """Whether the sender was within the radius (a share without a position, or before
         this agent has one, always is)."""
-        theirs = msg.data.get("position")
-        mine = None if self.own is None else self.own.data.get("position")
+        theirs, mine = msg.data.get("position"), self.own_position
         if theirs is None or mine is None:
             return True
         return bool(in_range(theirs, mine, self.network.topology.radius_m))
@@ -209,7 +211,7 @@ class Inbox:
         """The freshest shares of the others, to forward when the run relays."""
         if not self.network.relay:
             return ()
-        return tuple(Relayed(tick=k.tick, agent=j, data=k.data)
+        return tuple(Relayed.model_construct(tick=k.tick, agent=j, data=k.data)
                      for j, k in self.heard_latest(tick))
 
     def heard_latest(self, tick: int) -> list[tuple[int, Kept]]:

@@ -28,7 +28,7 @@ import numpy as np
 from agents.inbox import Inbox
 from agents.protocol import Agent, Decision
 from agents.seeding import run_seeds
-from comms.codec import decode, encode
+from comms.codec import decode, encode, pack
 from comms.errors import MalformedMessage
 from comms.keys import Keys
 from comms.links import UnreliableLinks
@@ -39,6 +39,7 @@ from comms.messages import (
     LinkReport,
     Message,
     Observation,
+    Relayed,
     Share,
     Shutdown,
     Start,
@@ -79,7 +80,7 @@ class _Hosted:
     agent: Agent
     episode: int = -1
     last_tick: int = -1
-    forecast: Share | None = None
+    forecast: tuple[int, Payload] | None = None  # (tick, share) said ahead
 
 
 class AgentProcess:
@@ -107,6 +108,7 @@ class AgentProcess:
         self.info: Info | None = None
         self.schema: Schema | None = None
         self.network = NetworkParams()
+        self._ideal = True
         self._hosted: dict[int, _Hosted] = {}
         self._adjacency: tuple[Adjacency, dict[tuple[int, int], dict[str, object]]] | None = None
         self._inboxes: dict[tuple[int, int], Inbox] = {}
@@ -206,7 +208,8 @@ class AgentProcess:
             raise BadAssignment(f"agents {bad} requested, but the run has {msg.n_agents} "
                                 f"(ids 0..{msg.n_agents - 1})")
         self.network = NetworkParams.model_validate(msg.network)
-        if not self.network.ideal:
+        self._ideal = self.network.ideal
+        if not self._ideal:
             self._adjacency = adjacency(self.network.topology, msg.n_agents, msg.seed)
         self._hosted = {i: _Hosted(i, self.make_agent(msg, i)) for i in self.ids}
         self.schema = self._hosted[self.ids[0]].agent.schema
@@ -299,12 +302,19 @@ class AgentProcess:
             delivered |= box.arrive(msg)
         return delivered
 
-    async def _share(self, share: Share) -> None:
-        """Send a hosted agent's share to the others: over the network to other processes,
-        directly to the agents hosted here (the same links and faults apply to both)."""
-        self.t.publish(self.keys.state(share.agent), encode(share), remote_only=True)
-        if len(self.ids) > 1 and self._arrive(share):
-            await self._notify()
+    async def _share(self, me: _Hosted, obs: Observation, tick: int, data: Payload,
+                     relayed: tuple[Relayed, ...]) -> None:
+        """Send a hosted agent's share for ``tick`` to the others: over the network to
+        other processes, directly to the agents hosted here (the same links and faults
+        apply to both)."""
+        self.t.publish(self.keys.state(me.id), pack(Share, **_tag(me, obs), tick=tick,
+                                                    data=data, relayed=relayed),
+                       remote_only=True)
+        if len(self.ids) > 1:
+            share = Share.model_construct(**_tag(me, obs), tick=tick, data=data,
+                                          relayed=relayed)
+            if self._arrive(share):
+                await self._notify()
 
     async def _watch_world(self, sub: Subscription) -> None:
         seen = False
@@ -389,7 +399,7 @@ class AgentProcess:
         me.last_tick = obs.tick
         box = self._inbox(me.id, obs.episode)
         box.advance(obs.tick)
-        box.own = await self._share_sensed(me, obs, box)
+        await self._share_sensed(me, obs, box)
         # Just (re)joined: what the others sent before now never reached this agent.
         waits = info.n_agents > 1 and not fresh
         missing = await self._wait_peers(box, obs.tick) if waits else 0
@@ -415,30 +425,28 @@ class AgentProcess:
             if saved is not None:
                 me.agent.load(saved)
 
-    async def _share_sensed(self, me: _Hosted, obs: Observation, box: Inbox) -> Share:
-        """What ``me`` shares at this tick; sent unless its forecast already said it."""
-        share = Share(**_tag(me, obs), tick=obs.tick, data=me.agent.share(obs.tick, obs.data),
-                      relayed=box.relayable(obs.tick))
+    async def _share_sensed(self, me: _Hosted, obs: Observation, box: Inbox) -> None:
+        """Share what ``me`` senses at this tick, unless its forecast already said it."""
+        data = me.agent.share(obs.tick, obs.data)
+        box.own_position = data.get("position")
         told = me.forecast
-        if told is None or told.tick != share.tick or not same(told.data, share.data):
-            await self._share(share)
-        return share
+        if told is None or told[0] != obs.tick or not same(told[1], data):
+            await self._share(me, obs, obs.tick, data, box.relayable(obs.tick))
 
     async def _send(self, me: _Hosted, obs: Observation, decision: Decision, box: Inbox,
                     missing: int) -> None:
         """The action to the world, then the forecast to the peers (they have it while the
         world steps, one network hop sooner)."""
-        ideal = self.network.ideal
-        self.t.publish(self.keys.action(me.id), encode(Action(
-            **_tag(me, obs), tick=obs.tick, data=decision.action, report=decision.report,
-            stale_peers=missing, ages=box.ages(obs.tick) if not ideal else (),
-            link_events=box.take_events(),
-        )))
+        ideal = self._ideal
+        self.t.publish(self.keys.action(me.id), pack(
+            Action, **_tag(me, obs), tick=obs.tick, data=decision.action,
+            report=decision.report, stale_peers=missing,
+            ages=box.ages(obs.tick) if not ideal else (), link_events=box.take_events()))
         me.forecast = None
         if decision.forecast is not None:
-            me.forecast = Share(**_tag(me, obs), tick=obs.tick + 1, data=decision.forecast,
-                                relayed=box.relayable(obs.tick))
-            await self._share(me.forecast)
+            me.forecast = (obs.tick + 1, decision.forecast)
+            await self._share(me, obs, obs.tick + 1, decision.forecast,
+                              box.relayable(obs.tick))
 
     def _checkpoint_path(self, i: int) -> Path:
         if self.checkpoint_dir is None:

@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+import functools
 from typing import Any
 
 import msgpack
 from pydantic import ValidationError
 
 from comms.errors import MalformedMessage
-from comms.messages import KINDS, MESSAGE_ADAPTER, SCHEMA_VERSION, Message
+from comms.messages import KINDS, MESSAGE_ADAPTER, SCHEMA_VERSION, Message, Tagged
+from comms.payload import to_wire
 
 #: Payloads larger than this are refused before decoding.
 MAX_PAYLOAD_BYTES = 1 << 20
@@ -17,6 +19,30 @@ MAX_PAYLOAD_BYTES = 1 << 20
 def encode(message: Message) -> bytes:
     """A message as msgpack bytes."""
     packed: bytes = msgpack.packb(message.model_dump(mode="python"), use_bin_type=True)
+    return packed
+
+
+@functools.cache
+def _defaults(model: type[Tagged]) -> tuple[tuple[str, Any], ...]:
+    """Each field of ``model`` in order, with its default (shared: :func:`pack` only reads
+    it)."""
+    return tuple((name, info.get_default(call_default_factory=True))
+                 for name, info in model.model_fields.items())
+
+
+def pack(model: type[Tagged], **fields: Any) -> bytes:
+    """``encode(model(**fields))`` byte for byte, without building the model: the hot path
+    of every tick's observations, shares and actions, whose payloads the receiver
+    validates."""
+    wire: dict[str, Any] = {}
+    for name, default in _defaults(model):
+        value = fields.get(name, default)
+        if name in ("data", "report"):
+            value = to_wire(value)
+        elif name == "relayed":
+            value = [{"tick": r.tick, "agent": r.agent, "data": to_wire(r.data)} for r in value]
+        wire[name] = value
+    packed: bytes = msgpack.packb(wire, use_bin_type=True)
     return packed
 
 

@@ -40,7 +40,7 @@ class _Message(BaseModel):
     v: Literal[2] = 2
 
 
-class _Tagged(_Message):
+class Tagged(_Message):
     """A message that carries scenario data, tagged with the scenario's schema."""
 
     schema_name: SchemaName
@@ -81,7 +81,7 @@ class Start(_Message):
     seed: Annotated[int, Field(ge=0)]
 
 
-class Observation(_Tagged):
+class Observation(Tagged):
     """What agent ``agent`` senses at ``tick`` (only what it senses), from the world."""
 
     kind: Literal["obs"] = "obs"
@@ -97,7 +97,7 @@ class Relayed(BaseModel):
     data: Data
 
 
-class Share(_Tagged):
+class Share(Tagged):
     """What agent ``agent`` shares with its peers for ``tick``.
 
     ``relayed`` holds the freshest shares the sender holds of other agents (multi-hop
@@ -108,7 +108,7 @@ class Share(_Tagged):
     relayed: tuple[Relayed, ...] = ()
 
 
-class Action(_Tagged):
+class Action(Tagged):
     """Agent ``agent``'s action for ``tick`` (``data``) and what it reports of its
     learning (``report``), with what it heard: how many expected shares were missing, the
     age in ticks of each peer's freshest share (-1: never heard), and its link events

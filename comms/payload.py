@@ -25,27 +25,33 @@ Payload = dict[str, Any]
 
 MAX_ARRAY_ITEMS = 1 << 16
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]{0,63}$")
-_DTYPES = frozenset(("<f8", "<f4", "<i8", "<i4", "|i1", "|u1", "|b1", "<u4", "<u8"))
+_DTYPES: dict[str, np.dtype[Any]] = {
+    d: np.dtype(d) for d in ("<f8", "<f4", "<i8", "<i4", "|i1", "|u1", "|b1", "<u4", "<u8")}
+_KNOWN_NAMES: set[str] = set()  # names already checked (a run uses a few dozen)
 
 
 def _array_from_wire(value: Mapping[str, Any]) -> np.ndarray:
-    if value.keys() != {"dtype", "shape", "data"}:
+    if len(value) != 3 or "dtype" not in value or "shape" not in value or "data" not in value:
         raise ValueError("an array is a map of exactly dtype, shape and data")
-    dtype, shape, data = value["dtype"], value["shape"], value["data"]
-    if dtype not in _DTYPES:
-        raise ValueError(f"array dtype {dtype!r} is not one of {sorted(_DTYPES)}")
-    if not isinstance(shape, list) or not all(isinstance(s, int) and s >= 0 for s in shape):
+    name, shape, data = value["dtype"], value["shape"], value["data"]
+    dt = _DTYPES.get(name) if type(name) is str else None
+    if dt is None:
+        raise ValueError(f"array dtype {name!r} is not one of {sorted(_DTYPES)}")
+    if type(shape) is list and len(shape) == 1 and type(shape[0]) is int and shape[0] >= 0:
+        items = shape[0]  # the common case: a vector
+    elif type(shape) is list and all(type(s) is int and s >= 0 for s in shape):
+        items = math.prod(shape)
+    else:
         raise ValueError(f"array shape must be a list of sizes, got {shape!r}")
-    items = math.prod(shape)
     if items > MAX_ARRAY_ITEMS:
         raise ValueError(f"array of {items} items is over the limit of {MAX_ARRAY_ITEMS}")
-    dt = np.dtype(dtype)
-    if not isinstance(data, bytes) or len(data) != items * dt.itemsize:
+    if type(data) is not bytes or len(data) != items * dt.itemsize:
         raise ValueError(f"array data must be {items * dt.itemsize} raw bytes")
-    arr = np.frombuffer(data, dtype=dt).reshape(shape)
-    if dt.kind == "f" and not np.isfinite(arr).all():
+    arr = np.frombuffer(data, dtype=dt)
+    if dt.kind == "f" and not (all(map(math.isfinite, arr.tolist())) if items <= 16
+                               else bool(np.isfinite(arr).all())):
         raise ValueError("array holds NaN or infinity")
-    return arr
+    return arr if len(shape) == 1 else arr.reshape(shape)
 
 
 def _array_to_wire(arr: np.ndarray) -> dict[str, Any]:
@@ -55,27 +61,37 @@ def _array_to_wire(arr: np.ndarray) -> dict[str, Any]:
     return {"dtype": a.dtype.str, "shape": list(a.shape), "data": a.tobytes()}
 
 
+def _check_name(name: Any) -> None:
+    if name in _KNOWN_NAMES:
+        return
+    if not isinstance(name, str) or not _NAME.match(name):
+        raise ValueError(f"payload field name {name!r} is not an identifier")
+    if len(_KNOWN_NAMES) < 4096:
+        _KNOWN_NAMES.add(name)
+
+
 def from_wire(value: Any) -> Payload:
     """A payload decoded from its msgpack map, validated; raises ValueError."""
-    if not isinstance(value, dict):
+    if type(value) is not dict:
         raise ValueError(f"a payload is a map, got {type(value).__name__}")
     out: Payload = {}
     for name, v in value.items():
-        if not isinstance(name, str) or not _NAME.match(name):
-            raise ValueError(f"payload field name {name!r} is not an identifier")
-        if isinstance(v, dict):
+        if name not in _KNOWN_NAMES:
+            _check_name(name)
+        t = type(v)
+        if t is dict:
             try:
                 out[name] = _array_from_wire(v)
             except ValueError as exc:
                 raise ValueError(f"{name}: {exc}") from exc
-        elif isinstance(v, np.ndarray):  # built in this process, not from the wire
+        elif t is float:
+            if not math.isfinite(v):
+                raise ValueError(f"{name}: NaN or infinity")
             out[name] = v
-        elif isinstance(v, float) and not math.isfinite(v):
-            raise ValueError(f"{name}: NaN or infinity")
-        elif isinstance(v, bool | int | float | str):
-            out[name] = v
+        elif t is int or t is bool or t is str or t is np.ndarray:
+            out[name] = v  # an ndarray: built in this process, not from the wire
         else:
-            raise ValueError(f"{name}: {type(v).__name__} is not an array or a scalar")
+            raise ValueError(f"{name}: {t.__name__} is not an array or a scalar")
     return out
 
 
@@ -83,7 +99,10 @@ def to_wire(payload: Payload) -> dict[str, Any]:
     """A payload as a msgpack-ready map (arrays as dtype, shape and bytes)."""
     out: dict[str, Any] = {}
     for name, v in payload.items():
-        if isinstance(v, np.ndarray):
+        t = type(v)
+        if t is float or t is int or t is bool or t is str:
+            out[name] = v
+        elif t is np.ndarray:
             out[name] = _array_to_wire(v)
         elif isinstance(v, np.generic):
             out[name] = v.item()
@@ -95,11 +114,11 @@ def to_wire(payload: Payload) -> dict[str, Any]:
 @dataclass(frozen=True, slots=True)
 class Field:
     """One field of a payload: its kind (``"f"`` float, ``"i"`` integer, ``"b"`` bool,
-    ``"s"`` text), its shape (``()`` for a scalar) and, for integers, the range
-    ``[low, high)``."""
+    ``"s"`` text), its shape (``()`` for a scalar, None for an array of any shape) and, for
+    integers, the range ``[low, high)``."""
 
     kind: str
-    shape: tuple[int, ...] = ()
+    shape: tuple[int, ...] | None = ()
     low: int | None = None
     high: int | None = None
 
@@ -107,39 +126,52 @@ class Field:
 Fields = Mapping[str, Field]
 
 
-def _kind_of(value: Any) -> tuple[str, tuple[int, ...]]:
-    if isinstance(value, np.ndarray):
-        kind = {"f": "f", "i": "i", "u": "i", "b": "b"}.get(value.dtype.kind, "?")
-        return kind, tuple(value.shape)
-    if isinstance(value, bool):
-        return "b", ()
-    if isinstance(value, int):
-        return "i", ()
-    if isinstance(value, float):
-        return "f", ()
-    return "s", ()
+_SCALAR_KINDS = {bool: "b", int: "i", float: "f", str: "s"}
+_ARRAY_KINDS = {"f": "f", "i": "i", "u": "i", "b": "b"}
+
+
+_Spec = tuple[str, tuple[int, ...] | None, int | None, int | None]
+_Compiled = tuple[frozenset[str], dict[str, _Spec]]
+_COMPILED: dict[int, tuple[Fields, _Compiled]] = {}
+
+
+def _compiled(fields: Fields) -> _Compiled:
+    """``fields`` as plain tuples, once per Fields object (checked on every message)."""
+    hit = _COMPILED.get(id(fields))
+    if hit is None or hit[0] is not fields:
+        specs = {k: (f.kind, f.shape, f.low, f.high) for k, f in fields.items()}
+        hit = (fields, (frozenset(fields), specs))
+        if len(_COMPILED) < 1024:
+            _COMPILED[id(fields)] = hit
+    return hit[1]
 
 
 def check(payload: Payload, fields: Fields, partial: bool = False) -> str | None:
     """Why ``payload`` does not fit ``fields`` (every field, nothing else; with
     ``partial``, some of them), or None."""
-    if not (payload.keys() <= fields.keys() if partial else payload.keys() == fields.keys()):
-        missing, extra = sorted(fields.keys() - payload.keys()), sorted(
-            payload.keys() - fields.keys())
+    names, specs = _compiled(fields)
+    keys = payload.keys()
+    if not (keys <= names if partial else keys == names):
+        missing, extra = sorted(names - keys), sorted(keys - names)
         return f"fields: missing {missing}, unexpected {extra}"
     for name, value in payload.items():
-        spec = fields[name]
-        kind, shape = _kind_of(value)
-        if kind != spec.kind and not (spec.kind == "f" and kind == "i" and not shape):
-            return f"{name}: expected kind {spec.kind!r}, got {kind!r}"
-        if shape != spec.shape:
-            return f"{name}: expected shape {spec.shape}, got {shape}"
-        if spec.kind == "i":
-            arr = np.asarray(value)
-            if spec.low is not None and (arr < spec.low).any():
-                return f"{name}: below {spec.low}"
-            if spec.high is not None and (arr >= spec.high).any():
-                return f"{name}: not below {spec.high}"
+        want, want_shape, low, high = specs[name]
+        t = type(value)
+        if t is np.ndarray:
+            kind, shape = _ARRAY_KINDS.get(value.dtype.kind, "?"), value.shape
+        else:
+            kind, shape = _SCALAR_KINDS.get(t, "?"), ()
+        if kind != want and not (want == "f" and kind == "i" and not shape):
+            return f"{name}: expected kind {want!r}, got {kind!r}"
+        if shape != want_shape and not (want_shape is None and t is np.ndarray):
+            return f"{name}: expected shape {want_shape}, got {shape}"
+        if (low is None and high is None) or (shape and not value.size):
+            continue
+        least, most = (value, value) if not shape else (value.min(), value.max())
+        if low is not None and least < low:
+            return f"{name}: below {low}"
+        if high is not None and most >= high:
+            return f"{name}: not below {high}"
     return None
 
 
@@ -149,10 +181,12 @@ def same(a: Payload, b: Payload) -> bool:
         return False
     for name, x in a.items():
         y = b[name]
-        if isinstance(x, np.ndarray) or isinstance(y, np.ndarray):
-            if not np.array_equal(np.asarray(x), np.asarray(y)):
+        if type(x) is not type(y):
+            return False
+        if isinstance(x, np.ndarray):
+            if x.dtype != y.dtype or x.shape != y.shape or x.tobytes() != y.tobytes():
                 return False
-        elif x != y or type(x) is not type(y):
+        elif x != y:
             return False
     return True
 

@@ -52,10 +52,12 @@ RECORD_COLUMNS: tuple[str, ...] = (
 def decoy_position(ft: NDArray[np.float64], attacker: NDArray[np.float64],
                    offset_m: float) -> NDArray[np.float64]:
     """The decoy on the segment FT → attacker, ``offset_m`` from its FT."""
-    d = attacker - ft
-    length = math.hypot(float(d[0]), float(d[1]))
-    result: NDArray[np.float64] = ft + offset_m * d / length if length > 0.0 else ft.copy()
-    return result
+    (fx, fy), (ax, ay) = ft.tolist(), attacker.tolist()
+    dx, dy = ax - fx, ay - fy
+    length = math.hypot(dx, dy)
+    if length == 0.0:
+        return np.array((fx, fy))
+    return np.array((fx + offset_m * dx / length, fy + offset_m * dy / length))
 
 
 class HoneypotWorld:
@@ -101,9 +103,9 @@ class HoneypotWorld:
     def record(self) -> dict[str, NDArray[np.generic]]:
         """The raw state of every decoy's triple at this tick."""
         s, n = self.state, self.n_agents
-        ship = np.broadcast_to(s.ship[0], (n, 2))
-        hp = np.broadcast_to(s.honeypot[0], (n, 2))
-        return {"ship_x": ship[:, 0], "ship_y": ship[:, 1], "honeypot_x": hp[:, 0],
-                "honeypot_y": hp[:, 1], "ft_x": s.ft[0, :, 0], "ft_y": s.ft[0, :, 1],
+        (sx, sy), (hx, hy) = s.ship[0].tolist(), s.honeypot[0].tolist()
+        return {"ship_x": np.full(n, sx), "ship_y": np.full(n, sy),
+                "honeypot_x": np.full(n, hx), "honeypot_y": np.full(n, hy),
+                "ft_x": s.ft[0, :, 0], "ft_y": s.ft[0, :, 1],
                 "ft_heading": s.ft_heading[0], "attacker_x": s.attacker[0, :, 0],
                 "attacker_y": s.attacker[0, :, 1], "gamma": s.gamma[0], "los": s.los[0]}

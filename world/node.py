@@ -17,7 +17,7 @@ from collections import Counter
 from dataclasses import dataclass, field
 from typing import Any
 
-from comms.codec import decode, encode
+from comms.codec import decode, encode, pack
 from comms.errors import MalformedMessage
 from comms.keys import Keys
 from comms.messages import (
@@ -327,9 +327,9 @@ class WorldNode:
     def _observe(self, episode: int) -> None:
         w, name, version = self.world, self.schema.name, self.schema.version
         for i in range(self.n_agents):
-            self.t.publish(self.keys.obs(i), encode(Observation(
-                schema_name=name, schema_version=version, episode=episode, tick=w.tick, agent=i,
-                data=w.observe(i))))
+            self.t.publish(self.keys.obs(i), pack(
+                Observation, schema_name=name, schema_version=version, episode=episode,
+                tick=w.tick, agent=i, data=w.observe(i)))
 
     async def _episode(self, episode: int) -> None:
         w, n = self.world, self.n_agents

@@ -38,6 +38,11 @@ def trace_columns(schema: Schema, n_agents: int) -> tuple[str, ...]:
 def cell(value: Any) -> str:
     """A value as trace text: floats exactly (``repr``), booleans as 0/1, arrays
     space-separated."""
+    t = type(value)
+    if t is float:
+        return repr(value)
+    if t is int or t is str:
+        return str(value)
     if isinstance(value, bool | np.bool_):
         return str(int(value))
     if isinstance(value, float | np.floating):
@@ -45,6 +50,16 @@ def cell(value: Any) -> str:
     if isinstance(value, np.ndarray):
         return " ".join(cell(v) for v in value.ravel().tolist())
     return str(value)
+
+
+def _texts(column: NDArray[np.generic]) -> list[str]:
+    """A record column as trace text, one entry per agent."""
+    values = np.asarray(column)
+    if values.dtype.kind == "f":
+        return list(map(repr, values.tolist()))
+    if values.dtype.kind == "b":
+        return [str(int(v)) for v in values.tolist()]
+    return [cell(v) for v in values.tolist()]
 
 
 class TraceWriter:
@@ -63,6 +78,9 @@ class TraceWriter:
         self._csv = csv.writer(self._fh, lineterminator="\n")
         self._csv.writerow(trace_columns(schema, n_agents))
         self.rows = 0
+        self._blank_ages = [""] * n_agents
+        self._blank_tail = [""] * (len(schema.action) + len(schema.report)) + [
+            0, *self._blank_ages]
         self._links_fh: IO[str] | None = None
         self._links: Any = None
 
@@ -85,21 +103,23 @@ class TraceWriter:
         """
         if self._fh is None:
             raise ValueError(f"{self.path}: trace already closed")
-        columns = [[cell(v) for v in np.asarray(record[k]).tolist()] for k in self.schema.record]
-        blank_ages = [""] * self.n_agents
-        for i, act in enumerate(actions):
-            data = {} if act is None else act.data
-            report = {} if act is None else act.report
-            ages = blank_ages if act is None or not act.ages else [str(a) for a in act.ages]
-            self._csv.writerow((
-                episode, tick, i, *(col[i] for col in columns), int(late[i]),
-                *(cell(data[k]) if k in data else "" for k in self.schema.action),
-                *(cell(report[k]) if k in report else "" for k in self.schema.report),
-                0 if act is None else act.stale_peers, *ages,
-            ))
-            if act is not None and act.link_events and self._links is not None:
+        columns = [_texts(record[k]) for k in self.schema.record]
+        per_agent = zip(*columns, strict=True) if columns else ([] for _ in actions)
+        rows = [[episode, tick, i, *values] for i, values in enumerate(per_agent)]
+        for i, (row, act) in enumerate(zip(rows, actions, strict=True)):
+            row.append(int(late[i]))
+            if act is None:
+                row += self._blank_tail
+                continue
+            data, report = act.data, act.report
+            row += [cell(data[k]) if k in data else "" for k in self.schema.action]
+            row += [cell(report[k]) if k in report else "" for k in self.schema.report]
+            row.append(act.stale_peers)
+            row += act.ages or self._blank_ages
+            if act.link_events and self._links is not None:
                 for msg_tick, src, reason, delay in act.link_events:
                     self._links.writerow((episode, tick, src, i, msg_tick, reason, delay))
+        self._csv.writerows(rows)
         self.rows += len(actions)
         self._fh.flush()
         if self._links_fh is not None:
