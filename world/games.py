@@ -225,9 +225,9 @@ def _strategies(r: _Reader, n_players: int) -> list[int]:
                 r.k -= 1
                 raise r.fail(f"expected a number of strategies, got {tok!r}")
             counts.append(int(tok))
-    r.next("}")
     if len(counts) != n_players:
         raise r.fail(f"{n_players} players but {len(counts)} strategy counts")
+    r.next("}")
     return counts
 
 

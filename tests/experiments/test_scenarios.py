@@ -1,0 +1,111 @@
+"""Every scenario on one runtime: repeated matrix games and PettingZoo environments over
+Zenoh processes, the same as in one process; the honeypot as a PettingZoo ParallelEnv."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from experiments.cli import main
+from experiments.config import ExperimentConfig
+from experiments.processes import LaunchOptions, launch, run_in_memory
+
+pettingzoo = pytest.importorskip("pettingzoo")
+pytest.importorskip("mpe2")
+
+
+def _cfg(data: dict[str, Any]) -> ExperimentConfig:
+    return ExperimentConfig.model_validate({"runtime": {"action_deadline_s": 10.0,
+                                                        "peer_deadline_s": 10.0}, **data})
+
+
+def _same_trace(a: Path, b: Path) -> None:
+    assert (a / "trace.csv").read_text() == (b / "trace.csv").read_text()
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(300)
+async def test_theorem_1_across_processes(tmp_path: Path) -> None:
+    """20 000 rounds of ρ = 1/t regret matching, each player its own process over Zenoh:
+    the empirical joint play is a 0.01-CCE (relative to the payoff range)."""
+    cfg = _cfg({"scenario": "matrix", "seed": 3,
+                "world": {"game": "shapley", "rounds": 20_000}})
+    result = await launch(cfg, LaunchOptions(out=tmp_path))
+    assert result.complete
+    (episode,) = result.episodes
+    assert episode["rounds"] == 20_000
+    assert episode["cce_gap_normalised"] <= 0.01
+
+
+@pytest.mark.parametrize("game", ["rock-paper-scissors", "shapley", "coordination",
+                                  "matching-pennies", "random"])
+async def test_every_built_in_game_runs_and_its_gap_falls(tmp_path: Path, game: str) -> None:
+    cfg = _cfg({"scenario": "matrix", "world": {"game": game, "rounds": 2000}})
+    result = await run_in_memory(cfg, tmp_path)
+    (episode,) = result.episodes
+    assert result.complete and episode["rounds"] == 2000
+    # O(1/√T): at 2000 rounds well under a tenth of the payoff range.
+    assert episode["cce_gap_normalised"] <= 0.1
+    assert episode["cce_gap"] >= 0.0
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(180)
+@pytest.mark.parametrize("scenario", [
+    {"scenario": "matrix", "world": {"game": "random", "players": 4, "rounds": 400}},
+    {"scenario": "pettingzoo", "world": {"kwargs": {"N": 4, "max_cycles": 40}}},
+], ids=["matrix", "mpe2-simple-spread"])
+async def test_a_faulty_network_over_processes_equals_one_process(
+        tmp_path: Path, scenario: dict[str, Any]) -> None:
+    """Separate processes over Zenoh and one process over the in-memory transport, on a
+    ring with loss and latency: the same trace, bit for bit."""
+    cfg = _cfg({**scenario, "seed": 5, "network": {
+        "topology": {"name": "ring"},
+        "faults": {"default": {"drop_p": 0.3, "latency_ticks": 2}}}})
+    over_zenoh = await launch(cfg, LaunchOptions(out=tmp_path / "zenoh"))
+    in_memory = await run_in_memory(cfg, tmp_path / "memory")
+    assert over_zenoh.complete and in_memory.complete
+    _same_trace(tmp_path / "zenoh", tmp_path / "memory")
+    assert over_zenoh.episodes == in_memory.episodes
+    assert over_zenoh.world["links"]["dropped"] > 0
+    assert over_zenoh.world["links"] == in_memory.world["links"]
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(180)
+def test_run_inprocess_honours_the_network_and_writes_the_run_directory(
+        tmp_path: Path) -> None:
+    flags = ["--seed", "2", "--topology", "ring", "--drop", "0.3", "--set",
+             "world.max_time_s=20.0"]
+    assert main(["run", *flags, "--out", str(tmp_path / "zenoh")]) == 0
+    assert main(["run", "--inprocess", *flags, "--out", str(tmp_path / "memory"),
+                 "--json", str(tmp_path / "memory.json")]) == 0
+    _same_trace(tmp_path / "zenoh", tmp_path / "memory")
+    for name in ("run.json", "config.toml", "world.json", "metrics.json", "links.csv"):
+        assert (tmp_path / "memory" / name).exists(), name
+    doc = json.loads((tmp_path / "memory.json").read_text())
+    assert doc["links"]["dropped"] > 0
+
+
+def test_the_honeypot_is_a_pettingzoo_parallel_env() -> None:
+    from pettingzoo.test import parallel_api_test, parallel_seed_test
+
+    from experiments.pettingzoo import parallel_env
+
+    parallel_api_test(parallel_env(max_time_s=20.0), num_cycles=250)
+    parallel_seed_test(lambda: parallel_env(max_time_s=5.0), num_cycles=100)
+    env = parallel_env(n_agents=3)
+    obs, _ = env.reset(seed=0)
+    assert sorted(obs) == ["decoy_0", "decoy_1", "decoy_2"]
+    _, rewards, *_ = env.step({a: 9 for a in env.agents})  # everyone heads North
+    assert all(r < 0 for r in rewards.values())  # far from the honeypot: eq. (2) is negative
+
+
+def test_an_unknown_scenario_names_the_choices(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["config", "--scenario", "nope"]) == 2
+    assert "unknown scenario 'nope'" in capsys.readouterr().err
+    assert main(["config", "--scenario", "json:nope"]) == 2
+    assert "json has no nope" in capsys.readouterr().err
