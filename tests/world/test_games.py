@@ -7,13 +7,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tests.agents.test_cce import GAMES, cce_gap as brute_cce_gap
+from tests.agents.test_cce import GAMES
+from tests.agents.test_cce import cce_gap as brute_cce_gap
 from world.games import (
     BUILTIN,
     Game,
     GameError,
-    ce_gap,
     cce_gap,
+    ce_gap,
     joint_distribution,
     random_game,
     read_nfg,
