@@ -74,7 +74,7 @@ class DecoyMemory:
 
 
 @dataclass(frozen=True, slots=True)
-class LearnInfo:
+class StepReport:
     """Diagnostics of one :func:`learn` call, each ``(B, M)``.
 
     Attributes:
@@ -296,7 +296,7 @@ def learn(
     memory: DecoyMemory,
     played: I64,
     state_next: WorldState,
-) -> tuple[DecoyMemory, LearnInfo]:
+) -> tuple[DecoyMemory, StepReport]:
     """Algorithm 1 steps 4–7 after the world stepped with the joint action.
 
     Args:
@@ -334,4 +334,4 @@ def learn(
         memory, regret=regret, count=count, t=t, action_set=aset, weights=weights, gate=gate,
         lookahead=look,
     )
-    return new, LearnInfo(reward=reward, max_regret=max_regret, fallback=fell_back)
+    return new, StepReport(reward=reward, max_regret=max_regret, fallback=fell_back)

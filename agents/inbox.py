@@ -50,7 +50,7 @@ class Inbox:
     me: int
     n: int
     network: NetworkParams
-    links: UnreliableLinks | None
+    impairment: UnreliableLinks | None
     history: dict[int, dict[int, Kept]] = field(default_factory=dict)
     heard_ticks: dict[int, list[int]] = field(default_factory=dict)  # sorted keys of history
     arrived: set[tuple[int, int]] = field(default_factory=set)
@@ -76,12 +76,12 @@ class Inbox:
         counts never depend on how late in an episode's last tick a message arrived.
         """
         src = msg.agent
-        if self.links is None:
+        if self.impairment is None:
             self._tally(msg.tick, src, None)
             return self._deliver(msg, count=False)
-        if not self.links.adj[src, self.me]:
+        if not self.impairment.adj[src, self.me]:
             return False
-        verdict = self.links.decide(src, self.me, msg.tick)
+        verdict = self.impairment.decide(src, self.me, msg.tick)
         if verdict.deliver and self.network.topology.name == "range" and not self._in_range(msg):
             verdict = Verdict(False, "out_of_range")
         self._tally(msg.tick, src, verdict)
@@ -176,15 +176,15 @@ class Inbox:
 
     def expected(self, tick: int) -> set[tuple[int, int]]:
         """The (src, seq) messages the links deliver at ``tick`` (lock-step)."""
-        if self.links is None:
+        if self.impairment is None:
             return {(j, tick) for j in range(self.n) if j != self.me}
         out: set[tuple[int, int]] = set()
-        horizon = self.links.max_delay_ticks()
+        horizon = self.impairment.max_delay_ticks()
         for src in range(self.n):
-            if src == self.me or not self.links.adj[src, self.me]:
+            if src == self.me or not self.impairment.adj[src, self.me]:
                 continue
             for seq in range(max(0, tick - horizon), tick + 1):
-                v = self.links.decide(src, self.me, seq)
+                v = self.impairment.decide(src, self.me, seq)
                 if v.deliver and seq + v.delay_ticks == tick:
                     out.add((src, seq))
         return out

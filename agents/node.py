@@ -220,13 +220,14 @@ class AgentProcess:
         box = self._inboxes.get((i, episode))
         if box is None:
             info = self._run_info()
-            links = None
+            impairment = None
             if self._adjacency is not None:
                 seq = run_seeds(info.seed + episode, info.n_agents).links
                 seed = int(seq.generate_state(1, dtype=np.uint64)[0] >> np.uint64(1))
                 adj, settings = self._adjacency
-                links = UnreliableLinks(self.network.faults, adj, settings, seed, info.dt_s)
-            box = Inbox(me=i, n=info.n_agents, network=self.network, links=links,
+                impairment = UnreliableLinks(self.network.faults, adj, settings, seed,
+                                             info.dt_s)
+            box = Inbox(me=i, n=info.n_agents, network=self.network, impairment=impairment,
                         hold=self._hold if info.realtime else None)
             self._inboxes[(i, episode)] = box
         return box
@@ -268,7 +269,7 @@ class AgentProcess:
             box = self._inboxes.pop((i, episode), None)
             rows = () if box is None else tuple(
                 c.row(src) for src, c in sorted(box.counts.items()))
-            self.t.publish(self.keys.links(i), encode(LinkReport(
+            self.t.publish(self.keys.link_report(i), encode(LinkReport(
                 episode=episode, agent=i, rows=rows, rejected=dict(rejected),
                 published=sent, published_bytes=sent_bytes, peak_rss_mib=peak_rss_mib(),
                 cpu_s=cpu_s)))

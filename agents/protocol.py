@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import NamedTuple, Protocol
+from typing import Any, NamedTuple, Protocol
 
 import numpy as np
 
@@ -76,3 +76,31 @@ class Agent(Protocol):
     def load(self, saved: Payload) -> None:
         """Resume from a checkpoint's :meth:`save`, at the next :meth:`act`."""
         ...
+
+
+class AgentBase:
+    """Defaults for an agent that keeps nothing between episodes and shares nothing:
+    subclass it, set ``schema`` and write :meth:`act` (and :meth:`share`, if it shares)."""
+
+    schema: Schema
+
+    def __init__(self, world: Any, learner: Any, agent: int) -> None:
+        self.world, self.learner, self.agent = world, learner, agent
+
+    def start(self, seed: np.random.SeedSequence) -> None:
+        """Nothing to reset."""
+
+    def share(self, tick: int, obs: Payload) -> Payload:
+        """Nothing to share."""
+        return {}
+
+    def act(self, tick: int, obs: Payload, peers: Mapping[int, Heard]) -> Decision:
+        """The action: to be written by the subclass."""
+        raise NotImplementedError
+
+    def save(self) -> Payload:
+        """Nothing to save."""
+        return {}
+
+    def load(self, saved: Payload) -> None:
+        """Nothing to resume."""

@@ -86,11 +86,11 @@ class Keys:
     def actions(self) -> str:
         return f"{self.root}/agent/*/action"
 
-    def links(self, agent: int) -> str:
+    def link_report(self, agent: int) -> str:
         return f"{self.root}/agent/{agent}/links"
 
     @property
-    def all_links(self) -> str:
+    def link_reports(self) -> str:
         return f"{self.root}/agent/*/links"
 
     @property

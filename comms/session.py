@@ -6,9 +6,13 @@ import re
 from pathlib import Path
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator
+from pydantic import BaseModel, ConfigDict, field_validator
 
 _ENDPOINT = re.compile(r"^(tcp|udp|tls|quic|ws|unixsock-stream)/\S+$")
+
+
+#: How a process joins the Zenoh network.
+Mode = Literal["peer", "client", "router"]
 
 
 class SessionConfig(BaseModel):
@@ -25,14 +29,11 @@ class SessionConfig(BaseModel):
 
     model_config = ConfigDict(frozen=True, extra="forbid")
 
-    mode: Literal["peer", "client", "router"] = "peer"
+    mode: Mode = "peer"
     listen: tuple[str, ...] = ()
     connect: tuple[str, ...] = ()
     multicast_scouting: bool = False
     config_file: Path | None = None
-    lease_ms: int | None = Field(
-        None, gt=0, description="link lease: how soon a frozen peer is dropped"
-    )
 
     @field_validator("listen", "connect")
     @classmethod

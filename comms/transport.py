@@ -27,6 +27,11 @@ class Delivery:
     alive: bool = True
 
 
+#: What :meth:`Subscription.get` returns after :meth:`Subscription.wake`: no sample, a cue
+#: for the reader to look again at what it waits for.
+WAKE = Delivery(key="")
+
+
 class Subscription:
     """A bounded queue of deliveries, fed from any thread.
 
@@ -59,8 +64,14 @@ class Subscription:
         except asyncio.QueueFull:
             self.dropped += 1
 
+    def wake(self) -> None:
+        """Wake the reader: its next :meth:`get` returns :data:`WAKE` (not counted)."""
+        if not self.closed:
+            with contextlib.suppress(asyncio.QueueFull):  # a full queue wakes it anyway
+                self._queue.put_nowait(WAKE)
+
     async def get(self) -> Delivery:
-        """The next delivery."""
+        """The next delivery (or :data:`WAKE`)."""
         return await self._queue.get()
 
     def get_nowait(self) -> Delivery | None:

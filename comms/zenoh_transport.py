@@ -36,8 +36,6 @@ def zenoh_config(cfg: SessionConfig) -> Any:
         if cfg.connect or not cfg.config_file:
             conf.insert_json5("connect/endpoints", json.dumps(list(cfg.connect)))
         conf.insert_json5("scouting/multicast/enabled", json.dumps(cfg.multicast_scouting))
-        if cfg.lease_ms is not None:
-            conf.insert_json5("transport/link/tx/lease", json.dumps(cfg.lease_ms))
     except zenoh.ZError as exc:
         raise TransportError(f"invalid Zenoh configuration: {exc}") from exc
     return conf

@@ -12,9 +12,12 @@ from typing import Any, get_args
 from comms import loop as event_loop
 from comms.errors import CommsError
 from comms.loop import EventLoop
+from comms.session import Mode
+from comms.topology import TopologyName
 from experiments.config import SCHEMES, ExperimentConfig, load_config
 from experiments.errors import ExperimentError
 from experiments.executors import ExecutorName
+from experiments.processes import RestartPolicy
 
 log = logging.getLogger(__name__)
 
@@ -32,7 +35,7 @@ Quick start:  decoynet run             world + 4 decoy processes over Zenoh, met
 
 def _add_zenoh_args(p: argparse.ArgumentParser, mode: str = "peer") -> None:
     g = p.add_argument_group("Zenoh session")
-    g.add_argument("--mode", choices=["peer", "client", "router"], default=mode,
+    g.add_argument("--mode", choices=get_args(Mode), default=mode,
                    help=f"session mode (default {mode})")
     g.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
                    help="endpoint to connect to, e.g. tcp/192.0.2.1:7447 (repeatable)")
@@ -62,8 +65,7 @@ def _session_from(args: argparse.Namespace) -> Any:
 
 def _add_network_args(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("agent-to-agent network (every link; see [network] in the config)")
-    g.add_argument("--topology", choices=["complete", "ring", "line", "star", "grid",
-                                          "k_regular", "erdos_renyi", "range"],
+    g.add_argument("--topology", choices=[t for t in get_args(TopologyName) if t != "file"],
                    help="communication topology (default complete, the paper's)")
     g.add_argument("--drop", type=float, metavar="P", help="independent loss probability")
     g.add_argument("--latency-ticks", type=int, metavar="K", help="lock-step delay in ticks")
@@ -208,7 +210,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--agents-per-process", type=_positive, default=1, metavar="K",
                    help="host K decoys per process as asyncio tasks (default 1)")
     p.add_argument("--run-id", help="run id (default: time and random)")
-    p.add_argument("--restart", choices=["never", "on-failure"], default="never",
+    p.add_argument("--restart", choices=get_args(RestartPolicy), default="never",
                    help="restart a decoy process that fails (default never: the run goes "
                    "on without it, and the launcher reports the failure at the end)")
     p.add_argument("--restart-limit", type=_positive, default=3, metavar="N",

@@ -65,6 +65,10 @@ LAUNCHER_LOOP: EventLoop = "asyncio"
 T = TypeVar("T")
 
 
+#: What the launcher does when a decoy process fails.
+RestartPolicy = Literal["never", "on-failure"]
+
+
 class ChildFailed(ExperimentError):
     """A child process exited with an error; the message carries its last output."""
 
@@ -176,7 +180,7 @@ class LaunchOptions:
     run_id: str | None = None
     verbose: int = 0
     child_grace_s: float = 5.0
-    restart: Literal["never", "on-failure"] = "never"
+    restart: RestartPolicy = "never"
     restart_limit: int = 3
     secure: Path | None = None
     on_progress: Callable[[str], None] | None = None
@@ -435,13 +439,16 @@ async def _stop_all(procs: dict[str, asyncio.subprocess.Process], pgid: int | No
 
 def _collect(cfg: ExperimentConfig, result: LaunchResult, out: Path) -> LaunchResult:
     trace_path = out / "trace.csv"
-    if trace_path.exists():
-        try:
-            result.episodes = cfg.plugin.metrics(cfg.world, cfg.learner, trace_path, cfg.seed)
-        except ValueError as exc:
-            log.warning("no metrics: %s", exc)
-            return result
-        write_json(out / "metrics.json", run_json(cfg, result))
+    if not trace_path.exists():
+        return result
+    measure = cfg.plugin.metrics
+    try:
+        result.episodes = [] if measure is None else measure(cfg.world, cfg.learner,
+                                                             trace_path, cfg.seed)
+    except ValueError as exc:
+        log.warning("no metrics: %s", exc)
+        return result
+    write_json(out / "metrics.json", run_json(cfg, result))
     return result
 
 

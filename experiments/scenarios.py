@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from pydantic import BaseModel
+from pydantic import BaseModel, ConfigDict
 
 from agents.protocol import Agent
 from comms.payload import Payload
@@ -26,6 +26,12 @@ BUILTIN: dict[str, str] = {
     "matrix": "experiments.matrix:SCENARIO",
     "pettingzoo": "experiments.pettingzoo:SCENARIO",
 }
+
+
+class NoParams(BaseModel):
+    """The parameters of a world or learner that has none."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
 
 
 class ScenarioError(ValueError):
@@ -44,7 +50,8 @@ class Scenario:
         world: makes the world from its parameters.
         agent: makes agent ``i`` from the world's and the learner's parameters.
         metrics: per-episode metrics of a recorded run, from its trace: ``(world params,
-            learner params, trace.csv, first seed)`` to one dict per episode.
+            learner params, trace.csv, first seed)`` to one dict per episode (None: the
+            trace is the result).
         metric_names: the keys of those dicts that sweeps tabulate and plot.
         notes: lines printed under a run's metrics (the paper's figures, say).
         status: one line of what the agents sense now, for ``decoynet watch``, from each
@@ -56,7 +63,7 @@ class Scenario:
     learner_params: type[BaseModel]
     world: Callable[[Any], World]
     agent: Callable[[Any, Any, int], Agent]
-    metrics: Callable[[Any, Any, Path, int], list[dict[str, Any]]]
+    metrics: Callable[[Any, Any, Path, int], list[dict[str, Any]]] | None = None
     metric_names: tuple[str, ...] = ()
     notes: Callable[[Any, Any], list[str]] | None = None
     status: Callable[[dict[int, Payload]], str] | None = None

@@ -270,19 +270,24 @@ def run_sweep(spec: SweepSpec, out: Path, progress: Callable[[str], None] | None
                 writer.writerows(outcome.value)
                 fh.flush()
                 report.ran += 1
-            say(_progress_line(cells[k], outcome.value, report, done, len(todo),
+            say(_progress_line(spec, cells[k], outcome.value, report, done, len(todo),
                                time.monotonic() - t_start, outcome.retried))
     _write_table(results, spec, hashes, rows)
     return report
 
 
-def _progress_line(cell: dict[str, Any], rows: list[list[str]] | None, report: SweepReport,
-                   done: int, todo: int, elapsed_s: float, retried: bool) -> str:
+def _progress_line(spec: SweepSpec, cell: dict[str, Any], rows: list[list[str]] | None,
+                   report: SweepReport, done: int, todo: int, elapsed_s: float,
+                   retried: bool) -> str:
     finished = report.reused + done
     bar = "#" * round(20 * finished / max(report.cells, 1))
     eta = elapsed_s / done * (todo - done)
-    what = "failed" if rows is None else (
-        f"reached {sum(r[3 + len(cell)] == 'True' for r in rows)}/{len(rows)}")
+    what = "failed" if rows is None else f"{len(rows)} episodes"
+    if rows and spec.metrics:  # the scenario's first metric, averaged over the episodes
+        values = [_num(r[spec.columns.index(spec.metrics[0])]) for r in rows]
+        known = [v for v in values if v is not None]
+        if known:
+            what += f", {spec.metrics[0]} {sum(known) / len(known):.4g}"
     again = ", retried on another worker" if retried else ""
     return (f"[{bar:<20}] {finished}/{report.cells} {_short(cell)}: {what}{again} "
             f"(ETA {eta / 60:.1f} min)")

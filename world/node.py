@@ -32,7 +32,14 @@ from comms.messages import (
 )
 from comms.params import RuntimeParams
 from comms.payload import check
-from comms.transport import Delivery, Subscription, Transport, peak_rss_mib, process_cpu_s
+from comms.transport import (
+    WAKE,
+    Delivery,
+    Subscription,
+    Transport,
+    peak_rss_mib,
+    process_cpu_s,
+)
 from world.protocol import World
 from world.recorder import TraceWriter
 
@@ -73,7 +80,7 @@ class WorldReport:
     episodes: list[EpisodeReport] = field(default_factory=list)
     rejected: Counter[str] = field(default_factory=Counter)
     complete: bool = False
-    links: dict[str, dict[str, int]] = field(default_factory=dict)
+    by_pair: dict[str, dict[str, int]] = field(default_factory=dict)
     outages: list[dict[str, Any]] = field(default_factory=list)
     rejected_by_decoys: Counter[str] = field(default_factory=Counter)
     decoy_published: int = 0
@@ -95,7 +102,7 @@ class WorldReport:
             "rejected_by_decoys": dict(self.rejected_by_decoys),
             "outages": self.outages,
             "links": self.link_totals(),
-            "links_by_pair": self.links,
+            "links_by_pair": self.by_pair,
             "tick_jitter_ms": self.tick_jitter_ms,
             "traffic": {
                 "world_published": self.world_published,
@@ -111,7 +118,7 @@ class WorldReport:
 
     def link_totals(self) -> dict[str, int]:
         """Counts over every link and episode."""
-        return {k: sum(v[k] for v in self.links.values()) for k in LINK_COUNTS}
+        return {k: sum(v[k] for v in self.by_pair.values()) for k in LINK_COUNTS}
 
     def add_links(self, report: LinkReport) -> None:
         """Add one decoy's counts of its incoming links, and what its process refused."""
@@ -121,7 +128,7 @@ class WorldReport:
         self.decoy_peak_rss_mib = max(self.decoy_peak_rss_mib, report.peak_rss_mib)
         self.decoy_cpu_s += report.cpu_s
         for src, *counts in report.rows:
-            row = self.links.setdefault(f"{src}->{report.agent}", dict.fromkeys(LINK_COUNTS, 0))
+            row = self.by_pair.setdefault(f"{src}->{report.agent}", dict.fromkeys(LINK_COUNTS, 0))
             for k, c in zip(LINK_COUNTS, counts, strict=True):
                 row[k] += c
 
@@ -168,11 +175,11 @@ class WorldNode:
         self._actions = self.t.subscribe(self.keys.actions)
         alive = self.t.watch_tokens(self.keys.alive_agents)
         ready = self.t.watch_tokens(self.keys.ready_agents)
-        links = self.t.subscribe(self.keys.all_links)
+        reports = self.t.subscribe(self.keys.link_reports)
         self.t.declare_token(self.keys.alive_world)
         async with asyncio.TaskGroup() as tg:
             announcer = tg.create_task(self._announce(alive), name="world-announce")
-            counter = tg.create_task(self._count_links(links), name="world-links")
+            counter = tg.create_task(self._count_links(reports), name="world-links")
             try:
                 await self._wait_ready(ready, n)
                 for e in range(self.n_episodes):
@@ -197,7 +204,7 @@ class WorldNode:
                                 await self._link_report.wait()
                 announcer.cancel()
                 counter.cancel()
-                while (d := links.get_nowait()) is not None:  # what is queued still counts
+                while (d := reports.get_nowait()) is not None:  # what is queued still counts
                     self._on_links(d)
                 self.report.world_published = self.t.published
                 self.report.world_published_bytes = self.t.published_bytes
@@ -229,7 +236,7 @@ class WorldNode:
                         "from_tick": self._now_tick,
                         "to_episode": None, "to_tick": None})
                 if self._actions is not None:  # wake a collection waiting for it
-                    self._actions.push(Delivery(key="", alive=False))
+                    self._actions.wake()
 
     async def _count_links(self, sub: Subscription) -> None:
         async for d in sub:
@@ -304,7 +311,7 @@ class WorldNode:
                 # Lock-step waits for the decoys that are present, not for those gone.
                 while until_deadline or not (self._present & everyone) <= got.keys():
                     d = await self._actions.get()
-                    if not d.key:  # a decoy left: look again at who is present
+                    if d is WAKE:  # an agent left: look again at who is present
                         continue
                     msg = self._accept(d.payload, d.key, episode, tick)
                     if msg is not None:

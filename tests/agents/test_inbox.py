@@ -16,7 +16,7 @@ def _state(agent: int, tick: int) -> Share:
 
 
 def _ideal(me: int = 0, n: int = 3) -> Inbox:
-    return Inbox(me=me, n=n, network=NetworkParams(), links=None)
+    return Inbox(me=me, n=n, network=NetworkParams(), impairment=None)
 
 
 def test_the_freshest_state_no_later_than_the_tick_whatever_the_arrival_order() -> None:
@@ -61,7 +61,7 @@ def test_a_faulty_link_counts_a_drop_at_the_messages_tick() -> None:
     adj = ~np.eye(2, dtype=bool)
     net = NetworkParams.model_validate({"faults": faults.model_dump()})
     box = Inbox(me=0, n=2, network=net,
-                links=UnreliableLinks(faults, adj, None, seed=7, dt_s=0.1))
+                impairment=UnreliableLinks(faults, adj, None, seed=7, dt_s=0.1))
     box.advance(0)
     assert not box.arrive(_state(1, 0)) and not box.arrive(_state(1, 1))
     assert (box.counts[1].sent, box.counts[1].dropped) == (1, 1)

@@ -50,7 +50,7 @@ def _garbage(keys: Keys, rng: random.Random) -> list[tuple[str, bytes]]:
     n = 4
     every_key = [keys.info, keys.control, *(keys.obs(i) for i in range(n)),
                  *(keys.state(i) for i in range(n)), *(keys.action(i) for i in range(n)),
-                 *(keys.links(i) for i in range(n))]
+                 *(keys.link_report(i) for i in range(n))]
     out = []
     for key in every_key:
         out += [(key, rng.randbytes(rng.randint(0, 200))) for _ in range(3)]

@@ -56,7 +56,7 @@ async def test_same_seed_same_faults_same_trace(tmp_path: Path, run_id: str) -> 
     r2, b = await _run(tmp_path / "b", run_id + "b", NASTY)
     assert r1.complete and r2.complete
     assert _same(a, b)
-    assert r1.links == r2.links
+    assert r1.by_pair == r2.by_pair
     assert (tmp_path / "a" / "links.csv").read_text() == (tmp_path / "b" / "links.csv").read_text()
     _, c = await _run(tmp_path / "c", run_id + "c", NASTY, seed=4)
     assert not _same(a, c)
@@ -144,11 +144,12 @@ async def test_faulty_runs_over_processes_reproduce(tmp_path: Path, run_id: str)
 
 
 async def test_realtime_latency_in_milliseconds(tmp_path: Path, run_id: str) -> None:
-    """Real time: a 60 ms link delay (six 10 ms ticks at speed 10) ages what decoys know."""
+    """Real time: a 300 ms link delay (six 50 ms ticks at speed 2) ages what decoys know.
+    Ticks of 50 ms leave a busy machine time to act in most of them."""
     cfg = ExperimentConfig.model_validate({
         "seed": 1, "world": {"max_time_s": 3.0},
-        "runtime": {"realtime": True, "speed": 10.0, "peer_deadline_s": 0.002},
-        "network": {"faults": {"default": {"latency_ms": 60.0}}}})
+        "runtime": {"realtime": True, "speed": 2.0, "peer_deadline_s": 0.002},
+        "network": {"faults": {"default": {"latency_ms": 300.0}}}})
     hub = MemoryHub()
     report, _ = await run_nodes(cfg, run_id, MemoryTransport(hub),
                                 [MemoryTransport(hub) for _ in range(4)], [[0], [1], [2], [3]],
