@@ -169,7 +169,7 @@ def _others_max_separation(ft: F64, agents: I64) -> F64:
         kept: F64 = np.where(gone[:, :, None] | gone[:, None, :], 0.0, pair).max(axis=(1, 2))
         return kept
 
-    result = np.broadcast_to(widest[:, None], (b, agents.size))
+    result: F64 = widest[:, None]  # (B, 1), widened to (B, M) by the first np.where below
     for end in ends:  # the two ends of the widest pair, not a loop over agents
         result = np.where(agents[None, :] == end[:, None], without(end)[:, None], result)
     return result

@@ -113,6 +113,7 @@ class AgentProcess:
         self._adjacency: tuple[Adjacency, dict[tuple[int, int], dict[str, object]]] | None = None
         self._inboxes: dict[tuple[int, int], Inbox] = {}
         self._changed = asyncio.Condition()
+        self._waiting = 0
         self._held: asyncio.Queue[tuple[Share, int]] = asyncio.Queue()
         self._reported: Counter[str] = Counter()
         self._sent = (0, 0)
@@ -254,8 +255,18 @@ class AgentProcess:
                 await self._notify()
 
     async def _notify(self) -> None:
-        async with self._changed:
-            self._changed.notify_all()
+        if self._waiting:  # nobody waits: nothing to wake
+            async with self._changed:
+                self._changed.notify_all()
+
+    async def _wait_until(self, predicate: Callable[[], bool]) -> None:
+        """Return once ``predicate()`` holds; it is looked at again at each notification."""
+        self._waiting += 1
+        try:
+            async with self._changed:
+                await self._changed.wait_for(predicate)
+        finally:
+            self._waiting -= 1
 
     def _report_links(self, episode: int) -> None:
         """At an episode's end: each agent's link counts, and what this process refused."""
@@ -341,8 +352,7 @@ class AgentProcess:
     async def _get_ready(self) -> None:
         await self._info_ready.wait()
         everyone = set(range(self._run_info().n_agents))
-        async with self._changed:
-            await self._changed.wait_for(lambda: everyone <= self._present)
+        await self._wait_until(lambda: everyone <= self._present)
         self._tokens += [self.t.declare_token(self.keys.ready_agent(i)) for i in self.ids]
         log.info("agents %s ready", self.ids)
 
@@ -359,8 +369,8 @@ class AgentProcess:
             # not send, and the world does not wait.
             wait_s = min(wait_s, 0.5 * info.dt_s / info.speed)
         try:
-            async with asyncio.timeout(wait_s), self._changed:
-                await self._changed.wait_for(lambda: box.missing(tick, expected) == 0)
+            async with asyncio.timeout(wait_s):
+                await self._wait_until(lambda: box.missing(tick, expected) == 0)
         except TimeoutError:
             pass
         return box.missing(tick, expected)

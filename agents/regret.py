@@ -33,7 +33,9 @@ def instant_regret(payoffs: F64, played: NDArray[np.int64]) -> F64:
         payoffs: ``U(θ, a₋ᵢ)`` for every action θ, shape ``(..., K)``.
         played: index of the action played, shape ``(...)``.
     """
-    played_payoff = pick(payoffs, np.broadcast_to(played, payoffs.shape[:-1]))
+    shape = payoffs.shape[:-1]
+    played_payoff = pick(payoffs, played if played.shape == shape else np.broadcast_to(
+        played, shape))
     return payoffs - played_payoff[..., None]
 
 

@@ -303,7 +303,7 @@ TITLES = {"reached": "success rate", "time_to_honeypot_s": "time to honeypot (s)
 
 
 def plot_sweep(spec: SweepSpec, results: Path, out: Path) -> list[Path]:
-    """The scenario's first four metrics against each grid dimension (PNG)."""
+    """The scenario's first four metrics that vary, against each grid dimension (PNG)."""
     import matplotlib as mpl
 
     mpl.use("Agg")
@@ -315,7 +315,10 @@ def plot_sweep(spec: SweepSpec, results: Path, out: Path) -> list[Path]:
     if not rows:
         return []
     dims = [d for d in spec.grid if d in rows[0]]
-    panels = [(m, TITLES.get(m, m)) for m in spec.metrics[:4] if m in rows[0]]
+    varying = [m for m in spec.metrics if m in rows[0] and len({r[m] for r in rows}) > 1]
+    panels = [(m, TITLES.get(m, m)) for m in varying[:4]]
+    if not panels:
+        return []
     scenario = spec.base.get("scenario", "honeypot")
     paths = []
     for dim in dims:
