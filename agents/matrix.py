@@ -15,10 +15,10 @@ from collections.abc import Mapping
 from typing import Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, field_validator
+from pydantic import BaseModel, ConfigDict, Field
 
 from agents.protocol import Decision, Heard
-from agents.regret import F64, RegretMatcher, RegretMatcherPlus
+from agents.regret import F64, RegretMatcher, RegretMatcherPlus, Rho
 from comms.payload import Payload
 from world.matrix import MatrixParams, schema
 
@@ -28,19 +28,12 @@ class MatrixLearnerParams(BaseModel):
 
     model_config = ConfigDict(frozen=True, extra="forbid")
 
-    rho: float | None = Field(
+    rho: Rho = Field(
         None, description="regret discount ρ of eq. (4); None: ρ_t = 1/t (eq. (3))")
     variant: Literal["rm", "rm_plus"] = Field(
         "rm", description="regret matching, or regret matching+ (regrets clipped at 0)")
     missing_play: Literal["last", "uniform"] = Field(
         "last", description="a play not heard in time: the last one heard, or uniform")
-
-    @field_validator("rho")
-    @classmethod
-    def _rho_in_range(cls, value: float | None) -> float | None:
-        if value is not None and not 0.0 < value <= 1.0:
-            raise ValueError(f"rho must be in (0, 1] or None (ρ_t = 1/t), got {value}")
-        return value
 
 
 class MatrixPlayer:

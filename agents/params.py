@@ -4,7 +4,9 @@ from __future__ import annotations
 
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator
+from pydantic import BaseModel, ConfigDict, Field
+
+from agents.regret import Rho
 
 Reward = Literal["cooperative", "non_cooperative"]
 
@@ -21,7 +23,7 @@ class LearnerParams(BaseModel):
         "cooperative",
         description="eq. (2) team reward, or the baseline's own miss distance",
     )
-    rho: float | None = Field(
+    rho: Rho = Field(
         None, description="regret discount ρ of eq. (4); None: ρ_t = 1/t (eq. (3))"
     )
     variant: Literal["rm", "rm_plus"] = Field(
@@ -58,13 +60,6 @@ class LearnerParams(BaseModel):
         "last", description="a silent peer: its last state as heard, or extrapolated along "
         "its last heading and speed"
     )
-
-    @field_validator("rho")
-    @classmethod
-    def _rho_in_range(cls, value: float | None) -> float | None:
-        if value is not None and not 0.0 < value <= 1.0:
-            raise ValueError(f"rho must be in (0, 1] or None (ρ_t = 1/t), got {value}")
-        return value
 
     @property
     def miss_model(self) -> Literal["velocity_line", "los_line", "closest_approach"]:

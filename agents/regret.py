@@ -11,11 +11,25 @@ Algorithm 1; Tammelin (2014) for regret matching+.
 
 from __future__ import annotations
 
+from typing import Annotated
+
 import numpy as np
 from numpy.typing import NDArray
+from pydantic import AfterValidator
 
 F64 = NDArray[np.float64]
 Mask = NDArray[np.bool_]
+
+
+def check_rho(rho: float | None) -> float | None:
+    """``rho`` if it is a discount of eq. (4), in ``(0, 1]``, or None (``ρ_t = 1/t``)."""
+    if rho is not None and not 0.0 < rho <= 1.0:
+        raise ValueError(f"rho must be in (0, 1] or None (ρ_t = 1/t), got {rho}")
+    return rho
+
+
+#: The regret discount ρ of eq. (4) as a config field; None: ``ρ_t = 1/t`` (eq. (3)).
+Rho = Annotated[float | None, AfterValidator(check_rho)]
 
 
 def pick(values: F64, index: NDArray[np.int64]) -> F64:
@@ -108,8 +122,7 @@ class RegretMatcher:
     ) -> None:
         if n_actions < 1:
             raise ValueError(f"n_actions must be >= 1, got {n_actions}")
-        if rho is not None and not 0.0 < rho <= 1.0:
-            raise ValueError(f"rho must be in (0, 1] or None, got {rho}")
+        check_rho(rho)
         self.n_actions = n_actions
         self.rho = rho
         self._rng = rng if rng is not None else np.random.default_rng(seed)
