@@ -420,6 +420,7 @@ def _fmt(value: Any) -> str:
 def _cmd_run(args: argparse.Namespace) -> int:
     from experiments.processes import (
         LAUNCHER_LOOP,
+        ChildFailed,
         LaunchOptions,
         launch,
         new_run_id,
@@ -438,17 +439,24 @@ def _cmd_run(args: argparse.Namespace) -> int:
                          secure=args.secure, on_progress=lambda m: print(m, file=sys.stderr))
     job = (run_in_memory(cfg, out, run_id, args.agents_per_process) if args.inprocess
            else launch(cfg, opts))
+    failed: ChildFailed | None = None
     try:
         result = event_loop.run(until_signal(job), loop=LAUNCHER_LOOP)
     except KeyboardInterrupt:
         print(f"interrupted: what was recorded is in {out} (marked incomplete)",
               file=sys.stderr)
         return 130
-    doc = run_json(cfg, result)
+    except ChildFailed as exc:
+        if exc.result is None:
+            raise
+        failed, result = exc, exc.result  # a decoy died: its results still count
     print(f"run directory: {out}", file=sys.stderr)
     _print_metrics(result.episodes, cfg)
     if args.json:
-        write_json(args.json, doc)
+        write_json(args.json, run_json(cfg, result))
+    if failed is not None:
+        print(f"decoynet run: error: {failed}", file=sys.stderr)
+        return 2
     return 0 if result.complete else 1
 
 

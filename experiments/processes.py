@@ -70,7 +70,12 @@ RestartPolicy = Literal["never", "on-failure"]
 
 
 class ChildFailed(ExperimentError):
-    """A child process exited with an error; the message carries its last output."""
+    """A child process exited with an error; the message carries its last output, and
+    ``result`` what the run produced all the same (None when the world itself failed)."""
+
+    def __init__(self, message: str, result: LaunchResult | None = None) -> None:
+        super().__init__(message)
+        self.result = result
 
 
 def new_run_id() -> str:
@@ -290,7 +295,7 @@ async def launch(cfg: ExperimentConfig, opts: LaunchOptions) -> LaunchResult:
                                       "pids": children.pids,
                                       "failures": children.failures})
     if children.failures:
-        raise ChildFailed("\n".join(children.failures))
+        raise ChildFailed("\n".join(children.failures), result)
     return result
 
 

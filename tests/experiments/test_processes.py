@@ -116,12 +116,15 @@ def test_signal_stops_every_child_and_keeps_the_record(tmp_path: Path, sig: int)
 @pytest.mark.timeout(120)
 def test_a_dead_decoy_leaves_the_world_going_and_fails_the_launcher(tmp_path: Path) -> None:
     """SIGKILL a decoy: the world goes on without it; the launcher then reports it."""
-    proc = _start_run(tmp_path, "--seed", "1", "--episodes", "2")
+    proc = _start_run(tmp_path, "--seed", "1", "--episodes", "2", "--json",
+                      str(tmp_path / "r.json"))
     _wait_for_rows(tmp_path / "trace.csv", 200)
     procs = json.loads((tmp_path / "processes.json").read_text())
     os.kill(procs["agent-2"], signal.SIGKILL)
     out, _ = proc.communicate(timeout=60)
     assert proc.returncode != 0
+    result = json.loads((tmp_path / "r.json").read_text())  # written all the same
+    assert len(result["episodes"]) == 2 and result["outages"][0]["agent"] == 2
     assert "agent-2 exited with status -9" in out.decode()
     assert not any(_alive(pid) for pid in procs.values())
     world = json.loads((tmp_path / "world.json").read_text())
