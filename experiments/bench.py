@@ -263,6 +263,10 @@ def scaling(ns: tuple[int, ...] = (4, 8, 16, 32, 64), max_time_s: float = 5.0,
     return rows
 
 
+def _quiet(line: str) -> None:
+    """Progress lines nobody reads."""
+
+
 def dask_sweep(cells: int = 40, seeds: int = 10, workers: int = 2) -> dict[str, Any]:
     """A ``cells``-cell in-process sweep (the attack bearing all round, ``seeds`` each) on
     the local executor and on a local Dask cluster of ``workers`` processes; the cluster's
@@ -276,11 +280,10 @@ def dask_sweep(cells: int = 40, seeds: int = 10, workers: int = 2) -> dict[str, 
     bearings = [float(b) for b in np.linspace(0.0, 360.0, cells, endpoint=False)]
     spec = SweepSpec(mode="inprocess", seeds=seeds,
                      grid={"world.attack_bearing_deg": bearings})
-    quiet: Callable[[str], None] = lambda _: None  # noqa: E731
     out: dict[str, Any] = {"cells": cells, "seeds_per_cell": seeds, "workers": workers}
     with tempfile.TemporaryDirectory(prefix="decoynet-bench-") as tmp:
         t0 = time.perf_counter()
-        run_sweep(spec, Path(tmp) / "local", quiet, LocalExecutor())
+        run_sweep(spec, Path(tmp) / "local", _quiet, LocalExecutor())
         out["local_s"] = time.perf_counter() - t0
         try:
             import distributed
@@ -291,7 +294,8 @@ def dask_sweep(cells: int = 40, seeds: int = 10, workers: int = 2) -> dict[str, 
                                       processes=True, dashboard_address=None) as cluster:
             out["cluster_start_s"] = time.perf_counter() - t0
             t0 = time.perf_counter()
-            run_sweep(spec, Path(tmp) / "dask", quiet, DaskExecutor(cluster.scheduler_address))
+            run_sweep(spec, Path(tmp) / "dask", _quiet,
+                      DaskExecutor(cluster.scheduler_address))
             out["dask_s"] = time.perf_counter() - t0
     out["speedup"] = out["local_s"] / out["dask_s"]
     return out

@@ -15,7 +15,6 @@
 from __future__ import annotations
 
 import csv
-import functools
 from pathlib import Path
 from typing import Any, ClassVar
 
@@ -51,14 +50,17 @@ class HoneypotParallelEnv(ParallelEnv):  # type: ignore[misc]
         self.possible_agents = [f"decoy_{i}" for i in range(world.n_agents)]
         self.agents: list[str] = []
         self.render_mode = None
+        # One space object per agent, as PettingZoo asks.
+        self._obs_spaces = {a: spaces.Box(-np.inf, np.inf, shape=(11,), dtype=np.float64)
+                            for a in self.possible_agents}
+        self._action_spaces = {a: spaces.Discrete(world.n_headings)
+                               for a in self.possible_agents}
 
-    @functools.cache  # noqa: B019 (one space per agent, as PettingZoo asks)
     def observation_space(self, agent: str) -> spaces.Box:
-        return spaces.Box(-np.inf, np.inf, shape=(11,), dtype=np.float64)
+        return self._obs_spaces[agent]
 
-    @functools.cache  # noqa: B019
     def action_space(self, agent: str) -> spaces.Discrete:
-        return spaces.Discrete(self.params.n_headings)
+        return self._action_spaces[agent]
 
     def _observations(self) -> dict[str, np.ndarray]:
         out = {}

@@ -278,15 +278,15 @@ class WorldNode:
             log.warning("%s", exc)
             return None
         if not isinstance(msg, Action):
-            reason: str | None = "wrong_kind"
-        else:
-            reason = self._refusal(msg, key)
-            if reason is None and (msg.episode, msg.tick) != (episode, tick):
-                reason = "stale"
+            self.report.rejected["wrong_kind"] += 1
+            return None
+        reason = self._refusal(msg, key)
+        if reason is None and (msg.episode, msg.tick) != (episode, tick):
+            reason = "stale"
         if reason is not None:
             self.report.rejected[reason] += 1
             return None
-        return msg  # type: ignore[return-value]
+        return msg
 
     def _refusal(self, msg: Action, key: str) -> str | None:
         """Why an action is refused, whatever its tick, or None."""
