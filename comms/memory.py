@@ -62,9 +62,9 @@ class MemoryTransport:
             if key_matches(expr, key) and not (remote_only and sub in self._mine):
                 sub.push(Delivery(key, payload))
 
-    def subscribe(self, key_expr: str, maxsize: int = DEFAULT_QUEUE) -> Subscription:
+    def subscribe(self, *key_exprs: str, maxsize: int = DEFAULT_QUEUE) -> Subscription:
         sub = Subscription(asyncio.get_running_loop(), maxsize)
-        self._hub.subs.append((key_expr, sub))
+        self._hub.subs.extend((expr, sub) for expr in key_exprs)
         self._mine.append(sub)
         return sub
 

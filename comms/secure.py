@@ -11,8 +11,9 @@ on the world's, and a process without a certificate of the run's CA cannot join.
 A role's certificate common name is the role; Zenoh matches it to the access-control
 subjects. Every process applies the same rules to what it receives: a put or a token is
 accepted from decoy i only on ``agent/i/**``, ``alive/agent/i`` and ``ready/agent/i``;
-from the world only on ``world/**`` and ``alive/world``; the router forwards what it
-accepted; the watcher may only subscribe.
+from the world only on ``world/**`` and ``alive/world``; the world's session, the run's
+router, forwards what it accepted (as the ``router`` role, the launcher's, may); the
+watcher may only subscribe.
 """
 
 from __future__ import annotations
@@ -105,7 +106,8 @@ def access_control(run: str, n_agents: int) -> dict[str, Any]:
         {"id": "everyone", "rules": ["subscribe"], "subjects": every},
         {"id": "members-send", "rules": ["send"], "subjects": members},
         {"id": "world", "rules": ["from-world"], "subjects": ["world"]},
-        {"id": "router", "rules": ["from-router"], "subjects": ["router"]},
+        # The world's session is the run's router: it forwards what it accepted.
+        {"id": "router", "rules": ["from-router"], "subjects": ["router", "world"]},
     ]
     for i in range(n_agents):
         rules.append({"id": f"from-agent-{i}", "permission": "allow", "flows": ["ingress"],

@@ -6,7 +6,7 @@ import re
 from pathlib import Path
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, field_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 _ENDPOINT = re.compile(r"^(tcp|udp|tls|quic|ws|unixsock-stream)/\S+$")
 
@@ -25,6 +25,8 @@ class SessionConfig(BaseModel):
         multicast_scouting: discover peers by UDP multicast (off: explicit endpoints only).
         config_file: a Zenoh JSON5 config file, applied first; the fields above that are
             set override it.
+        connect_timeout_s: how long a client keeps trying to reach its router before its
+            session fails to open.
     """
 
     model_config = ConfigDict(frozen=True, extra="forbid")
@@ -34,6 +36,7 @@ class SessionConfig(BaseModel):
     connect: tuple[str, ...] = ()
     multicast_scouting: bool = False
     config_file: Path | None = None
+    connect_timeout_s: float = Field(default=30.0, gt=0.0)
 
     @field_validator("listen", "connect")
     @classmethod

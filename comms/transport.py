@@ -109,8 +109,9 @@ class Transport(Protocol):
         """Send ``payload`` on ``key``; with ``remote_only``, not to this transport's own
         subscriptions (a process that hears itself wastes a wake-up per message)."""
 
-    def subscribe(self, key_expr: str, maxsize: int = DEFAULT_QUEUE) -> Subscription:
-        """Deliver every payload published on a key matching ``key_expr``."""
+    def subscribe(self, *key_exprs: str, maxsize: int = DEFAULT_QUEUE) -> Subscription:
+        """Deliver every payload published on a key matching any of ``key_exprs`` (non
+        overlapping) to one queue."""
 
     def declare_token(self, key: str) -> Token:
         """Announce a liveliness token on ``key``."""

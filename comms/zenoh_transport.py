@@ -5,6 +5,11 @@ thing: hand the bytes to the event loop and return (a slow callback stalls the w
 link). Publishers are declared once per key and reused; every subscriber, token and the
 session itself are undeclared on every exit path, since a callable subscriber left alive
 at interpreter exit hangs the process.
+
+Zenoh's own runtime runs on one thread that also calls the callbacks
+(:data:`ONE_THREAD_RUNTIME`, unless ``ZENOH_RUNTIME`` is already set): a process of
+decoynet handles a few small messages per tick, and every hand-off between threads, or
+between the two cores of a small machine, costs more than the message itself.
 """
 
 from __future__ import annotations
@@ -13,15 +18,22 @@ import asyncio
 import contextlib
 import json
 import logging
+import os
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 from typing import Any
 
-import zenoh
-
 from comms.errors import TransportError
 from comms.session import SessionConfig
 from comms.transport import DEFAULT_QUEUE, Delivery, Subscription
+
+#: Zenoh's runtime on one thread, which hands its work to the application's (read before
+#: ``zenoh`` is imported; an explicit ``ZENOH_RUNTIME`` wins).
+ONE_THREAD_RUNTIME = ("(rx:(handover:app),acc:(handover:app),tx:(handover:app),"
+                      "net:(handover:app),app:(worker_threads:1))")
+os.environ.setdefault("ZENOH_RUNTIME", ONE_THREAD_RUNTIME)
+
+import zenoh  # noqa: E402  (after the runtime's setting)
 
 log = logging.getLogger(__name__)
 
@@ -36,6 +48,11 @@ def zenoh_config(cfg: SessionConfig) -> Any:
         if cfg.connect or not cfg.config_file:
             conf.insert_json5("connect/endpoints", json.dumps(list(cfg.connect)))
         conf.insert_json5("scouting/multicast/enabled", json.dumps(cfg.multicast_scouting))
+        if cfg.mode == "client":
+            # Wait for the router (the world) to come up, then fail with a clear error.
+            conf.insert_json5("connect/timeout_ms", json.dumps(int(1e3 * cfg.connect_timeout_s)))
+            conf.insert_json5("connect/retry", json.dumps(
+                {"period_init_ms": 20, "period_max_ms": 500, "period_increase_factor": 2}))
     except zenoh.ZError as exc:
         raise TransportError(f"invalid Zenoh configuration: {exc}") from exc
     return conf
@@ -91,14 +108,15 @@ class ZenohTransport:
         return str(self._session.zid())
 
     def publish(self, key: str, payload: bytes, remote_only: bool = False) -> None:
-        """Put ``payload`` on ``key`` (reliable, blocking on congestion, not batched); with
-        ``remote_only``, to other sessions only."""
+        """Put ``payload`` on ``key`` (reliable, blocking on congestion); with
+        ``remote_only``, to other sessions only. Not ``express``: through a router it lost
+        messages (see the notes on Zenoh in the README)."""
         pub = self._publishers.get((key, remote_only))
         try:
             if pub is None:
                 where = zenoh.Locality.REMOTE if remote_only else zenoh.Locality.ANY
                 pub = self._session.declare_publisher(
-                    key, congestion_control=zenoh.CongestionControl.BLOCK, express=True,
+                    key, congestion_control=zenoh.CongestionControl.BLOCK,
                     allowed_destination=where,
                 )
                 self._publishers[(key, remote_only)] = pub
@@ -108,18 +126,20 @@ class ZenohTransport:
         self.published += 1
         self.published_bytes += len(payload)
 
-    def subscribe(self, key_expr: str, maxsize: int = DEFAULT_QUEUE) -> Subscription:
-        """Deliver every sample on keys matching ``key_expr`` to a bounded queue."""
+    def subscribe(self, *key_exprs: str, maxsize: int = DEFAULT_QUEUE) -> Subscription:
+        """Deliver every sample on keys matching any of ``key_exprs`` to one bounded
+        queue."""
         sub = Subscription(self._loop, maxsize)
 
         def on_sample(sample: Any) -> None:
             sub.push_threadsafe(Delivery(str(sample.key_expr), sample.payload.to_bytes()))
 
-        try:
-            self._declared.append(self._session.declare_subscriber(
-                key_expr, zenoh.handlers.Callback(on_sample, indirect=False)))
-        except zenoh.ZError as exc:
-            raise TransportError(f"cannot subscribe to {key_expr}: {exc}") from exc
+        for key_expr in key_exprs:
+            try:
+                self._declared.append(self._session.declare_subscriber(
+                    key_expr, zenoh.handlers.Callback(on_sample, indirect=False)))
+            except zenoh.ZError as exc:
+                raise TransportError(f"cannot subscribe to {key_expr}: {exc}") from exc
         self._subs.append(sub)
         return sub
 

@@ -33,10 +33,12 @@ Quick start:  decoynet run             world + 4 decoy processes over Zenoh, met
 """
 
 
-def _add_zenoh_args(p: argparse.ArgumentParser, mode: str = "peer") -> None:
+def _add_zenoh_args(p: argparse.ArgumentParser, mode: str | None) -> None:
     g = p.add_argument_group("Zenoh session")
     g.add_argument("--mode", choices=get_args(Mode), default=mode,
-                   help=f"session mode (default {mode})")
+                   help=f"session mode (default {mode})" if mode else
+                   "session mode (default: client of the endpoint given with --connect; "
+                   "peer when --listen is given too, linking to the other decoys directly)")
     g.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
                    help="endpoint to connect to, e.g. tcp/192.0.2.1:7447 (repeatable)")
     g.add_argument("--listen", action="append", default=[], metavar="ENDPOINT",
@@ -53,8 +55,9 @@ def _session_from(args: argparse.Namespace) -> Any:
     from comms.session import SessionConfig
 
     try:
+        mode = args.mode or ("peer" if args.listen else "client")
         return SessionConfig(
-            mode=args.mode, listen=tuple(args.listen), connect=tuple(args.connect),
+            mode=mode, listen=tuple(args.listen), connect=tuple(args.connect),
             multicast_scouting=args.multicast_scouting, config_file=args.zenoh_config,
         )
     except ValidationError as exc:
@@ -238,7 +241,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_experiment_args(p)
     p.add_argument("--run-id", required=True, help="the run's id, shared by every process")
     p.add_argument("--out", type=Path, help="write trace.csv and world.json here")
-    _add_zenoh_args(p)
+    _add_zenoh_args(p, "router")
 
     p = sub.add_parser("agent", help="run one or several decoys of a run",
                        description="Join run RUN as decoy I (or several, comma-separated); "
@@ -247,7 +250,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--run-id", required=True, help="the run's id")
     p.add_argument("--checkpoint-dir", type=Path, metavar="DIR",
                    help="save learner state here; a restarted decoy resumes from it")
-    _add_zenoh_args(p)
+    _add_zenoh_args(p, None)
 
     p = sub.add_parser("watch", help="watch a running run live",
                        description="Connect to a run's endpoint and show tick, miss distance, "

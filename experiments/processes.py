@@ -1,10 +1,12 @@
 """Process entry points (``decoynet world``, ``decoynet agent``) and the launcher, for any
 scenario.
 
-The launcher (``decoynet run``) opens a Zenoh router on one endpoint (which also lets
-anyone watch the run), starts the world and the agent processes in a process group of
-their own, connected to it as peers that then link to each other directly, waits for
-them, and writes the run directory:
+The launcher (``decoynet run``) starts the world and the agent processes in a process
+group of their own: the world's session is the run's Zenoh router, on one endpoint
+(which also lets anyone watch the run), and the agents are its clients, so that one
+publication of an agent reaches the world and its peers through the world's process
+(Zenoh fans it out there, without Python). The launcher follows the run as one more
+client, waits for the processes, and writes the run directory:
 
 =================  ==========================================================
 ``config.toml``    the resolved configuration
@@ -39,7 +41,7 @@ from typing import Any, Literal, TypeVar
 from agents.node import AgentProcess
 from agents.protocol import Agent
 from comms.codec import decode
-from comms.errors import MalformedMessage
+from comms.errors import MalformedMessage, TransportError
 from comms.keys import Keys
 from comms.loop import EventLoop
 from comms.loop import chosen as chosen_loop
@@ -226,17 +228,17 @@ async def launch(cfg: ExperimentConfig, opts: LaunchOptions) -> LaunchResult:
     write_atomic(config_path, to_toml(cfg.model_dump(mode="json")))
     proto = "tls" if opts.secure else "tcp"
     endpoint = opts.listen or f"{proto}/127.0.0.1:{free_port()}"
-    child_session = ["--connect", endpoint, "--listen", f"{proto}/127.0.0.1:0"]
+    child_session = ["--connect", endpoint]
     verbose = ["-v"] * opts.verbose
     n = cfg.n_agents
     k = max(1, opts.agents_per_process)
     if opts.secure is not None and k > 1:
         raise ExperimentError("--secure gives each decoy its own certificate: use one decoy "
                               "per process (--agents-per-process 1)")
-    router = SessionConfig(mode="router", listen=(endpoint,))
+    follower = SessionConfig(mode="client", connect=(endpoint,))
     if opts.secure is not None:
         _secure_dir(opts.secure, run_id, n)
-        router = router.model_copy(update={"config_file": opts.secure / "router.json5"})
+        follower = follower.model_copy(update={"config_file": opts.secure / "router.json5"})
 
     def zconf(role: str) -> list[str]:
         if opts.secure is None:
@@ -245,7 +247,7 @@ async def launch(cfg: ExperimentConfig, opts: LaunchOptions) -> LaunchResult:
 
     groups = [list(range(s, min(s + k, n))) for s in range(0, n, k)]
     specs = {"world": _child([*verbose, "world", "--run-id", run_id, "--config",
-                              str(config_path), "--out", str(out), *child_session,
+                              str(config_path), "--out", str(out), "--listen", endpoint,
                               *zconf("world")])}
     for ids in groups:
         role = "agent-" + "-".join(map(str, ids)) if len(ids) > 1 else f"agent-{ids[0]}"
@@ -256,26 +258,23 @@ async def launch(cfg: ExperimentConfig, opts: LaunchOptions) -> LaunchResult:
     children = _Children(out, specs, opts)
     status = "failed"
     try:
-        async with ZenohTransport.open(router) as hub:
-            progress = None
-            if opts.on_progress:
-                control = hub.subscribe(Keys(run_id).control)
-                progress = asyncio.create_task(
-                    _report_progress(control, cfg.episodes, opts.on_progress),
-                    name="launcher-progress")
-            try:
-                for role in specs:
-                    await children.spawn(role)
-                if opts.on_progress:
-                    opts.on_progress(f"run {run_id}: world + {len(groups)} decoy "
-                                     f"process(es) on {endpoint}")
-                await children.supervise()
-            finally:
-                if progress is not None:
-                    progress.cancel()
-                    with contextlib.suppress(asyncio.CancelledError):
-                        await progress
-            status = "complete"
+        for role in specs:
+            await children.spawn(role)
+        progress = None
+        if opts.on_progress:
+            opts.on_progress(f"run {run_id}: world + {len(groups)} decoy process(es) on "
+                             f"{endpoint}")
+            progress = asyncio.create_task(
+                _report_progress(follower, run_id, cfg.episodes, opts.on_progress),
+                name="launcher-progress")
+        try:
+            await children.supervise()
+        finally:
+            if progress is not None:
+                progress.cancel()
+                with contextlib.suppress(asyncio.CancelledError):
+                    await progress
+        status = "complete"
     except (asyncio.CancelledError, KeyboardInterrupt):
         status = "interrupted"
         raise
@@ -405,9 +404,18 @@ class _Children:
                                              f"{_tail(self.log(role))}")
 
 
-async def _report_progress(control: Subscription, episodes: int,
+async def _report_progress(session: SessionConfig, run_id: str, episodes: int,
                            say: Callable[[str], None]) -> None:
     """Print a line with a bar as each episode ends (from the world's control key)."""
+    try:
+        async with ZenohTransport.open(session) as follower:
+            await _print_progress(follower.subscribe(Keys(run_id).control), episodes, say)
+    except TransportError as exc:  # the run goes on; only its progress is not shown
+        log.warning("no progress lines: %s", exc)
+
+
+async def _print_progress(control: Subscription, episodes: int,
+                          say: Callable[[str], None]) -> None:
     done = 0
     t0 = time.monotonic()
     async for d in control:
