@@ -8,8 +8,14 @@ it against the scenario's schema; topologies, faults, relaying, checkpoints and 
 are the same for every scenario.
 
 Handshake: subscribe, declare ``alive/agent/<i>``; on the world's ``Info`` (which it sends
-to every agent that appears) learn the run's configuration and make the agents; once every
-other agent's ``alive`` token is seen, declare ``ready/agent/<i>``.
+to every agent that appears) learn the run's configuration, make the agents and subscribe
+to what their peers send (in a static topology, only the senders of their incoming
+links); once every other agent's ``alive`` token is seen, declare ``ready/agent/<i>``.
+
+Each agent publishes one message per tick, its action, which carries its share for the
+next tick (:attr:`~comms.messages.Action.forecast`): the world and the peers subscribe to
+it. A share of its own (``agent/<i>/state``) is sent only when what it senses differs
+from what it forecast.
 """
 
 from __future__ import annotations
@@ -116,13 +122,14 @@ class AgentProcess:
         self._waiting = 0
         self._held: asyncio.Queue[tuple[Share, int]] = asyncio.Queue()
         self._reported: Counter[str] = Counter()
-        self._sent = (0, 0)
+        self._sent = (0, 0, 0)  # published, their bytes, peer messages received
         self._cpu_mark = process_cpu_s()
         self._present: set[int] = set()
         self._info_ready = asyncio.Event()
         self._obs: dict[int, asyncio.Queue[Observation]] = {i: asyncio.Queue() for i in self.ids}
         self._done = asyncio.Event()
         self._tokens: list[Token] = []
+        self._peers: Subscription | None = None
 
     def _decode(self, payload: bytes, key: str) -> Message | None:
         try:
@@ -137,7 +144,6 @@ class AgentProcess:
         # Only this process's own observations: never every agent's.
         world_subs = [self.t.subscribe(self.keys.info), self.t.subscribe(self.keys.control),
                       *(self.t.subscribe(self.keys.obs(i)) for i in self.ids)]
-        states = self.t.subscribe(self.keys.states)
         world_token = self.t.watch_tokens(self.keys.alive_world)
         alive = self.t.watch_tokens(self.keys.alive_agents)
         self._tokens = [self.t.declare_token(self.keys.alive_agent(i)) for i in self.ids]
@@ -146,7 +152,7 @@ class AgentProcess:
                 tasks = [
                     *(tg.create_task(self._read_world(sub), name=f"agent-world-reader-{k}")
                       for k, sub in enumerate(world_subs)),
-                    tg.create_task(self._read_states(states), name="agent-state-reader"),
+                    tg.create_task(self._read_peers(), name="agent-peer-reader"),
                     tg.create_task(self._release_held(), name="agent-held-states"),
                     tg.create_task(self._watch_world(world_token), name="agent-world-watch"),
                     tg.create_task(self._watch_peers(alive), name="agent-peers"),
@@ -215,7 +221,20 @@ class AgentProcess:
         self._hosted = {i: _Hosted(i, self.make_agent(msg, i)) for i in self.ids}
         self.schema = self._hosted[self.ids[0]].agent.schema
         self.info = msg
+        self._peers = self.t.subscribe(*self._peer_keys(msg.n_agents))
         self._info_ready.set()
+
+    def _peer_keys(self, n: int) -> list[str]:
+        """The keys on which the hosted agents' peers send: in a static topology only those
+        of the senders of their incoming links, else (and when that is everyone) all."""
+        others = [j for j in range(n) if j not in self.ids]
+        if self._adjacency is not None:
+            adj = self._adjacency[0]
+            senders = [j for j in others if any(adj[j, i] for i in self.ids)]
+            if len(senders) < len(others) and self.network.topology.name != "range":
+                return [key for j in senders
+                        for key in (self.keys.state(j), self.keys.action(j))]
+        return [self.keys.states, self.keys.actions]
 
     def _inbox(self, i: int, episode: int) -> Inbox:
         box = self._inboxes.get((i, episode))
@@ -272,8 +291,11 @@ class AgentProcess:
         """At an episode's end: each agent's link counts, and what this process refused."""
         rejected = self.stats.rejected - self._reported
         self._reported = self.stats.rejected.copy()
-        sent, sent_bytes = self.t.published - self._sent[0], self.t.published_bytes - self._sent[1]
-        self._sent = (self.t.published, self.t.published_bytes)
+        received = self._peers.received if self._peers is not None else 0
+        sent, sent_bytes, heard = (self.t.published - self._sent[0],
+                                   self.t.published_bytes - self._sent[1],
+                                   received - self._sent[2])
+        self._sent = (self.t.published, self.t.published_bytes, received)
         cpu = process_cpu_s()
         cpu_s, self._cpu_mark = cpu - self._cpu_mark, cpu
         for i in self.ids:
@@ -282,15 +304,20 @@ class AgentProcess:
                 c.row(src) for src, c in sorted(box.counts.items()))
             self.t.publish(self.keys.link_report(i), encode(LinkReport(
                 episode=episode, agent=i, rows=rows, rejected=dict(rejected),
-                published=sent, published_bytes=sent_bytes, peak_rss_mib=peak_rss_mib(),
-                cpu_s=cpu_s)))
-            rejected, sent, sent_bytes, cpu_s = Counter(), 0, 0, 0.0
+                published=sent, published_bytes=sent_bytes, received=heard,
+                peak_rss_mib=peak_rss_mib(), cpu_s=cpu_s)))
+            rejected, sent, sent_bytes, heard, cpu_s = Counter(), 0, 0, 0, 0.0
 
-    async def _read_states(self, sub: Subscription) -> None:
+    async def _read_peers(self) -> None:
         await self._info_ready.wait()
-        async for d in sub:
+        assert self._peers is not None
+        async for d in self._peers:
             msg = self._decode(d.payload, d.key)
-            if not isinstance(msg, Share):
+            if isinstance(msg, Action):
+                msg = msg.forecast_share()
+                if msg is None:
+                    continue
+            elif not isinstance(msg, Share):
                 if msg is not None:
                     self.stats.rejected["wrong_kind"] += 1
                 continue
@@ -318,7 +345,7 @@ class AgentProcess:
                      relayed: tuple[Relayed, ...]) -> None:
         """Send a hosted agent's share for ``tick`` to the others: over the network to
         other processes, directly to the agents hosted here (the same links and faults
-        apply to both)."""
+        apply to both). A forecast travels with the action instead (:meth:`_send`)."""
         self.t.publish(self.keys.state(me.id), pack(Share, **_tag(me, obs), tick=tick,
                                                     data=data, relayed=relayed),
                        remote_only=True)
@@ -446,18 +473,22 @@ class AgentProcess:
 
     async def _send(self, me: _Hosted, obs: Observation, decision: Decision, box: Inbox,
                     missing: int) -> None:
-        """The action to the world, then the forecast to the peers (they have it while the
-        world steps, one network hop sooner)."""
-        ideal = self._ideal
+        """The action to the world, with the forecast for the peers (they have it while the
+        world steps); the agents hosted here get the forecast directly."""
+        relayed = box.relayable(obs.tick) if decision.forecast is not None else ()
         self.t.publish(self.keys.action(me.id), pack(
             Action, **_tag(me, obs), tick=obs.tick, data=decision.action,
             report=decision.report, stale_peers=missing,
-            ages=box.ages(obs.tick) if not ideal else (), link_events=box.take_events()))
+            ages=box.ages(obs.tick) if not self._ideal else (), link_events=box.take_events(),
+            forecast=decision.forecast, relayed=relayed), remote_only=True)
         me.forecast = None
         if decision.forecast is not None:
             me.forecast = (obs.tick + 1, decision.forecast)
-            await self._share(me, obs, obs.tick + 1, decision.forecast,
-                              box.relayable(obs.tick))
+            if len(self.ids) > 1:
+                share = Share.model_construct(**_tag(me, obs), tick=obs.tick + 1,
+                                              data=decision.forecast, relayed=relayed)
+                if self._arrive(share):
+                    await self._notify()
 
     def _checkpoint_path(self, i: int) -> Path:
         if self.checkpoint_dir is None:

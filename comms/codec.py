@@ -37,7 +37,7 @@ def pack(model: type[Tagged], **fields: Any) -> bytes:
     wire: dict[str, Any] = {}
     for name, default in _defaults(model):
         value = fields.get(name, default)
-        if name in ("data", "report"):
+        if name in ("data", "report") or (name == "forecast" and value is not None):
             value = to_wire(value)
         elif name == "relayed":
             value = [{"tick": r.tick, "agent": r.agent, "data": to_wire(r.data)} for r in value]

@@ -1,7 +1,7 @@
 """The messages of a run: one frozen pydantic model per kind, msgpack on the wire.
 
 Every message is a msgpack map with ``kind`` (a string naming the model) and ``v`` (the
-envelope's version, 2). The runtime's own messages (``info``, ``start``, ``end``,
+envelope's version, 3). The runtime's own messages (``info``, ``start``, ``end``,
 ``shutdown``, ``links``) are fixed; the scenario's data travels in the ``obs``, ``state``
 and ``action`` messages as :mod:`~comms.payload` maps of named arrays and scalars, tagged
 with the scenario's schema name and version (``schema_name``, ``schema_version``), so that the
@@ -17,7 +17,7 @@ from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, PlainSeriali
 
 from comms import payload
 
-SCHEMA_VERSION = 2
+SCHEMA_VERSION = 3
 MAX_AGENTS = 4096
 
 #: A scenario's payload: validated on receipt, arrays as dtype/shape/bytes on the wire.
@@ -37,7 +37,7 @@ LINK_COUNTS: tuple[str, ...] = ("sent", "delivered", "dropped", "duplicated", "d
 class _Message(BaseModel):
     model_config = ConfigDict(frozen=True, extra="forbid", arbitrary_types_allowed=True)
 
-    v: Literal[2] = 2
+    v: Literal[3] = 3
 
 
 class Tagged(_Message):
@@ -112,21 +112,37 @@ class Action(Tagged):
     """Agent ``agent``'s action for ``tick`` (``data``) and what it reports of its
     learning (``report``), with what it heard: how many expected shares were missing, the
     age in ticks of each peer's freshest share (-1: never heard), and its link events
-    ``(message tick, sender, reason, delay in ticks)``."""
+    ``(message tick, sender, reason, delay in ticks)``.
+
+    ``forecast`` (with ``relayed``) is the agent's share for ``tick + 1`` said ahead, for
+    its peers, who subscribe to its actions: one message per agent and tick carries both.
+    """
 
     kind: Literal["action"] = "action"
     report: Data = Field(default_factory=dict)
     stale_peers: Count = 0
     ages: tuple[int, ...] = ()
     link_events: tuple[tuple[int, int, str, int], ...] = ()
+    forecast: Data | None = None
+    relayed: tuple[Relayed, ...] = ()
+
+    def forecast_share(self) -> Share | None:
+        """The share for ``tick + 1`` this action carries, if any."""
+        if self.forecast is None:
+            return None
+        return Share.model_construct(
+            schema_name=self.schema_name, schema_version=self.schema_version,
+            episode=self.episode, agent=self.agent, tick=self.tick + 1, data=self.forecast,
+            relayed=self.relayed)
 
 
 class LinkReport(_Message):
     """Agent ``agent``'s counts of its incoming links for one episode.
 
     ``rows``: the sender, then :data:`LINK_COUNTS`, per link. The process-wide figures
-    (``rejected``, ``published``, ``published_bytes``, ``cpu_s``: CPU seconds of the whole
-    process in the episode) count since the process's previous report and ride on the
+    (``rejected``, ``published``, ``published_bytes``, ``received``: messages of the
+    agents' peers the transport delivered, ``cpu_s``: CPU seconds of the whole process in
+    the episode) count since the process's previous report and ride on the
     report of the first agent it hosts; the others carry zeros.
     """
 
@@ -137,6 +153,7 @@ class LinkReport(_Message):
     rejected: dict[str, Count] = Field(default_factory=dict)
     published: Count = 0
     published_bytes: Count = 0
+    received: Count = 0
     peak_rss_mib: Annotated[float, Field(ge=0.0)] = 0.0
     cpu_s: Annotated[float, Field(ge=0.0)] = 0.0
 

@@ -87,6 +87,8 @@ class WorldReport:
     decoy_published_bytes: int = 0
     decoy_peak_rss_mib: float = 0.0
     decoy_cpu_s: float = 0.0
+    decoy_received: int = 0
+    world_received: int = 0
     world_published: int = 0
     world_published_bytes: int = 0
     world_peak_rss_mib: float = 0.0
@@ -113,6 +115,8 @@ class WorldReport:
                 "decoy_peak_rss_mib": self.decoy_peak_rss_mib,
                 "world_cpu_s": sum(e.cpu_s for e in self.episodes),
                 "decoys_cpu_s": self.decoy_cpu_s,
+                "world_received": self.world_received,
+                "decoys_received": self.decoy_received,
             },
         }
 
@@ -127,6 +131,7 @@ class WorldReport:
         self.decoy_published_bytes += report.published_bytes
         self.decoy_peak_rss_mib = max(self.decoy_peak_rss_mib, report.peak_rss_mib)
         self.decoy_cpu_s += report.cpu_s
+        self.decoy_received += report.received
         for src, *counts in report.rows:
             row = self.by_pair.setdefault(f"{src}->{report.agent}", dict.fromkeys(LINK_COUNTS, 0))
             for k, c in zip(LINK_COUNTS, counts, strict=True):
@@ -206,6 +211,7 @@ class WorldNode:
                 counter.cancel()
                 while (d := reports.get_nowait()) is not None:  # what is queued still counts
                     self._on_links(d)
+                self.report.world_received = self._actions.received
                 self.report.world_published = self.t.published
                 self.report.world_published_bytes = self.t.published_bytes
                 self.report.world_peak_rss_mib = peak_rss_mib()

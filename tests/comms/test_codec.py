@@ -15,6 +15,7 @@ from hypothesis import strategies as st
 from comms.codec import MAX_PAYLOAD_BYTES, decode, encode
 from comms.errors import MalformedMessage
 from comms.messages import (
+    SCHEMA_VERSION,
     Action,
     EpisodeEnd,
     Info,
@@ -85,7 +86,7 @@ def test_wire_format_is_plain_msgpack() -> None:
     raw = msgpack.unpackb(encode(Share(schema_name="honeypot", schema_version=1, episode=0,
                                        tick=5, agent=2, data={"ft": np.array([1.5, -2.0]),
                                                               "heading": 9})))
-    assert raw["kind"] == "state" and raw["v"] == 2
+    assert raw["kind"] == "state" and raw["v"] == SCHEMA_VERSION
     assert (raw["schema_name"], raw["schema_version"]) == ("honeypot", 1)
     ft = raw["data"]["ft"]
     assert ft["dtype"] == "<f8" and ft["shape"] == [2]

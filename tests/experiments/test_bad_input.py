@@ -13,7 +13,7 @@ import numpy as np
 
 from comms.codec import MAX_PAYLOAD_BYTES, encode
 from comms.keys import Keys
-from comms.messages import Observation, Share
+from comms.messages import SCHEMA_VERSION, Observation, Share
 from comms.session import SessionConfig
 from comms.zenoh_transport import ZenohTransport
 from experiments.config import ExperimentConfig
@@ -31,15 +31,15 @@ def _garbage(keys: Keys, rng: random.Random) -> list[tuple[str, bytes]]:
     state = Share(**tag, agent=2, data={**own, "position": np.zeros(2)})
     wire = obs.model_dump()
     crafted = [
-        msgpack.packb({"kind": "obs", "v": 2}),  # missing fields
+        msgpack.packb({"kind": "obs", "v": SCHEMA_VERSION}),  # missing fields
         msgpack.packb({**wire, "data": {**wire["data"], "gamma": math.nan}}),  # NaN
         msgpack.packb({**wire, "data": {**wire["data"], "ft": {**v2, "data": np.array(
             [math.inf, 0.0]).tobytes()}}}),  # infinity in an array
         msgpack.packb({**wire, "tick": -5}),  # out of range
-        msgpack.packb({"kind": "action", "v": 2, **tag, "tick": 3, "agent": 99_999,
+        msgpack.packb({"kind": "action", "v": SCHEMA_VERSION, **tag, "tick": 3, "agent": 99_999,
                        "data": {"heading": 3}}),  # unknown agent id
         msgpack.packb({**wire, "v": 7}),  # unknown version
-        msgpack.packb({"kind": "teleport", "v": 2}),  # unknown kind
+        msgpack.packb({"kind": "teleport", "v": SCHEMA_VERSION}),  # unknown kind
         b"\x00" * (MAX_PAYLOAD_BYTES + 10),  # oversized
         # Well-formed messages whose payload the scenario refuses.
         encode(obs.model_copy(update={"schema_name": "another"})),
