@@ -226,6 +226,8 @@ class Inbox:
 
     def forget(self, before: int) -> None:
         """Drop bookkeeping older than tick ``before`` (keeping each decoy's latest)."""
+        if self.impairment is not None:
+            self.impairment.forget(before)
         self.arrived = {a for a in self.arrived if a[1] >= before}
         for j, states in self.history.items():
             ticks = self.heard_ticks[j]

@@ -53,7 +53,14 @@ from comms.messages import (
 from comms.params import NetworkParams
 from comms.payload import Payload, Schema, check, same
 from comms.topology import Adjacency, adjacency
-from comms.transport import Subscription, Token, Transport, peak_rss_mib, process_cpu_s
+from comms.transport import (
+    Subscription,
+    Token,
+    Transport,
+    peak_rss_mib,
+    process_cpu_s,
+    rss_mib,
+)
 
 log = logging.getLogger(__name__)
 
@@ -296,7 +303,7 @@ class AgentProcess:
                                    self.t.published_bytes - self._sent[1],
                                    received - self._sent[2])
         self._sent = (self.t.published, self.t.published_bytes, received)
-        cpu = process_cpu_s()
+        cpu, rss = process_cpu_s(), rss_mib()
         cpu_s, self._cpu_mark = cpu - self._cpu_mark, cpu
         for i in self.ids:
             box = self._inboxes.pop((i, episode), None)
@@ -305,8 +312,8 @@ class AgentProcess:
             self.t.publish(self.keys.link_report(i), encode(LinkReport(
                 episode=episode, agent=i, rows=rows, rejected=dict(rejected),
                 published=sent, published_bytes=sent_bytes, received=heard,
-                peak_rss_mib=peak_rss_mib(), cpu_s=cpu_s)))
-            rejected, sent, sent_bytes, heard, cpu_s = Counter(), 0, 0, 0, 0.0
+                peak_rss_mib=peak_rss_mib(), rss_mib=rss, cpu_s=cpu_s)))
+            rejected, sent, sent_bytes, heard, cpu_s, rss = Counter(), 0, 0, 0, 0.0, 0.0
 
     async def _read_peers(self) -> None:
         await self._info_ready.wait()

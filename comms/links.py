@@ -14,6 +14,7 @@ cross-checked against ``tc netem``.
 
 from __future__ import annotations
 
+import bisect
 import hashlib
 import math
 import struct
@@ -178,10 +179,26 @@ class UnreliableLinks:
                         {**base.model_dump(), **o.params})
         self._events = sorted(faults.schedule, key=lambda e: e.tick(dt_s))
         self._event_ticks = [e.tick(dt_s) for e in self._events]
-        self._ge: dict[tuple[int, int], tuple[int, int]] = {}  # link → (state, last seq)
+        # Link → the Gilbert–Elliott state each message found, by sequence number.
+        self._ge: dict[tuple[int, int], bytearray] = {}
+        # Every verdict is a pure function of (link, seq): each is worked out once.
+        self._verdicts: dict[tuple[int, int, int], Verdict] = {}
+        # (link, events passed) → the link's settings: they change only at events.
+        self._settings: dict[tuple[int, int, int], tuple[LinkParams, str | None]] = {}
+        ps = [faults.default, *self._base.values()]
+        ps += [LinkParams.model_validate({**faults.default.model_dump(), **e.params})
+               for e in self._events if e.kind == "set"]
+        self._max_delay = max(p.max_delay_ticks for p in ps)
 
     def params(self, src: int, dst: int, tick: int) -> tuple[LinkParams, str | None]:
         """The link's settings at ``tick``, and why it is down (None when up)."""
+        key = (src, dst, bisect.bisect_right(self._event_ticks, tick))
+        found = self._settings.get(key)
+        if found is None:
+            found = self._settings[key] = self._scan_schedule(src, dst, tick)
+        return found
+
+    def _scan_schedule(self, src: int, dst: int, tick: int) -> tuple[LinkParams, str | None]:
         p = self._base.get((src, dst), self.faults.default)
         down: str | None = None
         groups: dict[str, list[int]] = {}
@@ -214,6 +231,17 @@ class UnreliableLinks:
 
     def decide(self, src: int, dst: int, seq: int) -> Verdict:
         """The fate of message ``seq`` (its tick) on the link ``src → dst``."""
+        key = (src, dst, seq)
+        verdict = self._verdicts.get(key)
+        if verdict is None:
+            verdict = self._verdicts[key] = self._decide(src, dst, seq)
+        return verdict
+
+    def forget(self, before: int) -> None:
+        """Drop the verdicts of messages older than ``before`` (they are not asked again)."""
+        self._verdicts = {k: v for k, v in self._verdicts.items() if k[2] >= before}
+
+    def _decide(self, src: int, dst: int, seq: int) -> Verdict:
         if not self.adj[src, dst]:
             return Verdict(False, "no_link")
         p, down = self.params(src, dst, seq)
@@ -238,31 +266,27 @@ class UnreliableLinks:
                        max(0.0, delay_ms), duplicate, reordered)
 
     def _gilbert_elliott(self, src: int, dst: int, seq: int, p: LinkParams) -> bool:
-        """Advance the link's two-state chain to ``seq``; whether ``seq`` is lost.
+        """Whether message ``seq`` is lost by the link's two-state chain.
 
         As netem: the loss of a message is decided by the state it found, then the state
-        moves on. Messages are decided in sequence order on each link; a sequence number
-        already decided is decided again from the state it found.
+        moves on, by the link's settings at that message's tick. The states found are
+        kept, so the chain advances once over an episode, in whatever order it is asked.
         """
         if p.gilbert_elliott is None:
             return False
-        pg, r, bad_loss, good_loss = p.gilbert_elliott
-        state, last = self._ge.get((src, dst), (0, -1))
-        if seq <= last:  # a repeat: rewind from the start is not needed, re-derive
-            state, last = self._replay(src, dst, seq, pg, r)
-        for s in range(last + 1, seq):
-            state = self._step(state, s, src, dst, pg, r)
-        lost = uniform(self.seed, src, dst, seq, _GE_LOSS) < (bad_loss if state else good_loss)
-        self._ge[(src, dst)] = (self._step(state, seq, src, dst, pg, r), seq)
-        return lost
+        _, _, bad_loss, good_loss = p.gilbert_elliott
+        found = self._ge.setdefault((src, dst), bytearray(1))  # message 0 finds it good
+        while len(found) <= seq:
+            s = len(found) - 1
+            found.append(self._step(found[s], s, src, dst))
+        return uniform(self.seed, src, dst, seq, _GE_LOSS) < (bad_loss if found[seq] else good_loss)
 
-    def _replay(self, src: int, dst: int, seq: int, pg: float, r: float) -> tuple[int, int]:
-        state = 0
-        for s in range(seq):
-            state = self._step(state, s, src, dst, pg, r)
-        return state, seq - 1
-
-    def _step(self, state: int, seq: int, src: int, dst: int, pg: float, r: float) -> int:
+    def _step(self, state: int, seq: int, src: int, dst: int) -> int:
+        """The chain's state after message ``seq`` (in ``state``) passed."""
+        ge = self.params(src, dst, seq)[0].gilbert_elliott
+        if ge is None:  # the chain is off at this tick: it rests in the good state
+            return 0
+        pg, r = ge[0], ge[1]
         u = uniform(self.seed, src, dst, seq, _GE_STEP)
         if state == 0:
             return 1 if u < pg else 0
@@ -270,10 +294,7 @@ class UnreliableLinks:
 
     def max_delay_ticks(self) -> int:
         """The longest delay any link can give, in ticks (a bound for waiting)."""
-        ps = [self.faults.default, *self._base.values()]
-        ps += [LinkParams.model_validate({**self.faults.default.model_dump(), **e.params})
-               for e in self._events if e.kind == "set"]
-        return max(p.max_delay_ticks for p in ps)
+        return self._max_delay
 
 
 def _jitter(j: float, dist: str, u1: float, u2: float, integer: bool) -> float:

@@ -142,8 +142,9 @@ class LinkReport(_Message):
     ``rows``: the sender, then :data:`LINK_COUNTS`, per link. The process-wide figures
     (``rejected``, ``published``, ``published_bytes``, ``received``: messages of the
     agents' peers the transport delivered, ``cpu_s``: CPU seconds of the whole process in
-    the episode) count since the process's previous report and ride on the
-    report of the first agent it hosts; the others carry zeros.
+    the episode, ``rss_mib``: its resident memory at the episode's end) count since the
+    process's previous report and ride on the report of the first agent it hosts; the
+    others carry zeros.
     """
 
     kind: Literal["links"] = "links"
@@ -155,6 +156,7 @@ class LinkReport(_Message):
     published_bytes: Count = 0
     received: Count = 0
     peak_rss_mib: Annotated[float, Field(ge=0.0)] = 0.0
+    rss_mib: Annotated[float, Field(ge=0.0)] = 0.0
     cpu_s: Annotated[float, Field(ge=0.0)] = 0.0
 
 

@@ -129,6 +129,18 @@ def process_cpu_s() -> float:
     return t.user + t.system
 
 
+def rss_mib() -> float:
+    """This process's resident memory now, in MiB (0 where ``/proc`` is not there)."""
+    try:
+        with open("/proc/self/status", encoding="ascii") as fh:
+            for line in fh:
+                if line.startswith("VmRSS:"):
+                    return int(line.split()[1]) / 1024.0
+    except OSError:
+        pass
+    return 0.0
+
+
 def peak_rss_mib() -> float:
     """This process's peak resident memory, in MiB (for the benchmarks).
 

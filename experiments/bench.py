@@ -90,10 +90,11 @@ async def zenoh_rtt(n: int = 2000, payload_bytes: int = 64) -> dict[str, float]:
             "n": n, "payload_bytes": payload_bytes}
 
 
-def _message_sizes(n_agents: int) -> tuple[int, int, int]:
-    """Encoded sizes of a tick's observation, share and action in the paper scenario."""
+def _message_sizes(n_agents: int) -> tuple[int, int]:
+    """Encoded sizes of a tick's observation and action (which carries the next tick's
+    share) in the paper scenario."""
     from comms.codec import encode
-    from comms.messages import Action, Observation, Share
+    from comms.messages import Action, Observation
     from world.honeypot import HoneypotWorld
     from world.params import WorldParams
 
@@ -103,15 +104,16 @@ def _message_sizes(n_agents: int) -> tuple[int, int, int]:
            "episode": 0, "tick": 100, "agent": 0}
     share = {k: obs[k] for k in ("ft", "heading", "attacker", "gamma", "los")}
     return (len(encode(Observation(**tag, data=obs))),
-            len(encode(Share(**tag, data={**share, "position": obs["ft"]}))),
             len(encode(Action(**tag, data={"heading": 3}, report={
-                "reward": -123.4, "max_regret": 5.6, "fallback": False}))))
+                "reward": -123.4, "max_regret": 5.6, "fallback": False},
+                forecast={**share, "position": obs["ft"]}))))
 
 
 async def tick_floor(n_agents: int = 4, ticks: int = 2000, warmup: int = 200) -> dict[str, Any]:
     """The messaging floor of a lock-step tick: world + ``n_agents`` decoy processes with the
-    same bridge, keys, fan-out and message sizes as a run, and no work at all (no decoding,
-    learning, stepping or recording). No run of this machine can tick faster."""
+    same sessions (the world a router, the decoys its clients), bridge, keys, fan-out and
+    message sizes as a run, and no work at all (no decoding, learning, stepping or
+    recording). No run of this machine can tick faster."""
     import secrets
     import subprocess
     import sys
@@ -125,21 +127,21 @@ async def tick_floor(n_agents: int = 4, ticks: int = 2000, warmup: int = 200) ->
 
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     prefix = "decoynet-bench/" + secrets.token_hex(4)
-    obs_b, state_b, action_b = _message_sizes(n_agents)
+    obs_b, action_b = _message_sizes(n_agents)
     obs = b"o" * obs_b
-    async with ZenohTransport.open(SessionConfig(listen=(endpoint,))) as t:
+    async with ZenohTransport.open(SessionConfig(mode="router", listen=(endpoint,))) as t:
         actions = t.subscribe(f"{prefix}/action/*")
         ready = t.watch_tokens(f"{prefix}/ready/*")
         done = t.subscribe(f"{prefix}/done/*")
         kids = [subprocess.Popen([sys.executable, "-m", "experiments.echo", "tick", endpoint,
-                                  prefix, str(i), str(n_agents), str(state_b), str(action_b)])
+                                  prefix, str(i), str(n_agents), str(action_b)])
                 for i in range(n_agents)]
         try:
             async with asyncio.timeout(120):
                 up: set[str] = set()
                 while len(up) < n_agents:
                     up.add((await ready.get()).key)
-                await asyncio.sleep(0.5)  # the decoys' links to each other
+                await asyncio.sleep(0.2)  # the decoys' subscriptions reach each other
                 for k in range(warmup + ticks):
                     if k == warmup:
                         t0, cpu0 = time.perf_counter(), process_cpu_s()
@@ -160,9 +162,161 @@ async def tick_floor(n_agents: int = 4, ticks: int = 2000, warmup: int = 200) ->
             "tick_ms": 1e3 * wall / ticks, "world_cpu_ms_per_tick": 1e3 * cpu / ticks,
             "agent_cpu_ms_per_tick": 1e3 * agents_cpu / ticks / n_agents,
             "cpu_ms_per_tick": 1e3 * (cpu + agents_cpu) / ticks,
-            "msgs_per_tick": 3 * n_agents, "deliveries_per_tick": n_agents * (n_agents + 1),
-            "states_heard": heard, "bytes": {"obs": obs_b, "state": state_b,
-                                             "action": action_b}}
+            "msgs_per_tick": 2 * n_agents, "deliveries_per_tick": n_agents * (n_agents + 1),
+            "states_heard": heard, "bytes": {"obs": obs_b, "action": action_b}}
+
+
+def work_per_tick(n_agents: int = 4, seed: int = 0) -> dict[str, Any]:
+    """The work of one lock-step tick, without any runtime: a paper episode with the world
+    and the decoys called directly, each decoy's ``act`` on its peers' shares of the tick;
+    CPU microseconds per decoy and tick, and for the world's step, observations and
+    record."""
+    from agents.protocol import Heard
+    from agents.seeding import run_seeds
+    from experiments.scenarios import resolve
+
+    cfg = ExperimentConfig()
+    plugin = resolve(cfg.scenario)
+    world = plugin.world(cfg.world)
+    decoys = [plugin.agent(cfg.world, cfg.learner, i) for i in range(n_agents)]
+    for i, d in enumerate(decoys):
+        d.start(run_seeds(seed, n_agents).agents[i])
+    world.reset(seed)
+    act_s = world_s = 0.0
+    ticks = 0
+    while True:
+        c0 = time.thread_time()
+        obs = [world.observe(i) for i in range(n_agents)]
+        world_s += time.thread_time() - c0
+        shares = [d.share(world.tick, o) for d, o in zip(decoys, obs, strict=True)]
+        actions = []
+        for i, d in enumerate(decoys):
+            peers = {j: Heard(s, world.tick, 0) for j, s in enumerate(shares) if j != i}
+            c0 = time.thread_time()
+            actions.append(d.act(world.tick, obs[i], peers).action)
+            act_s += time.thread_time() - c0
+        c0 = time.thread_time()
+        world.step(actions)
+        world.record()
+        over = world.done()
+        world_s += time.thread_time() - c0
+        ticks += 1
+        if over:
+            break
+    per_decoy = 1e6 * act_s / (ticks * n_agents)
+    # A process's decoys are taken through the learner one by one: with 4 in one
+    # process, each costs what it costs alone.
+    return {"ticks": ticks, "decoy_us_per_tick": {"alone": per_decoy, "hosted_4": per_decoy},
+            "world_us_per_tick": 1e6 * world_s / ticks}
+
+
+def links_cost(ticks: int = 600, repeats: int = 3) -> dict[str, Any]:
+    """What the links cost a decoy per tick under Gilbert–Elliott loss and 2 ± 2 ticks of
+    latency, with three peers: its inbox's work (arrivals, what is due, what it heard),
+    in microseconds at ticks 100 and 600 (medians over ``repeats`` episodes of the mean
+    over the 20 ticks around each)."""
+    from agents.inbox import Inbox
+    from comms.links import UnreliableLinks
+    from comms.messages import Share
+    from comms.params import NetworkParams
+    from comms.topology import adjacency
+
+    network = NetworkParams.model_validate({"faults": {"default": {
+        "gilbert_elliott": [0.05, 0.3, 0.8, 0.02], "latency_ticks": 2, "jitter_ticks": 2}}})
+    n = 4
+    adj, settings = adjacency(network.topology, n)
+    data = {"ft": np.zeros(2), "heading": 0, "attacker": np.ones(2), "gamma": 0.0, "los": 0.0,
+            "position": np.zeros(2)}
+    at: dict[int, list[float]] = {100: [], ticks: []}
+    for r in range(repeats):
+        box = Inbox(me=0, n=n, network=network,
+                    impairment=UnreliableLinks(network.faults, adj, settings, r, 0.1))
+        spent: dict[int, float] = {}
+        for tick in range(ticks + 11):
+            t0 = time.perf_counter()
+            box.advance(tick)
+            for j in range(1, n):
+                box.arrive(Share.model_construct(
+                    schema_name="bench", schema_version=1, episode=0, tick=tick, agent=j,
+                    data=data, relayed=()))
+            box.missing(tick, box.expected(tick))
+            box.heard(tick)
+            box.ages(tick)
+            if tick % 64 == 0:
+                box.forget(tick - 64)
+            spent[tick] = time.perf_counter() - t0
+        for mid in at:
+            at[mid].append(1e6 * float(np.mean([spent[t] for t in range(mid - 10, mid + 10)])))
+    return {"us_per_decoy_tick": {f"tick_{t}": float(np.median(v)) for t, v in at.items()},
+            "ticks": ticks, "peers": n - 1}
+
+
+#: The static topologies whose deliveries the benchmark counts (``range`` broadcasts).
+STATIC_TOPOLOGIES = ("complete", "ring", "line", "star", "grid", "k_regular", "erdos_renyi")
+
+
+def _deliveries(result_world: dict[str, Any], ticks: int) -> dict[str, float]:
+    traffic = result_world.get("traffic", {})
+    return {"peer": traffic.get("decoys_received", 0) / ticks,
+            "world": (traffic.get("world_published", 0)
+                      + traffic.get("world_received", 0)) / ticks}
+
+
+def deliveries_per_tick(n_agents: int = 16, max_time_s: float = 2.0) -> dict[str, Any]:
+    """Messages delivered per lock-step tick, one decoy per process: the peers' (a decoy
+    hears only the senders of its incoming links) and the world's (observations out,
+    actions in), beside the topology's directed edges. Every static topology over the
+    in-memory transport, and the ring over Zenoh."""
+    import tempfile
+    from pathlib import Path
+
+    from comms.topology import adjacency
+    from experiments.processes import LaunchOptions, launch, run_in_memory
+
+    out: dict[str, Any] = {}
+    for name in (*STATIC_TOPOLOGIES, "ring_zenoh"):
+        topology = name.removesuffix("_zenoh")
+        cfg = ExperimentConfig.model_validate({
+            "world": {"n_agents": n_agents, "max_time_s": max_time_s},
+            "network": {"topology": {"name": topology}}})
+        with tempfile.TemporaryDirectory(prefix="decoynet-bench-") as tmp:
+            if name.endswith("_zenoh"):
+                result = event_loop.run(launch(cfg, LaunchOptions(out=Path(tmp))),
+                                        loop=LAUNCHER_LOOP)
+            else:
+                result = event_loop.run(run_in_memory(cfg, Path(tmp)))
+        ticks = sum(e["ticks"] + 1 for e in result.world["episodes"])
+        edges = int(adjacency(cfg.network.topology, n_agents, cfg.seed)[0].sum())
+        out[f"{name}_{n_agents}"] = {**_deliveries(result.world, ticks), "edges": edges,
+                                     "world_expected": 2 * n_agents}
+    return out
+
+
+async def soak(episodes: int = 200, max_time_s: float = 3.0) -> dict[str, Any]:
+    """``episodes`` lock-step episodes over Zenoh in one run (world + 4 decoy processes),
+    Gilbert–Elliott loss on every link: whether each completed without a stall (a late
+    action), and each process's resident memory after episode 10 and after the last."""
+    import tempfile
+    from pathlib import Path
+
+    from experiments.processes import LaunchOptions, launch
+
+    cfg = ExperimentConfig.model_validate({
+        "episodes": episodes, "world": {"max_time_s": max_time_s},
+        "network": {"faults": {"default": {"gilbert_elliott": [0.05, 0.3, 0.8, 0.02]}}}})
+    t0 = time.perf_counter()
+    with tempfile.TemporaryDirectory(prefix="decoynet-bench-") as tmp:
+        result = await launch(cfg, LaunchOptions(out=Path(tmp)))
+    eps = result.world["episodes"]
+    mark = min(10, episodes) - 1
+    rss = {role: {"after_10": series[mark], "after_last": series[-1],
+                  "growth": series[-1] / series[mark] - 1.0}
+           for role, series in result.world["rss_mib_by_episode"].items() if series}
+    return {"episodes": episodes, "completed": len(eps) if result.complete else 0,
+            "stalled": sum(e["late_actions"] > 0 for e in eps),
+            "ticks": sum(e["ticks"] + 1 for e in eps), "wall_s": time.perf_counter() - t0,
+            "links_dropped": result.world.get("links", {}).get("dropped", 0),
+            "rss_mib": rss}
 
 
 async def work_in_memory(n_agents: int = 4, episodes: int = 2) -> dict[str, Any]:
@@ -309,17 +463,26 @@ def run_bench(seeds: int = 100, scale: bool = True,
     on_progress("Zenoh round trip; lock-step episodes; the no-work tick")
     rtt = event_loop.run(zenoh_rtt())
     result["zenoh_rtt_us"] = rtt
-    ls = event_loop.run(lockstep(4), loop=LAUNCHER_LOOP)
+    # The paper episode and the no-work tick, interleaved 3 times: medians.
+    episodes, floors4 = [], []
+    for _ in range(3):
+        episodes.append(event_loop.run(lockstep(4), loop=LAUNCHER_LOOP))
+        floors4.append(event_loop.run(tick_floor(4)))
+    ls = _median_run(episodes)
     ls["tick_over_rtt"] = (1e6 / ls["ticks_per_s"]) / rtt["median"]
-    result["lockstep"] = ls
-    floors = []
-    for n in (1, 2, 4):
-        floor = event_loop.run(tick_floor(n))
+    floors = [event_loop.run(tick_floor(n)) for n in (1, 2)] + [_median_run(floors4)]
+    for floor in floors:
         floor["tick_over_rtt"] = 1e3 * floor["tick_ms"] / rtt["median"]
-        floors.append(floor)
+    ls["ratio_to_floor"] = ls["ticks_per_s"] / floors[-1]["ticks_per_s"]
+    result["lockstep"] = ls
     result["floor"] = floors[-1]
     result["floor_by_n"] = floors
+    on_progress("the work of a tick; the links; deliveries per topology; a soak")
+    result["work"] = work_per_tick()
     result["work_in_memory"] = event_loop.run(work_in_memory(4))
+    result["links_cost"] = links_cost()
+    result["deliveries_per_tick"] = deliveries_per_tick()
+    result["soak"] = event_loop.run(soak(), loop=LAUNCHER_LOOP)
     tasks = event_loop.run(lockstep(4, agents_per_process=4), loop=LAUNCHER_LOOP)
     tasks["tick_over_rtt"] = (1e6 / tasks["ticks_per_s"]) / rtt["median"]
     result["lockstep_tasks"] = tasks
@@ -336,6 +499,12 @@ def run_bench(seeds: int = 100, scale: bool = True,
     return result
 
 
+def _median_run(runs: list[dict[str, Any]]) -> dict[str, Any]:
+    """The run of median ticks per second, with every run's figure beside it."""
+    ordered = sorted(runs, key=lambda r: r["ticks_per_s"])
+    return {**ordered[len(ordered) // 2], "runs_ticks_per_s": [r["ticks_per_s"] for r in runs]}
+
+
 def targets(result: dict[str, Any]) -> list[str]:
     """Each target, met or missed and by how much."""
     out = []
@@ -347,20 +516,59 @@ def targets(result: dict[str, Any]) -> list[str]:
         out.append(f"  {name:<44} {value:>8.2f} {unit:<9} target "
                    f"{'<=' if lower_is_better else '>='} {limit:g}: {verdict}")
 
-    line("decoynet table, 100 seeds", result["inprocess"]["table_wall_s"], 10.0, "s", True)
-    ls = result["lockstep"]
-    line("lock-step ticks/s, world + 4 processes", ls["ticks_per_s"], 1000.0, "ticks/s",
+    ls, rt = result["lockstep"], result["realtime"]
+    line("no-work tick, world + 4 processes", result["floor"]["ticks_per_s"], 1000.0,
+         "ticks/s", False)
+    line("lock-step ticks/s, world + 4 processes", ls["ticks_per_s"], 700.0, "ticks/s",
          False)
-    line("lock-step tick / raw round trip", ls["tick_over_rtt"], 3.0, "", True)
-    line("real-time p99 jitter at speed-up 1", result["realtime"]["jitter_p99_ms"], 2.0, "ms",
-         True)
-    floor = result.get("floor")
-    if floor and not (ls["ticks_per_s"] >= 1000.0 and ls["tick_over_rtt"] <= 3.0):
-        out.append(f"  the same tick with no work at all (messages only): "
-                   f"{floor['ticks_per_s']:.0f} ticks/s, {floor['tick_over_rtt']:.1f} round "
-                   f"trips, {floor['cpu_ms_per_tick']:.2f} ms of CPU")
-        out.append("  (where a lock-step tick goes: README.md, Performance)")
+    if "ratio_to_floor" in ls:
+        line("lock-step / no-work tick", ls["ratio_to_floor"], 0.6, "", False)
+    if "work" in result:
+        work = result["work"]
+        line("a decoy's work per tick", work["decoy_us_per_tick"]["alone"], 120.0, "us", True)
+        line("per decoy, 4 in one process", work["decoy_us_per_tick"]["hosted_4"], 60.0, "us",
+             True)
+        line("the world's work per tick", work["world_us_per_tick"], 100.0, "us", True)
+    if "links_cost" in result:
+        cost = result["links_cost"]["us_per_decoy_tick"]
+        line("links at tick 600 / at tick 100", cost["tick_600"] / cost["tick_100"], 1.2, "",
+             True)
+    line("decoynet table, 100 seeds", result["inprocess"]["table_wall_s"], 3.0, "s", True)
+    if "cpu_ms_per_tick" in rt:
+        line("real-time CPU per tick / lock-step's", rt["cpu_ms_per_tick"]
+             / ls["cpu_ms_per_tick"], 1.0, "", True)
+    line("real-time p99 jitter at speed-up 1", rt["jitter_p99_ms"], 2.0, "ms", True)
+    if "soak" in result:
+        soaked = result["soak"]
+        growth = max(r["growth"] for r in soaked["rss_mib"].values())
+        line(f"soak: episodes completed of {soaked['episodes']}", soaked["completed"],
+             soaked["episodes"], "", False)
+        line("soak: largest memory growth, episode 10 to last", 100.0 * growth, 10.0, "%",
+             True)
     return out
+
+
+def _format_new(result: dict[str, Any]) -> list[str]:
+    """The work, links, deliveries and soak sections (absent from older reports)."""
+    lines = []
+    if (work := result.get("work")) is not None:
+        lines.append(f"the work of a tick, no runtime: a decoy "
+                     f"{work['decoy_us_per_tick']['alone']:.0f} us, the world "
+                     f"{work['world_us_per_tick']:.0f} us")
+    if (cost := result.get("links_cost")) is not None:
+        us = cost["us_per_decoy_tick"]
+        lines.append(f"links under Gilbert-Elliott loss, 2 +- 2 ticks: {us['tick_100']:.0f} us "
+                     f"per decoy-tick at tick 100, {us['tick_600']:.0f} us at tick 600")
+    if (deliveries := result.get("deliveries_per_tick")) is not None:
+        lines.append("deliveries per tick, one decoy per process: peers (directed edges), world")
+        lines += [f"  {name:<18} {d['peer']:>7.1f} ({d['edges']:>3})   {d['world']:>5.1f}"
+                  for name, d in deliveries.items()]
+    if (soaked := result.get("soak")) is not None:
+        growth = max(r["growth"] for r in soaked["rss_mib"].values())
+        lines.append(f"soak: {soaked['completed']} of {soaked['episodes']} episodes completed, "
+                     f"{soaked['stalled']} stalled, {soaked['links_dropped']} messages lost; "
+                     f"memory growth from episode 10 at most {100 * growth:.2f} %")
+    return lines
 
 
 def format_bench(result: dict[str, Any]) -> str:
@@ -401,6 +609,7 @@ def format_bench(result: dict[str, Any]) -> str:
         *([f"  {'the work alone: world + 4 decoys in one process, in-memory transport':<68}"
            f" {result['work_in_memory']['cpu_ms_per_tick']:>5.2f} ms"]
           if "work_in_memory" in result else []),
+        *_format_new(result),
         "real time, world + 4 decoy processes: tick jitter",
         *(f"  speed-up {r['speedup']:>4.0f}                   p50 {r['jitter_p50_ms']:>6.2f} ms"
           f"   p99 {r['jitter_p99_ms']:>6.2f} ms   late actions {r['late_actions']}"

@@ -4,12 +4,13 @@ the decoy processes.
 ``python -m experiments.echo rtt ENDPOINT PREFIX`` answers every payload on
 ``PREFIX/ping`` with the same payload on ``PREFIX/pong``, and exits on an empty payload.
 
-``python -m experiments.echo tick ENDPOINT PREFIX I N STATE_BYTES ACTION_BYTES`` is decoy
-I of N in a lock-step tick with no work in it: on each payload on ``PREFIX/obs/I`` it
-publishes a state of ``STATE_BYTES`` to the other decoys (each subscribes to every other's
-key, as a decoy does) and an action of ``ACTION_BYTES`` to the world. On an empty
-observation it reports, on ``PREFIX/done/I``, the CPU seconds it used and the states it
-heard, then exits.
+``python -m experiments.echo tick ENDPOINT PREFIX I N MESSAGE_BYTES`` is decoy I of N in
+a lock-step tick with no work in it, laid out as a run: a client of the world's router
+at ENDPOINT, it answers each payload on ``PREFIX/obs/I`` with one message of
+``MESSAGE_BYTES`` (its action and its share, as a decoy sends) on ``PREFIX/action/I``, to
+which the world and every other decoy subscribe. On an empty observation it reports, on
+``PREFIX/done/I``, the CPU seconds it used and the messages of the others it heard, then
+exits.
 """
 
 from __future__ import annotations
@@ -37,13 +38,12 @@ async def echo(endpoint: str, prefix: str) -> None:
         token.close()
 
 
-async def tick_agent(endpoint: str, prefix: str, i: int, n: int, state_bytes: int,
-                     action_bytes: int) -> None:
+async def tick_agent(endpoint: str, prefix: str, i: int, n: int, message_bytes: int) -> None:
     """Decoy ``i`` of the no-work lock-step tick."""
-    session = SessionConfig(connect=(endpoint,), listen=("tcp/127.0.0.1:0",))
+    session = SessionConfig(mode="client", connect=(endpoint,))
     async with ZenohTransport.open(session) as t:
         obs = t.subscribe(f"{prefix}/obs/{i}")
-        peers = [t.subscribe(f"{prefix}/state/{j}") for j in range(n) if j != i]
+        peers = [t.subscribe(*(f"{prefix}/action/{j}" for j in range(n) if j != i))]
         heard = 0
 
         async def listen(sub: Subscription) -> None:
@@ -54,7 +54,7 @@ async def tick_agent(endpoint: str, prefix: str, i: int, n: int, state_bytes: in
 
         readers = [asyncio.create_task(listen(s)) for s in peers]
         token = t.declare_token(f"{prefix}/ready/{i}")
-        state, action = b"s" * state_bytes, b"a" * action_bytes
+        message = b"a" * message_bytes
         cpu0, ticks = 0.0, 0
         async for d in obs:
             if ticks == 0:
@@ -62,8 +62,7 @@ async def tick_agent(endpoint: str, prefix: str, i: int, n: int, state_bytes: in
             if not d.payload:
                 break
             ticks += 1
-            t.publish(f"{prefix}/state/{i}", state)
-            t.publish(f"{prefix}/action/{i}", action)
+            t.publish(f"{prefix}/action/{i}", message, remote_only=True)
         cpu = process_cpu_s() - cpu0
         # The others' last states may still be on their way: wait for them (a little).
         for _ in range(200):
@@ -81,4 +80,4 @@ if __name__ == "__main__":
     if sys.argv[1] == "rtt":
         event_loop.run(echo(sys.argv[2], sys.argv[3]))
     else:
-        event_loop.run(tick_agent(sys.argv[2], sys.argv[3], *map(int, sys.argv[4:8])))
+        event_loop.run(tick_agent(sys.argv[2], sys.argv[3], *map(int, sys.argv[4:7])))

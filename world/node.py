@@ -39,6 +39,7 @@ from comms.transport import (
     Transport,
     peak_rss_mib,
     process_cpu_s,
+    rss_mib,
 )
 from world.protocol import World
 from world.recorder import TraceWriter
@@ -66,6 +67,7 @@ class EpisodeReport:
     max_tick_jitter_ms: float = 0.0
     wall_s: float = 0.0
     cpu_s: float = 0.0
+    rss_mib: float = 0.0  # the world process's resident memory at the episode's end
 
     @property
     def ticks_per_s(self) -> float:
@@ -88,6 +90,7 @@ class WorldReport:
     decoy_peak_rss_mib: float = 0.0
     decoy_cpu_s: float = 0.0
     decoy_received: int = 0
+    decoy_rss_mib: dict[str, list[float]] = field(default_factory=dict)  # by process
     world_received: int = 0
     world_published: int = 0
     world_published_bytes: int = 0
@@ -106,6 +109,8 @@ class WorldReport:
             "links": self.link_totals(),
             "links_by_pair": self.by_pair,
             "tick_jitter_ms": self.tick_jitter_ms,
+            "rss_mib_by_episode": {"world": [e.rss_mib for e in self.episodes],
+                                   **self.decoy_rss_mib},
             "traffic": {
                 "world_published": self.world_published,
                 "world_published_bytes": self.world_published_bytes,
@@ -132,6 +137,8 @@ class WorldReport:
         self.decoy_peak_rss_mib = max(self.decoy_peak_rss_mib, report.peak_rss_mib)
         self.decoy_cpu_s += report.cpu_s
         self.decoy_received += report.received
+        if report.rss_mib > 0.0:  # the first agent of each process reports its memory
+            self.decoy_rss_mib.setdefault(f"agent-{report.agent}", []).append(report.rss_mib)
         for src, *counts in report.rows:
             row = self.by_pair.setdefault(f"{src}->{report.agent}", dict.fromkeys(LINK_COUNTS, 0))
             for k, c in zip(LINK_COUNTS, counts, strict=True):
@@ -378,6 +385,7 @@ class WorldNode:
                 await _until(t0 + (tick + 1) * period)
         rep.wall_s = clock() - t0
         rep.cpu_s = process_cpu_s() - cpu0
+        rep.rss_mib = rss_mib()
         self.t.publish(self.keys.control, encode(EpisodeEnd(episode=episode, ticks=rep.ticks)))
         log.info("episode %d ended after %d ticks (%d late actions)", episode, rep.ticks,
                  rep.late_actions)
