@@ -22,6 +22,7 @@ from agents.protocol import Heard
 from comms.links import UnreliableLinks, Verdict
 from comms.messages import LINK_COUNTS, Relayed, Share
 from comms.params import NetworkParams
+from comms.payload import Payload, same
 from comms.topology import in_range
 
 Kept = Share | Relayed
@@ -54,6 +55,7 @@ class Inbox:
     history: dict[int, dict[int, Kept]] = field(default_factory=dict)
     heard_ticks: dict[int, list[int]] = field(default_factory=dict)  # sorted keys of history
     arrived: set[tuple[int, int]] = field(default_factory=set)
+    seen: dict[tuple[int, int], Payload] = field(default_factory=dict)  # off the network
     pending: list[tuple[int, Share]] = field(default_factory=list)
     counts: dict[int, LinkCount] = field(default_factory=dict)
     untallied: list[tuple[int, int, Verdict | None]] = field(default_factory=list)
@@ -76,6 +78,10 @@ class Inbox:
         counts never depend on how late in an episode's last tick a message arrived.
         """
         src = msg.agent
+        before = self.seen.get((src, msg.tick))
+        if before is not None and same(before, msg.data):
+            return False  # sent again on request: the links saw it once
+        self.seen[(src, msg.tick)] = msg.data
         if self.impairment is None:
             self._tally(msg.tick, src, None)
             return self._deliver(msg, count=False)
@@ -229,6 +235,7 @@ class Inbox:
         if self.impairment is not None:
             self.impairment.forget(before)
         self.arrived = {a for a in self.arrived if a[1] >= before}
+        self.seen = {a: d for a, d in self.seen.items() if a[1] >= before}
         for j, states in self.history.items():
             ticks = self.heard_ticks[j]
             k = max(0, bisect.bisect_left(ticks, before) - 1)  # keep the latest before

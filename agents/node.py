@@ -21,6 +21,7 @@ from what it forecast.
 from __future__ import annotations
 
 import asyncio
+import gc
 import logging
 import os
 from collections import Counter
@@ -46,6 +47,7 @@ from comms.messages import (
     Message,
     Observation,
     Relayed,
+    Resend,
     Share,
     Shutdown,
     Start,
@@ -94,6 +96,10 @@ class _Hosted:
     episode: int = -1
     last_tick: int = -1
     forecast: tuple[int, Payload] | None = None  # (tick, share) said ahead
+    # What it sent, to send again when the world asks (lock-step): its shares of the
+    # last ticks, and its last action.
+    said: dict[int, tuple[Payload, tuple[Relayed, ...]]] = field(default_factory=dict)
+    acted: tuple[int, bytes] | None = None
 
 
 class AgentProcess:
@@ -190,11 +196,29 @@ class AgentProcess:
                 self._done.set()
             elif isinstance(msg, EpisodeEnd):
                 self._report_links(msg.episode)
+            elif isinstance(msg, Resend):
+                self._answer(msg)
             elif isinstance(msg, Start):
                 self._cpu_mark = process_cpu_s()
                 log.debug("%s", msg)
             elif msg is not None:
                 self.stats.rejected["wrong_kind"] += 1
+
+    def _answer(self, msg: Resend) -> None:
+        """Send again what the hosted agents sent for the tick the world asks about: each
+        one's share (for its peers) and, for those whose action is overdue, the action."""
+        schema = self.schema
+        for me in self._hosted.values():
+            if me.episode != msg.episode or schema is None:
+                continue
+            said = me.said.get(msg.tick)
+            if said is not None:
+                self.t.publish(self.keys.state(me.id), pack(
+                    Share, schema_name=schema.name, schema_version=schema.version,
+                    episode=me.episode, agent=me.id, tick=msg.tick, data=said[0],
+                    relayed=said[1]), remote_only=True)
+            if me.id in msg.agents and me.acted is not None and me.acted[0] == msg.tick:
+                self.t.publish(self.keys.action(me.id), me.acted[1], remote_only=True)
 
     def _refusal(self, msg: Observation | Share, key: str) -> str | None:
         """Why an observation or a share is refused, or None."""
@@ -230,6 +254,7 @@ class AgentProcess:
         self.info = msg
         self._peers = self.t.subscribe(*self._peer_keys(msg.n_agents))
         self._info_ready.set()
+        gc.freeze()  # the setup lives for the whole run: a full collection never scans it
 
     def _peer_keys(self, n: int) -> list[str]:
         """The keys on which the hosted agents' peers send: in a static topology only those
@@ -353,6 +378,7 @@ class AgentProcess:
         """Send a hosted agent's share for ``tick`` to the others: over the network to
         other processes, directly to the agents hosted here (the same links and faults
         apply to both). A forecast travels with the action instead (:meth:`_send`)."""
+        me.said[tick] = (data, relayed)
         self.t.publish(self.keys.state(me.id), pack(Share, **_tag(me, obs), tick=tick,
                                                     data=data, relayed=relayed),
                        remote_only=True)
@@ -426,6 +452,8 @@ class AgentProcess:
         if realtime:
             while not queue.empty():
                 obs = queue.get_nowait()
+        if (obs.episode, obs.tick) == (me.episode, me.last_tick):
+            return None  # sent again by a world that waits for us: answered by _answer
         fresh = me.episode == -1  # an agent (re)joining takes the run where it is
         in_order = obs.episode == me.episode and (
             obs.tick == me.last_tick + 1 or (realtime and obs.tick > me.last_tick))
@@ -442,6 +470,8 @@ class AgentProcess:
         if obs.episode != me.episode:
             self._begin_episode(me, obs)
         me.last_tick = obs.tick
+        for old in [t for t in me.said if t < obs.tick]:
+            del me.said[old]
         box = self._inbox(me.id, obs.episode)
         box.advance(obs.tick)
         await self._share_sensed(me, obs, box)
@@ -462,7 +492,8 @@ class AgentProcess:
         info = self._run_info()
         for key in [k for k in self._inboxes if k[0] == me.id and k[1] < obs.episode]:
             del self._inboxes[key]
-        me.episode, me.forecast = obs.episode, None
+        me.episode, me.forecast, me.acted = obs.episode, None, None
+        me.said.clear()
         me.agent.start(run_seeds(info.seed + obs.episode, info.n_agents).agents[me.id])
         self.stats.episodes += 1
         if obs.tick > 0:
@@ -483,14 +514,16 @@ class AgentProcess:
         """The action to the world, with the forecast for the peers (they have it while the
         world steps); the agents hosted here get the forecast directly."""
         relayed = box.relayable(obs.tick) if decision.forecast is not None else ()
-        self.t.publish(self.keys.action(me.id), pack(
+        action = pack(
             Action, **_tag(me, obs), tick=obs.tick, data=decision.action,
             report=decision.report, stale_peers=missing,
             ages=box.ages(obs.tick) if not self._ideal else (), link_events=box.take_events(),
-            forecast=decision.forecast, relayed=relayed), remote_only=True)
-        me.forecast = None
+            forecast=decision.forecast, relayed=relayed)
+        self.t.publish(self.keys.action(me.id), action, remote_only=True)
+        me.acted, me.forecast = (obs.tick, action), None
         if decision.forecast is not None:
             me.forecast = (obs.tick + 1, decision.forecast)
+            me.said[obs.tick + 1] = (decision.forecast, relayed)
             if len(self.ids) > 1:
                 share = Share.model_construct(**_tag(me, obs), tick=obs.tick + 1,
                                               data=decision.forecast, relayed=relayed)

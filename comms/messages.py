@@ -168,6 +168,18 @@ class EpisodeEnd(_Message):
     ticks: Tick
 
 
+class Resend(_Message):
+    """Lock-step: the world has waited ``resend_after_s`` for the actions of ``agents`` at
+    ``tick``; each agent sends again what it sent for that tick (its action, if it acted,
+    and its share), so that a message lost on the way costs a delay, not a different run.
+    """
+
+    kind: Literal["resend"] = "resend"
+    episode: Annotated[int, Field(ge=0)]
+    tick: Tick
+    agents: tuple[AgentId, ...]
+
+
 class Shutdown(_Message):
     """The run is over (``complete`` false when it was interrupted)."""
 
@@ -177,10 +189,10 @@ class Shutdown(_Message):
 
 
 Message = Annotated[
-    Info | Start | Observation | Share | Action | EpisodeEnd | Shutdown | LinkReport,
+    Info | Start | Observation | Share | Action | EpisodeEnd | Resend | Shutdown | LinkReport,
     Field(discriminator="kind"),
 ]
 MESSAGE_ADAPTER: TypeAdapter[Message] = TypeAdapter(Message)
 KINDS: frozenset[str] = frozenset(
-    ("info", "start", "obs", "state", "action", "end", "shutdown", "links")
+    ("info", "start", "obs", "state", "action", "end", "resend", "shutdown", "links")
 )

@@ -15,8 +15,11 @@ class RuntimeParams(BaseModel):
 
     In lock-step mode (the default) the world publishes tick t, waits for every decoy's
     action for tick t up to ``action_deadline_s``, then steps; a decoy waits for the other
-    decoys' states for tick t up to ``peer_deadline_s``. In real-time mode the world ticks
-    every ``Δt / speed`` seconds of wall clock whatever the decoys do.
+    decoys' states for tick t up to ``peer_deadline_s``; every ``resend_after_s`` of that
+    wait the world republishes the observations of the decoys it waits for and asks every
+    decoy to send again what it sent for tick t (a lost message is recovered, and counted).
+    In real-time mode the world ticks every ``Δt / speed`` seconds of wall clock whatever
+    the decoys do.
     """
 
     model_config = ConfigDict(frozen=True, extra="forbid")
@@ -36,6 +39,9 @@ class RuntimeParams(BaseModel):
         "checkpoint", description="a restarted decoy resumes its saved regrets, or starts anew"
     )
     checkpoint_every: int = Field(10, ge=1, description="ticks between a decoy's checkpoints")
+    resend_after_s: float = Field(
+        0.25, gt=0.0, le=3600.0, description="lock-step: how long the world waits for an "
+        "action before it asks the decoys to send again what a lost message carried")
     ready_timeout_s: float = Field(
         60.0, gt=0.0, description="how long the world waits for every decoy to be ready"
     )

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import gc
 import logging
 import time
 from collections import Counter
@@ -27,6 +28,7 @@ from comms.messages import (
     Info,
     LinkReport,
     Observation,
+    Resend,
     Shutdown,
     Start,
 )
@@ -84,6 +86,7 @@ class WorldReport:
     complete: bool = False
     by_pair: dict[str, dict[str, int]] = field(default_factory=dict)
     outages: list[dict[str, Any]] = field(default_factory=list)
+    resends: list[dict[str, Any]] = field(default_factory=list)  # lock-step: asked again
     rejected_by_decoys: Counter[str] = field(default_factory=Counter)
     decoy_published: int = 0
     decoy_published_bytes: int = 0
@@ -106,6 +109,7 @@ class WorldReport:
             "rejected_by_world": dict(self.rejected),
             "rejected_by_decoys": dict(self.rejected_by_decoys),
             "outages": self.outages,
+            "resends": self.resends,
             "links": self.link_totals(),
             "links_by_pair": self.by_pair,
             "tick_jitter_ms": self.tick_jitter_ms,
@@ -171,6 +175,8 @@ class WorldNode:
         self.info = encode(info)
         self._actions: Subscription | None = None
         self._present: set[int] = set()
+        self._obs: list[bytes] = []  # this tick's observations, to send again if asked
+        self._asked: set[tuple[int, int]] = set()  # (episode, tick) asked again
         self._all_left = asyncio.Event()
         self._link_report = asyncio.Event()
         self._reported: dict[int, set[int]] = {}
@@ -194,6 +200,9 @@ class WorldNode:
             counter = tg.create_task(self._count_links(reports), name="world-links")
             try:
                 await self._wait_ready(ready, n)
+                # What the setup made lives for the whole run: out of the collector's
+                # sight, so that a full collection never pauses a tick for long.
+                gc.freeze()
                 for e in range(self.n_episodes):
                     await self._episode(e)
                 self.report.complete = True
@@ -295,6 +304,8 @@ class WorldNode:
             return None
         reason = self._refusal(msg, key)
         if reason is None and (msg.episode, msg.tick) != (episode, tick):
+            if (msg.episode, msg.tick) in self._asked:
+                return None  # an answer to a request of ours, overtaken: not bad input
             reason = "stale"
         if reason is not None:
             self.report.rejected[reason] += 1
@@ -316,11 +327,27 @@ class WorldNode:
 
     async def _collect(self, episode: int, tick: int, deadline: float,
                        until_deadline: bool) -> dict[int, Action]:
-        assert self._actions is not None
+        """The actions for ``tick`` that arrive by ``deadline`` (in lock-step, until every
+        present agent's is in, asking again every ``resend_after_s``)."""
         got: dict[int, Action] = {}
+        while True:
+            ask_at = deadline if until_deadline else min(
+                deadline, clock() + self.runtime.resend_after_s)
+            if await self._gather(got, episode, tick, ask_at, until_deadline):
+                return got
+            missing = sorted((self._present & set(range(self.n_agents))) - got.keys())
+            if ask_at >= deadline or not missing:
+                return got
+            self._ask_again(episode, tick, missing)
+
+    async def _gather(self, got: dict[int, Action], episode: int, tick: int, until: float,
+                      until_deadline: bool) -> bool:
+        """Add the actions that arrive by ``until`` to ``got``; whether every present
+        agent's is in (lock-step)."""
+        assert self._actions is not None
         everyone = set(range(self.n_agents))
         try:
-            async with asyncio.timeout(max(0.0, deadline - clock())):
+            async with asyncio.timeout(max(0.0, until - clock())):
                 # Lock-step waits for the decoys that are present, not for those gone.
                 while until_deadline or not (self._present & everyone) <= got.keys():
                     d = await self._actions.get()
@@ -331,9 +358,9 @@ class WorldNode:
                         got[msg.agent] = msg
                         if self.report.outages:
                             self._close_outage(msg.agent)
+                return True
         except TimeoutError:
-            pass
-        return got
+            return False
 
     def _close_outage(self, agent: int) -> None:
         """A decoy that had left acts again: its outage ends at this tick."""
@@ -346,10 +373,23 @@ class WorldNode:
 
     def _observe(self, episode: int) -> None:
         w, name, version = self.world, self.schema.name, self.schema.version
-        for i in range(self.n_agents):
-            self.t.publish(self.keys.obs(i), pack(
-                Observation, schema_name=name, schema_version=version, episode=episode,
-                tick=w.tick, agent=i, data=w.observe(i)))
+        self._obs = [pack(Observation, schema_name=name, schema_version=version,
+                          episode=episode, tick=w.tick, agent=i, data=w.observe(i))
+                     for i in range(self.n_agents)]
+        for i, payload in enumerate(self._obs):
+            self.t.publish(self.keys.obs(i), payload)
+
+    def _ask_again(self, episode: int, tick: int, missing: list[int]) -> None:
+        """Lock-step: the actions of ``missing`` are overdue; send their observations again
+        and ask every decoy to send again what it sent for this tick (counted)."""
+        log.info("episode %d tick %d: no action yet from %s; asking again", episode, tick,
+                 missing)
+        self.report.resends.append({"episode": episode, "tick": tick, "agents": missing})
+        self._asked.add((episode, tick))
+        self.t.publish(self.keys.control, encode(Resend(episode=episode, tick=tick,
+                                                        agents=tuple(missing))))
+        for i in missing:
+            self.t.publish(self.keys.obs(i), self._obs[i])
 
     async def _episode(self, episode: int) -> None:
         w, n = self.world, self.n_agents

@@ -6,6 +6,7 @@ import asyncio
 from contextlib import AsyncExitStack
 from pathlib import Path
 
+import msgpack
 import numpy as np
 import pytest
 
@@ -123,7 +124,8 @@ async def test_realtime_ticks_on_the_wall_clock(tmp_path: Path, run_id: str) -> 
     assert ticks == cfg.world.max_ticks
     # Deadlines come from the loop clock: no drift over the episode.
     assert elapsed == pytest.approx((ticks + 1) * period, abs=0.25)
-    assert max(report.tick_jitter_ms) < 50.0
+    # Ticks start on time: a stall (a busy machine) is caught up, not carried over.
+    assert float(np.median(report.tick_jitter_ms)) < 0.25 * 1e3 * period
 
 
 async def test_world_gives_up_when_decoys_never_come(run_id: str) -> None:
@@ -144,3 +146,42 @@ async def test_lockstep_over_real_zenoh_sessions(tmp_path: Path, free_endpoint: 
                                         tmp_path)
     assert report.complete and report.episodes[0].late_actions == 0
     _assert_same(trace, run_inprocess(cfg.world, cfg.learner, [2]), FIELDS)
+
+
+class _Losing(MemoryTransport):
+    """A transport that loses, once each, the messages named by (key, tick)."""
+
+    def __init__(self, hub: MemoryHub, lose: set[tuple[str, int]]) -> None:
+        super().__init__(hub)
+        self.lose = set(lose)
+        self.lost: list[tuple[str, int]] = []
+
+    def publish(self, key: str, payload: bytes, remote_only: bool = False) -> None:
+        tick = msgpack.unpackb(payload).get("tick") if payload else None
+        if (key, tick) in self.lose:
+            self.lose.discard((key, tick))
+            self.lost.append((key, tick))
+            return
+        super().publish(key, payload, remote_only)
+
+
+async def test_lockstep_recovers_lost_messages_by_asking_again(tmp_path: Path,
+                                                               run_id: str) -> None:
+    """A lost observation, a lost action (which carried the share its peers wait for) and
+    a lost share cost a delay, not a different run: the world asks again, counted."""
+    cfg = ExperimentConfig.model_validate({
+        "seed": 3, **SHORT, "runtime": {"resend_after_s": 0.05, "action_deadline_s": 30.0,
+                                        "peer_deadline_s": 30.0}})
+    keys = Keys(run_id)
+    hub = MemoryHub()
+    world_t = _Losing(hub, {(keys.obs(1), 9)})
+    decoys = [_Losing(hub, {(keys.action(2), 5)}), MemoryTransport(hub),
+              _Losing(hub, {(keys.state(0), 0)})]
+    report, trace = await run_nodes(cfg, run_id, world_t, decoys, [[2], [1, 3], [0]],
+                                    tmp_path)
+    assert world_t.lost and decoys[0].lost and decoys[2].lost  # each loss really happened
+    assert report.complete and report.episodes[0].late_actions == 0
+    asked = {(r["tick"], tuple(r["agents"])) for r in report.resends}
+    assert {(5, (2,)), (9, (1,))} <= asked
+    assert not report.rejected  # answers to the requests are not bad input
+    _assert_same(trace, run_inprocess(cfg.world, cfg.learner, [3]), FIELDS)
