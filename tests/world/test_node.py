@@ -154,10 +154,10 @@ class _Losing(MemoryTransport):
     def __init__(self, hub: MemoryHub, lose: set[tuple[str, int]]) -> None:
         super().__init__(hub)
         self.lose = set(lose)
-        self.lost: list[tuple[str, int]] = []
+        self.lost: list[tuple[str, int | None]] = []
 
     def publish(self, key: str, payload: bytes, remote_only: bool = False) -> None:
-        tick = msgpack.unpackb(payload).get("tick") if payload else None
+        tick: int | None = msgpack.unpackb(payload).get("tick") if payload else None
         if (key, tick) in self.lose:
             self.lose.discard((key, tick))
             self.lost.append((key, tick))
@@ -175,11 +175,11 @@ async def test_lockstep_recovers_lost_messages_by_asking_again(tmp_path: Path,
     keys = Keys(run_id)
     hub = MemoryHub()
     world_t = _Losing(hub, {(keys.obs(1), 9)})
-    decoys = [_Losing(hub, {(keys.action(2), 5)}), MemoryTransport(hub),
-              _Losing(hub, {(keys.state(0), 0)})]
-    report, trace = await run_nodes(cfg, run_id, world_t, decoys, [[2], [1, 3], [0]],
+    losing = [_Losing(hub, {(keys.action(2), 5)}), _Losing(hub, {(keys.state(0), 0)})]
+    report, trace = await run_nodes(cfg, run_id, world_t, [losing[0], MemoryTransport(hub),
+                                                           losing[1]], [[2], [1, 3], [0]],
                                     tmp_path)
-    assert world_t.lost and decoys[0].lost and decoys[2].lost  # each loss really happened
+    assert world_t.lost and all(t.lost for t in losing)  # each loss really happened
     assert report.complete and report.episodes[0].late_actions == 0
     asked = {(r["tick"], tuple(r["agents"])) for r in report.resends}
     assert {(5, (2,)), (9, (1,))} <= asked
