@@ -36,7 +36,7 @@ from agents.inbox import Inbox
 from agents.protocol import Agent, Decision
 from agents.seeding import run_seeds
 from comms.codec import decode, encode, pack
-from comms.errors import MalformedMessage
+from comms.errors import DecoynetError, MalformedMessage
 from comms.keys import Keys
 from comms.links import UnreliableLinks
 from comms.messages import (
@@ -70,11 +70,11 @@ log = logging.getLogger(__name__)
 AgentMaker = Callable[[Info, int], Agent]
 
 
-class WorldGone(RuntimeError):
+class WorldGone(DecoynetError, RuntimeError):
     """The world process disappeared before the run ended."""
 
 
-class BadAssignment(ValueError):
+class BadAssignment(DecoynetError, ValueError):
     """This process was asked to host an agent the run does not have."""
 
 

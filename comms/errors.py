@@ -1,16 +1,30 @@
-"""Errors of the comms package.
+"""The root of decoynet's errors, and those of the comms package.
 
 ::
 
-    CommsError
-    ├── MalformedMessage     bytes that do not decode to a valid message (key, reason)
-    └── TransportError       the transport failed (wraps zenoh.ZError and friends)
+    DecoynetError            what decoynet raises on purpose: a mistake in what it was
+    │                        asked, or a failure outside it; said in one line
+    ├── UsageError           a setting refused (a run id, an event loop), also a ValueError
+    └── CommsError
+        ├── MalformedMessage bytes that do not decode to a valid message (key, reason)
+        └── TransportError   the transport failed (wraps zenoh.ZError and friends)
+
+Every package's errors derive from :class:`DecoynetError`; any other exception that
+reaches the command line is a bug in decoynet, shown with its traceback.
 """
 
 from __future__ import annotations
 
 
-class CommsError(Exception):
+class DecoynetError(Exception):
+    """Base class of every error decoynet raises on purpose."""
+
+
+class UsageError(DecoynetError, ValueError):
+    """A setting that decoynet refuses; the message names it and what is allowed."""
+
+
+class CommsError(DecoynetError):
     """Base class of every comms error."""
 
 

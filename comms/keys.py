@@ -24,6 +24,8 @@ import functools
 import re
 from dataclasses import dataclass
 
+from comms.errors import UsageError
+
 PREFIX = "decoynet/v1"
 _RUN_ID = re.compile(r"^[A-Za-z0-9_.-]{1,64}$")
 
@@ -31,7 +33,7 @@ _RUN_ID = re.compile(r"^[A-Za-z0-9_.-]{1,64}$")
 def check_run_id(run: str) -> str:
     """Return ``run`` if it is a valid run id (letters, digits, ``_.-``; 1–64 chars)."""
     if not _RUN_ID.match(run):
-        raise ValueError(
+        raise UsageError(
             f"run id must be 1-64 characters of letters, digits, '_', '.', '-'; got {run!r}"
         )
     return run

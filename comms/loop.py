@@ -17,6 +17,8 @@ import os
 from collections.abc import Callable, Coroutine
 from typing import Any, Literal, TypeVar, get_args
 
+from comms.errors import UsageError
+
 EventLoop = Literal["asyncio", "uvloop"]
 ENV = "DECOYNET_EVENT_LOOP"
 T = TypeVar("T")
@@ -35,9 +37,9 @@ def chosen() -> EventLoop:
     if not name:
         return available()[0]
     if name not in get_args(EventLoop):
-        raise ValueError(f"{ENV}={name!r}: expected one of {', '.join(get_args(EventLoop))}")
+        raise UsageError(f"{ENV}={name!r}: expected one of {', '.join(get_args(EventLoop))}")
     if name not in available():
-        raise ValueError(f"{ENV}={name!r}, but uvloop is not installed (pip install uvloop)")
+        raise UsageError(f"{ENV}={name!r}, but uvloop is not installed (pip install uvloop)")
     return name
 
 

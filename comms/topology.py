@@ -17,6 +17,8 @@ import numpy as np
 from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from comms.errors import DecoynetError
+
 Adjacency = NDArray[np.bool_]
 TopologyName = Literal[
     "complete", "ring", "line", "star", "grid", "k_regular", "erdos_renyi", "range", "file"
@@ -64,7 +66,7 @@ class TopologyParams(BaseModel):
         return self.model_copy(update={"edges": text})
 
 
-class EdgeListError(ValueError):
+class EdgeListError(DecoynetError, ValueError):
     """An edge list that cannot be used; the message names the line."""
 
 

@@ -19,6 +19,7 @@ import contextlib
 import json
 import logging
 import os
+import re
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 from typing import Any
@@ -37,6 +38,13 @@ import zenoh  # noqa: E402  (after the runtime's setting)
 
 log = logging.getLogger(__name__)
 
+_RUST_PLACE = re.compile(r"\s+at\s+/\S+?\.rs:\d+\.?")
+
+
+def _said(exc: Exception) -> str:
+    """What Zenoh said, without the Rust source places it appends."""
+    return _RUST_PLACE.sub("", str(exc))
+
 
 def zenoh_config(cfg: SessionConfig) -> Any:
     """A ``zenoh.Config`` from decoynet's session settings."""
@@ -54,7 +62,7 @@ def zenoh_config(cfg: SessionConfig) -> Any:
             conf.insert_json5("connect/retry", json.dumps(
                 {"period_init_ms": 20, "period_max_ms": 500, "period_increase_factor": 2}))
     except zenoh.ZError as exc:
-        raise TransportError(f"invalid Zenoh configuration: {exc}") from exc
+        raise TransportError(f"invalid Zenoh configuration: {_said(exc)}") from exc
     return conf
 
 
@@ -94,7 +102,7 @@ class ZenohTransport:
             session = await asyncio.to_thread(zenoh.open, conf)
         except zenoh.ZError as exc:
             raise TransportError(f"cannot open a Zenoh session ({cfg.mode}, listen="
-                                 f"{list(cfg.listen)}, connect={list(cfg.connect)}): {exc}"
+                                 f"{list(cfg.listen)}, connect={list(cfg.connect)}): {_said(exc)}"
                                  ) from exc
         transport = cls(session, asyncio.get_running_loop())
         try:
@@ -122,7 +130,7 @@ class ZenohTransport:
                 self._publishers[(key, remote_only)] = pub
             pub.put(payload)
         except zenoh.ZError as exc:
-            raise TransportError(f"cannot publish on {key}: {exc}") from exc
+            raise TransportError(f"cannot publish on {key}: {_said(exc)}") from exc
         self.published += 1
         self.published_bytes += len(payload)
 
@@ -139,7 +147,7 @@ class ZenohTransport:
                 self._declared.append(self._session.declare_subscriber(
                     key_expr, zenoh.handlers.Callback(on_sample, indirect=False)))
             except zenoh.ZError as exc:
-                raise TransportError(f"cannot subscribe to {key_expr}: {exc}") from exc
+                raise TransportError(f"cannot subscribe to {key_expr}: {_said(exc)}") from exc
         self._subs.append(sub)
         return sub
 
@@ -148,7 +156,7 @@ class ZenohTransport:
         try:
             token = _ZenohToken(self._session.liveliness().declare_token(key))
         except zenoh.ZError as exc:
-            raise TransportError(f"cannot declare token {key}: {exc}") from exc
+            raise TransportError(f"cannot declare token {key}: {_said(exc)}") from exc
         self._tokens.append(token)
         return token
 
@@ -165,7 +173,7 @@ class ZenohTransport:
                 self._session.liveliness().declare_subscriber(key_expr, on_change, history=True)
             )
         except zenoh.ZError as exc:
-            raise TransportError(f"cannot watch tokens {key_expr}: {exc}") from exc
+            raise TransportError(f"cannot watch tokens {key_expr}: {_said(exc)}") from exc
         self._subs.append(sub)
         return sub
 

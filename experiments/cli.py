@@ -10,7 +10,7 @@ from pathlib import Path
 from typing import Any, get_args
 
 from comms import loop as event_loop
-from comms.errors import CommsError
+from comms.errors import DecoynetError
 from comms.loop import EventLoop
 from comms.session import Mode
 from comms.topology import TopologyName
@@ -63,7 +63,9 @@ def _session_from(args: argparse.Namespace) -> Any:
     except ValidationError as exc:
         from experiments.config import format_validation_error
 
-        raise ExperimentError(format_validation_error(exc, "the Zenoh flags")) from exc
+        raise ExperimentError(format_validation_error(
+            exc, "the Zenoh flags", {"listen": "--listen", "connect": "--connect",
+                                     "mode": "--mode"})) from exc
 
 
 def _add_network_args(p: argparse.ArgumentParser) -> None:
@@ -82,14 +84,30 @@ def _add_network_args(p: argparse.ArgumentParser) -> None:
                    "(learner.peer_estimate)")
 
 
+#: The config field each value flag sets (the flags of the networked runs).
+FLAG_FIELDS = {
+    "--scenario": "scenario", "--agents": "world.n_agents", "--seed": "seed",
+    "--episodes": "episodes", "--speed": "runtime.speed",
+    "--deadline": "runtime.action_deadline_s", "--topology": "network.topology.name",
+    "--drop": "network.faults.default.drop_p",
+    "--latency-ticks": "network.faults.default.latency_ticks",
+    "--latency-ms": "network.faults.default.latency_ms",
+    "--jitter-ms": "network.faults.default.jitter_ms",
+}
+
+
+def _flag_overrides(args: argparse.Namespace) -> dict[str, Any]:
+    """The config fields the value flags given set (see :data:`FLAG_FIELDS`)."""
+    out: dict[str, Any] = {}
+    for flag, field in FLAG_FIELDS.items():
+        value = getattr(args, flag.removeprefix("--").replace("-", "_"), None)
+        if value is not None:
+            out[field] = value
+    return out
+
+
 def _network_overrides(args: argparse.Namespace) -> dict[str, Any]:
     out: dict[str, Any] = {}
-    if getattr(args, "topology", None):
-        out["network.topology.name"] = args.topology
-    for flag, field in (("drop", "drop_p"), ("latency_ticks", "latency_ticks"),
-                        ("latency_ms", "latency_ms"), ("jitter_ms", "jitter_ms")):
-        if getattr(args, flag, None) is not None:
-            out[f"network.faults.default.{field}"] = getattr(args, flag)
     ge = getattr(args, "gilbert_elliott", None)
     if ge:
         try:
@@ -149,24 +167,16 @@ def _set_overrides(pairs: Sequence[str]) -> dict[str, Any]:
 
 
 def _config_from(args: argparse.Namespace) -> ExperimentConfig:
-    overrides: dict[str, Any] = {}
-    if getattr(args, "scenario", None):
-        overrides["scenario"] = args.scenario
-    if getattr(args, "agents", None) is not None:
-        overrides["world.n_agents"] = args.agents
-    if getattr(args, "seed", None) is not None:
-        overrides["seed"] = args.seed
-    if getattr(args, "episodes", None) is not None:
-        overrides["episodes"] = args.episodes
+    overrides = _flag_overrides(args)
     if getattr(args, "realtime", False):
         overrides["runtime.realtime"] = True
-    if getattr(args, "speed", None) is not None:
-        overrides["runtime.speed"] = args.speed
-    if getattr(args, "deadline", None) is not None:
-        overrides["runtime.action_deadline_s"] = args.deadline
     overrides.update(_network_overrides(args))
-    overrides.update(_set_overrides(getattr(args, "set", [])))
-    return load_config(getattr(args, "config", None), overrides)
+    flags = {field: flag for flag, field in FLAG_FIELDS.items() if field in overrides}
+    flags["network.faults.default.gilbert_elliott"] = "--gilbert-elliott"
+    sets = _set_overrides(getattr(args, "set", []))
+    overrides.update(sets)
+    flags.update({field: f"--set {field}" for field in sets})
+    return load_config(getattr(args, "config", None), overrides, flags)
 
 
 def _positive(text: str) -> int:
@@ -522,7 +532,12 @@ COMMANDS = {
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of ``decoynet``; returns the exit status."""
+    """Entry point of ``decoynet``; returns the exit status.
+
+    decoynet's own errors (a mistake in what it was asked, a failure outside it) are one
+    line and exit 2 (1 when a run's process failed); anything else is a bug in decoynet,
+    shown with its traceback and exit 70.
+    """
     parser = build_parser()
     args = parser.parse_args(argv)
     logging.basicConfig(
@@ -533,17 +548,35 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.event_loop is not None:
             event_loop.choose(args.event_loop)
         return COMMANDS[args.command](args)
-    except (ExperimentError, CommsError, ValueError) as exc:
+    except DecoynetError as exc:
         print(f"decoynet {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except ExceptionGroup as group:
-        for leaf in _leaves(group):
+        leaves = _leaves(group)
+        if not all(isinstance(leaf, DecoynetError) for leaf in leaves):
+            return _bug(args.command, group)
+        for leaf in leaves:
             print(f"decoynet {args.command}: error: {type(leaf).__name__}: {leaf}",
                   file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         print(f"decoynet {args.command}: interrupted", file=sys.stderr)
         return 130
+    except Exception as exc:  # anything else is a bug: shown as one
+        return _bug(args.command, exc)
+
+
+#: The exit status of a bug in decoynet (EX_SOFTWARE).
+BUG_EXIT = 70
+
+
+def _bug(command: str, exc: BaseException) -> int:
+    import traceback
+
+    traceback.print_exception(exc, file=sys.stderr)
+    print(f"decoynet {command}: this is a bug in decoynet, not a mistake in what you asked. "
+          f"Please report it with the command line and the traceback above.", file=sys.stderr)
+    return BUG_EXIT
 
 
 def _leaves(group: BaseExceptionGroup[BaseException]) -> list[BaseException]:

@@ -127,21 +127,69 @@ def _located(table: str, exc: ValidationError) -> list[InitErrorDetails]:
             for e in exc.errors()]
 
 
-def format_validation_error(exc: ValidationError, source: str) -> str:
-    """One line per invalid field: its dotted path, the message and the bad value."""
-    lines = [f"invalid configuration in {source}:"]
+#: How pydantic's bound errors read in decoynet's messages.
+_BOUNDS = {"greater_than_equal": ">=", "greater_than": ">", "less_than_equal": "<=",
+           "less_than": "<"}
+
+
+def _field_bounds(loc: tuple[Any, ...]) -> str | None:
+    """``">= 0 and <= 1"`` for the field at ``loc`` of the config's own models, when it has
+    a bound on each side (None otherwise)."""
+    model: Any = ExperimentConfig
+    info = None
+    for name in loc:
+        fields = getattr(model, "model_fields", {})
+        if name not in fields:
+            return None
+        info = fields[name]
+        model = info.annotation
+    if info is None:
+        return None
+    bounds = {op: getattr(m, attr) for m in info.metadata
+              for attr, op in (("ge", ">="), ("gt", ">"), ("le", "<="), ("lt", "<"))
+              if getattr(m, attr, None) is not None}
+    low = next((f"{op} {v:g}" for op, v in bounds.items() if op[0] == ">"), None)
+    high = next((f"{op} {v:g}" for op, v in bounds.items() if op[0] == "<"), None)
+    return f"{low} and {high}" if low and high else None
+
+
+def _what_is_wrong(err: Any) -> str:
+    """An error's message in plain words, with the value given (once)."""
+    msg = str(err["msg"]).removeprefix("Value error, ").removeprefix("Assertion failed, ")
+    bound = _BOUNDS.get(err["type"])
+    if bound is not None:
+        both = _field_bounds(tuple(err["loc"]))
+        msg = f"must be {both or bound + ' ' + str(next(iter(err['ctx'].values())))}"
+    given = err.get("input")
+    shown = given if isinstance(given, (list, tuple)) else [given]
+    if "got " not in msg and not any(repr(x) in msg for x in shown):
+        msg += f" (got {given!r})"
+    return msg
+
+
+def format_validation_error(exc: ValidationError, source: str,
+                            flags: dict[str, str] | None = None) -> str:
+    """One line per invalid field: the flag that set it (from ``flags``, dotted path →
+    flag) or its dotted path, what is wrong and the value given."""
+    lines: list[str] = []
     for err in exc.errors():
         path = ".".join(str(p) for p in err["loc"]) or "(top level)"
-        lines.append(f"  {path}: {err['msg']} (got {err.get('input')!r})")
-    return "\n".join(lines)
+        flag = (flags or {}).get(path)
+        lines.append(f"{flag}: {_what_is_wrong(err)}" if flag else
+                     f"  {path}: {_what_is_wrong(err)}")
+    if all(not line.startswith(" ") for line in lines):
+        return "\n".join(lines)  # every mistake was a flag: the flags say where
+    return "\n".join([f"invalid configuration in {source}:", *lines])
 
 
-def build_config(data: dict[str, Any], source: str = "<config>") -> ExperimentConfig:
-    """Validate a mapping into an :class:`ExperimentConfig`, or raise :class:`ConfigError`."""
+def build_config(data: dict[str, Any], source: str = "<config>",
+                 flags: dict[str, str] | None = None) -> ExperimentConfig:
+    """Validate a mapping into an :class:`ExperimentConfig`, or raise :class:`ConfigError`
+    naming the field, or the flag in ``flags`` (dotted path → flag) that set it."""
     try:
         return ExperimentConfig.model_validate(data)
     except ValidationError as exc:
-        raise ConfigError(format_validation_error(exc, source)) from exc
+        raise ConfigError(format_validation_error(exc, source, flags)) from exc
 
 
 def read_toml(path: Path, what: str = "config") -> dict[str, Any]:
@@ -163,12 +211,14 @@ def set_dotted(data: dict[str, Any], dotted: str, value: Any) -> None:
     node[leaf] = value
 
 
-def load_config(path: Path | None, overrides: dict[str, Any] | None = None) -> ExperimentConfig:
+def load_config(path: Path | None, overrides: dict[str, Any] | None = None,
+                flags: dict[str, str] | None = None) -> ExperimentConfig:
     """Read a TOML config (or the defaults when ``path`` is None) and apply overrides.
 
-    ``overrides`` maps dotted field paths (``"world.scenario"``) to values.
+    ``overrides`` maps dotted field paths (``"world.scenario"``) to values; ``flags``, the
+    same paths to the command-line flags that set them, for the error messages.
     """
     data = read_toml(path) if path is not None else {}
     for dotted, value in (overrides or {}).items():
         set_dotted(data, dotted, value)
-    return build_config(data, str(path) if path is not None else "defaults")
+    return build_config(data, str(path) if path is not None else "defaults", flags)

@@ -85,6 +85,22 @@ def new_run_id() -> str:
     return time.strftime("%Y%m%d-%H%M%S") + "-" + secrets.token_hex(3)
 
 
+def check_endpoint_free(endpoint: str) -> None:
+    """Refuse a ``tcp/``/``tls/`` HOST:PORT endpoint that this machine cannot listen on
+    (in use, or not an address of this machine), at once, naming it."""
+    proto, _, address = endpoint.partition("/")
+    host, _, port = address.rpartition(":")
+    if proto not in ("tcp", "tls") or not port.isdigit():
+        return
+    try:
+        with socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET) as s:
+            s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            s.bind((host.strip("[]"), int(port)))
+    except OSError as exc:
+        raise ExperimentError(f"--listen {endpoint}: cannot listen there: {exc.strerror}"
+                              ) from exc
+
+
 def free_port(host: str = "127.0.0.1") -> int:
     """A TCP port that was free a moment ago on ``host``."""
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
@@ -222,12 +238,13 @@ async def launch(cfg: ExperimentConfig, opts: LaunchOptions) -> LaunchResult:
     """Run ``cfg`` as a world process and decoy processes over Zenoh on this machine."""
     run_id = opts.run_id or new_run_id()
     out = opts.out
+    proto = "tls" if opts.secure else "tcp"
+    endpoint = opts.listen or f"{proto}/127.0.0.1:{free_port()}"
+    check_endpoint_free(endpoint)
     (out / "logs").mkdir(parents=True, exist_ok=True)
     config_path = out / "config.toml"
     write_json(out / "run.json", _run_record(run_id, cfg, "running"))
     write_atomic(config_path, to_toml(cfg.model_dump(mode="json")))
-    proto = "tls" if opts.secure else "tcp"
-    endpoint = opts.listen or f"{proto}/127.0.0.1:{free_port()}"
     child_session = ["--connect", endpoint]
     verbose = ["-v"] * opts.verbose
     n = cfg.n_agents
@@ -235,7 +252,8 @@ async def launch(cfg: ExperimentConfig, opts: LaunchOptions) -> LaunchResult:
     if opts.secure is not None and k > 1:
         raise ExperimentError("--secure gives each decoy its own certificate: use one decoy "
                               "per process (--agents-per-process 1)")
-    follower = SessionConfig(mode="client", connect=(endpoint,))
+    # Short tries: the launcher never waits long for a session that is no longer needed.
+    follower = SessionConfig(mode="client", connect=(endpoint,), connect_timeout_s=1.0)
     if opts.secure is not None:
         _secure_dir(opts.secure, run_id, n)
         follower = follower.model_copy(update={"config_file": opts.secure / "router.json5"})
@@ -407,11 +425,15 @@ class _Children:
 async def _report_progress(session: SessionConfig, run_id: str, episodes: int,
                            say: Callable[[str], None]) -> None:
     """Print a line with a bar as each episode ends (from the world's control key)."""
-    try:
-        async with ZenohTransport.open(session) as follower:
-            await _print_progress(follower.subscribe(Keys(run_id).control), episodes, say)
-    except TransportError as exc:  # the run goes on; only its progress is not shown
-        log.warning("no progress lines: %s", exc)
+    for _ in range(30):  # the world's router comes up within seconds, or the run fails
+        try:
+            async with ZenohTransport.open(session) as follower:
+                await _print_progress(follower.subscribe(Keys(run_id).control), episodes,
+                                      say)
+                return
+        except TransportError as exc:  # the run goes on; only its progress is not shown
+            log.debug("no progress yet: %s", exc)
+    log.warning("no progress lines: the launcher could not follow the run")
 
 
 async def _print_progress(control: Subscription, episodes: int,

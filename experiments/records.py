@@ -20,6 +20,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from agents.params import LearnerParams
+from experiments.errors import TraceError
 from experiments.inprocess import Trace, observe
 from world.dynamics import WorldState
 from world.honeypot import schema
@@ -117,7 +118,7 @@ def read_trace(
         reader = csv.reader(fh)
         header = next(reader, None)
         if header is None or tuple(header) != raw_columns:
-            raise ValueError(f"{path} is not a trace of this honeypot world "
+            raise TraceError(f"{path} is not a trace of this honeypot world "
                              f"(header {header!r})")
         for row in reader:
             if len(row) != len(raw_columns):
@@ -125,7 +126,7 @@ def read_trace(
             e, t = int(row[0]), int(row[1])
             episodes.setdefault(e, {}).setdefault(t, []).append(row)
     if not episodes:
-        raise ValueError(f"{path} holds no complete tick")
+        raise TraceError(f"{path} holds no complete tick")
     per_episode: list[dict[str, NDArray[np.generic]]] = []
     ends: list[int] = []
     for e in sorted(episodes):

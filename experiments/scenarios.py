@@ -17,6 +17,7 @@ from typing import Any
 from pydantic import BaseModel, ConfigDict
 
 from agents.protocol import Agent
+from comms.errors import DecoynetError
 from comms.payload import Payload
 from world.protocol import World
 
@@ -34,7 +35,7 @@ class NoParams(BaseModel):
     model_config = ConfigDict(frozen=True, extra="forbid")
 
 
-class ScenarioError(ValueError):
+class ScenarioError(DecoynetError, ValueError):
     """A scenario name that does not resolve to a :class:`Scenario`."""
 
 

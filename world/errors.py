@@ -7,6 +7,8 @@
 
 from __future__ import annotations
 
+from comms.errors import DecoynetError
 
-class WorldError(ValueError):
+
+class WorldError(DecoynetError, ValueError):
     """An invalid state or action was given to the dynamics."""

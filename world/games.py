@@ -22,10 +22,12 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
+from comms.errors import DecoynetError
+
 F64 = NDArray[np.float64]
 
 
-class GameError(ValueError):
+class GameError(DecoynetError, ValueError):
     """A game that cannot be built or read; the message names the file and line."""
 
 

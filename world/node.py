@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from comms.codec import decode, encode, pack
-from comms.errors import MalformedMessage
+from comms.errors import DecoynetError, MalformedMessage
 from comms.keys import Keys
 from comms.messages import (
     LINK_COUNTS,
@@ -53,7 +53,7 @@ log = logging.getLogger(__name__)
 clock = time.perf_counter
 
 
-class NotReady(TimeoutError):
+class NotReady(DecoynetError, TimeoutError):
     """Not every decoy became ready in time."""
 
 

@@ -17,6 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict, Field
 
+from comms.errors import UsageError
 from comms.payload import Field as PayloadField
 from comms.payload import Payload, Schema
 
@@ -25,16 +26,17 @@ SCHEMA_VERSION = 1
 
 
 def import_object(spec: str) -> Any:
-    """The object that ``"package.module:attribute"`` names; ValueError if none."""
+    """The object that ``"package.module:attribute"`` names; a UsageError (a ValueError)
+    if none."""
     module, _, attribute = spec.partition(":")
     if not module or not attribute:
-        raise ValueError(f"{spec!r} is not 'package.module:attribute'")
+        raise UsageError(f"{spec!r} is not 'package.module:attribute'")
     try:
         return getattr(importlib.import_module(module), attribute)
     except ImportError as exc:
-        raise ValueError(f"cannot import {module} (for {spec!r}): {exc}") from exc
+        raise UsageError(f"cannot import {module} (for {spec!r}): {exc}") from exc
     except AttributeError as exc:
-        raise ValueError(f"{module} has no attribute {attribute!r}") from exc
+        raise UsageError(f"{module} has no attribute {attribute!r}") from exc
 
 
 class PettingZooParams(BaseModel):
