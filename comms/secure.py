@@ -24,6 +24,7 @@ import json
 from pathlib import Path
 from typing import Any
 
+from comms.errors import UsageError
 from comms.keys import Keys
 
 ROLES_FIXED = ("world", "router", "watcher")
@@ -135,10 +136,27 @@ def role_config(out: Path, role: str, run: str, n_agents: int) -> dict[str, Any]
     return {"transport": {"link": {"tls": tls}}, "access_control": access_control(run, n_agents)}
 
 
+#: The files of a credentials folder: the CA's and each role's.
+CREDENTIAL_GLOBS = ("ca.pem", "ca.key", "world.*", "router.*", "watcher.*", "agent-*.pem",
+                    "agent-*.key", "agent-*.json5")
+
+
 def init(
-    out: Path, run: str, n_agents: int, hosts: tuple[str, ...] = ("127.0.0.1",)
+    out: Path, run: str, n_agents: int, hosts: tuple[str, ...] = ("127.0.0.1",),
+    force: bool = False,
 ) -> list[Path]:
-    """``decoynet secure init``: credentials and a Zenoh config per role."""
+    """``decoynet secure init``: credentials and a Zenoh config per role.
+
+    A folder that already holds credentials is refused unless ``force``, which first
+    removes every credential file there, so that no certificate of an older CA is left
+    beside the new ones.
+    """
+    old = sorted({p for pattern in CREDENTIAL_GLOBS for p in out.glob(pattern)})
+    if old and not force:
+        raise UsageError(f"{out} already holds credentials ({len(old)} files, e.g. "
+                         f"{old[0].name}); pass --force to replace them all")
+    for path in old:
+        path.unlink()
     make_credentials(out, n_agents, hosts)
     paths = []
     for role in roles(n_agents):

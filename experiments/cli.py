@@ -244,6 +244,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--host", action="append", default=[], metavar="ADDR",
                    help="an address or name the certificates are valid for (repeatable; "
                    "default 127.0.0.1)")
+    p.add_argument("--force", action="store_true",
+                   help="replace the credentials DIR already holds (all of them)")
 
     p = sub.add_parser("world", help="run the world process of one run",
                        description="Serve one run: wait for every decoy, step the dynamics, "
@@ -332,11 +334,23 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _check_outputs(out: Path | None = None, json: Path | None = None) -> None:
+    """Refuse, before any work, an ``--out`` folder or a ``--json`` file that cannot be
+    written."""
+    from experiments.records import check_file, check_folder
+
+    if out is not None:
+        check_folder(out, "--out")
+    if json is not None:
+        check_file(json, "--json")
+
+
 def _cmd_table(args: argparse.Namespace) -> int:
     from experiments.records import write_json
     from experiments.table import compute_table, format_table
 
     cfg = _config_from(args)
+    _check_outputs(json=args.json)
     seeds = list(range(args.first_seed, args.first_seed + args.seeds))
     schemes = args.scheme or list(SCHEMES)
 
@@ -356,6 +370,7 @@ def _cmd_figures(args: argparse.Namespace) -> int:
     from experiments.inprocess import run_inprocess
 
     cfg = _config_from(args).with_scheme(args.scheme)
+    _check_outputs(out=args.out)
     trace = run_inprocess(cfg.world, cfg.learner, [args.seed])
     for path in write_figures(cfg.world, trace, args.out):
         print(path)
@@ -373,6 +388,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     from experiments.bench import format_bench, run_bench
     from experiments.records import write_json
 
+    _check_outputs(json=args.json)
     result = run_bench(seeds=args.seeds, scale=not args.no_scaling,
                        on_progress=lambda m: print(f"bench: {m}", file=sys.stderr))
     print(format_bench(result))
@@ -446,6 +462,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     cfg = _config_from(args)
     run_id = args.run_id or new_run_id()
     out = args.out or Path("runs") / run_id
+    _check_outputs(out=out, json=args.json)
     opts = LaunchOptions(out=out, listen=args.listen, run_id=run_id,
                          agents_per_process=args.agents_per_process, verbose=args.verbose,
                          restart=args.restart, restart_limit=args.restart_limit,
@@ -479,6 +496,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     spec = load_sweep(args.file, executor=args.executor, scheduler=args.scheduler,
                       workers=args.workers)
     out = args.out or Path("runs") / f"sweep-{args.file.stem}"
+    _check_outputs(out=out)
     results = out / "results.csv"
     failed = 0
     if not args.plots_only:
@@ -501,10 +519,12 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 def _cmd_secure(args: argparse.Namespace) -> int:
     from comms import secure
     from comms.keys import check_run_id
+    from experiments.records import check_folder
 
     check_run_id(args.run_id)
+    check_folder(args.dir, "DIR")
     for path in secure.init(args.dir, args.run_id, args.agents,
-                            tuple(args.host) or ("127.0.0.1",)):
+                            tuple(args.host) or ("127.0.0.1",), force=args.force):
         print(path)
     print(f"keep {args.dir / 'ca.key'} private; hand each host only its role's files",
           file=sys.stderr)

@@ -20,7 +20,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from agents.params import LearnerParams
-from experiments.errors import TraceError
+from experiments.errors import ExperimentError, TraceError
 from experiments.inprocess import Trace, observe
 from world.dynamics import WorldState
 from world.honeypot import schema
@@ -32,6 +32,36 @@ TRACE_COLUMNS: tuple[str, ...] = (
     "ft_heading_deg", "decoy_x", "decoy_y", "attacker_x", "attacker_y", "attacker_heading_deg",
     "miss_m", "gate_m", "in_fov", "passed", "reward", "max_regret", "fallback",
 )
+
+
+def check_folder(path: Path, flag: str, given: Path | None = None) -> Path:
+    """Make the folder ``path`` if needed and check that a file can be written in it, or
+    raise an :class:`ExperimentError` naming ``flag``, the path given (``given``, else
+    ``path``) and the reason: an output that cannot be written is refused before any
+    work."""
+    shown = given or path
+    existing = next((p for p in (path, *path.parents) if p.exists()), None)
+    if existing is not None and not existing.is_dir():
+        raise ExperimentError(f"{flag} {shown}: {existing} is a file, not a folder")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=path):
+            pass
+    except OSError as exc:
+        raise ExperimentError(f"{flag} {shown}: cannot write in {path}: "
+                              f"{exc.strerror or exc}") from exc
+    return path
+
+
+def check_file(path: Path, flag: str) -> Path:
+    """Check that the file ``path`` can be written (its folder made, the file not a
+    folder), or raise an :class:`ExperimentError` naming ``flag``, the path and why."""
+    if path.is_dir():
+        raise ExperimentError(f"{flag} {path}: is a folder; give a file name")
+    check_folder(path.parent, flag, path)
+    if path.exists() and not os.access(path, os.W_OK):
+        raise ExperimentError(f"{flag} {path}: cannot write there: permission denied")
+    return path
 
 
 def write_atomic(path: Path, text: str) -> None:
