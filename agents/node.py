@@ -21,6 +21,7 @@ from what it forecast.
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import gc
 import logging
 import os
@@ -75,7 +76,16 @@ class WorldGone(DecoynetError, RuntimeError):
 
 
 class BadAssignment(DecoynetError, ValueError):
-    """This process was asked to host an agent the run does not have."""
+    """This process was asked to host an agent the run does not have, or one that another
+    process already hosts."""
+
+
+class WrongRun(DecoynetError):
+    """The world this process reached serves another run."""
+
+
+#: How often an agent process that waits for its world or its peers says what it waits for.
+WAIT_REMINDER_S = 5.0
 
 
 @dataclass
@@ -143,6 +153,7 @@ class AgentProcess:
         self._done = asyncio.Event()
         self._tokens: list[Token] = []
         self._peers: Subscription | None = None
+        self._ready = False
 
     def _decode(self, payload: bytes, key: str) -> Message | None:
         try:
@@ -157,6 +168,13 @@ class AgentProcess:
         # Only this process's own observations: never every agent's.
         world_subs = [self.t.subscribe(self.keys.info), self.t.subscribe(self.keys.control),
                       *(self.t.subscribe(self.keys.obs(i)) for i in self.ids)]
+        present = set(await self.t.present_tokens(self.keys.alive_agents))
+        taken = [i for i in self.ids if self.keys.alive_agent(i) in present]
+        if taken:
+            raise BadAssignment(f"decoys {taken} already run in run {self.keys.run} "
+                                f"(another process holds their tokens): give each process "
+                                f"its own --id")
+        worlds = self.t.watch_tokens(Keys.any_world())
         world_token = self.t.watch_tokens(self.keys.alive_world)
         alive = self.t.watch_tokens(self.keys.alive_agents)
         self._tokens = [self.t.declare_token(self.keys.alive_agent(i)) for i in self.ids]
@@ -170,6 +188,7 @@ class AgentProcess:
                     tg.create_task(self._watch_world(world_token), name="agent-world-watch"),
                     tg.create_task(self._watch_peers(alive), name="agent-peers"),
                     tg.create_task(self._get_ready(), name="agent-ready"),
+                    tg.create_task(self._say_what_it_waits_for(worlds), name="agent-waits"),
                 ]
                 agents = [tg.create_task(self._play(i), name=f"agent-{i}") for i in self.ids]
                 await self._done.wait()
@@ -414,7 +433,33 @@ class AgentProcess:
         everyone = set(range(self._run_info().n_agents))
         await self._wait_until(lambda: everyone <= self._present)
         self._tokens += [self.t.declare_token(self.keys.ready_agent(i)) for i in self.ids]
+        self._ready = True
         log.info("agents %s ready", self.ids)
+
+    async def _say_what_it_waits_for(self, worlds: Subscription) -> None:
+        """Until its agents are ready, say every few seconds what they wait for; stop at
+        once if the only world in sight serves another run."""
+        others: set[str] = set()
+        while not self._ready:
+            with contextlib.suppress(TimeoutError):
+                async with asyncio.timeout(WAIT_REMINDER_S):
+                    async for d in worlds:
+                        run = Keys.run_of(d.key)
+                        if run is not None and run != self.keys.run:
+                            (others.add if d.alive else others.discard)(run)
+            if self._ready:
+                return
+            if self.info is None and others:
+                raise WrongRun(f"no world of run {self.keys.run!r} here; the world reached "
+                               f"serves run(s) {sorted(others)}: give the decoys that "
+                               f"world's --run-id")
+            if self.info is None:
+                log.warning("decoys %s of run %s wait for the world (nothing heard of it yet)",
+                            self.ids, self.keys.run)
+            else:
+                missing = sorted(set(range(self.info.n_agents)) - self._present)
+                log.warning("decoys %s of run %s wait for decoys %s to join", self.ids,
+                            self.keys.run, missing)
 
     async def _wait_peers(self, box: Inbox, tick: int) -> int:
         """Wait for the shares the links deliver at ``tick``; return how many are missing."""

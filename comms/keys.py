@@ -113,6 +113,18 @@ class Keys:
     def ready_agents(self) -> str:
         return f"{self.root}/ready/agent/*"
 
+    @staticmethod
+    def any_world() -> str:
+        """The world token of every run (to tell a decoy of one run that it reached
+        another's world)."""
+        return f"{PREFIX}/*/alive/world"
+
+    @staticmethod
+    def run_of(key: str) -> str | None:
+        """The run id in a key of the layout, else None."""
+        head = PREFIX + "/"
+        return key[len(head):].split("/", 1)[0] if key.startswith(head) else None
+
     def agent_of(self, key: str) -> int | None:
         """The agent index in an ``agent/<i>/…``, ``obs/<i>`` or token key, else None."""
         tail = key[len(self.root) + 1 :] if key.startswith(self.root + "/") else ""

@@ -73,6 +73,9 @@ class MemoryTransport:
         self._tokens.append(token)
         return token
 
+    async def present_tokens(self, key_expr: str, timeout_s: float = 1.0) -> list[str]:
+        return [key for key in self._hub.tokens if key_matches(key_expr, key)]
+
     def watch_tokens(self, key_expr: str, maxsize: int = DEFAULT_QUEUE) -> Subscription:
         sub = Subscription(asyncio.get_running_loop(), maxsize)
         for key in self._hub.tokens:

@@ -116,6 +116,9 @@ class Transport(Protocol):
     def declare_token(self, key: str) -> Token:
         """Announce a liveliness token on ``key``."""
 
+    async def present_tokens(self, key_expr: str, timeout_s: float = 1.0) -> list[str]:
+        """The keys of the tokens on ``key_expr`` present now."""
+
     def watch_tokens(self, key_expr: str, maxsize: int = DEFAULT_QUEUE) -> Subscription:
         """Deliver token appearances (``alive``) and disappearances, the present ones first."""
 

@@ -160,6 +160,19 @@ class ZenohTransport:
         self._tokens.append(token)
         return token
 
+    async def present_tokens(self, key_expr: str, timeout_s: float = 1.0) -> list[str]:
+        """The keys of the liveliness tokens on ``key_expr`` present now (asked of the
+        network, up to ``timeout_s``)."""
+
+        def ask() -> list[str]:
+            replies = self._session.liveliness().get(key_expr, timeout=timeout_s)
+            return [str(r.ok.key_expr) for r in replies if r.ok is not None]
+
+        try:
+            return await asyncio.to_thread(ask)
+        except zenoh.ZError as exc:
+            raise TransportError(f"cannot ask for tokens {key_expr}: {_said(exc)}") from exc
+
     def watch_tokens(self, key_expr: str, maxsize: int = DEFAULT_QUEUE) -> Subscription:
         """Deliver liveliness changes on ``key_expr``, present tokens first."""
         sub = Subscription(self._loop, maxsize)

@@ -28,6 +28,7 @@ from pydantic_core import InitErrorDetails
 
 from agents.params import LearnerParams
 from comms.params import NetworkParams, RuntimeParams
+from comms.topology import EdgeListError, adjacency
 from experiments.errors import ConfigError
 from experiments.scenarios import Scenario, ScenarioError, resolve
 from world.params import WorldParams
@@ -102,6 +103,17 @@ class ExperimentConfig(BaseModel):
             raise ValidationError.from_exception_data("ExperimentConfig", errors)
         return out
 
+    @model_validator(mode="after")
+    def _topology_fits_the_agents(self) -> ExperimentConfig:
+        """An edge list (or a grid) that names agents the world lacks is refused here, not
+        in a decoy process minutes later."""
+        topology = self.network.topology
+        try:
+            adjacency(topology.inlined(), self.n_agents, self.seed)
+        except (EdgeListError, OSError) as exc:
+            raise ValueError(f"network.topology: {exc}") from exc
+        return self
+
     @property
     def plugin(self) -> Scenario:
         """The scenario's plug-in."""
@@ -162,6 +174,8 @@ def _what_is_wrong(err: Any) -> str:
         msg = f"must be {both or bound + ' ' + str(next(iter(err['ctx'].values())))}"
     given = err.get("input")
     shown = given if isinstance(given, (list, tuple)) else [given]
+    if isinstance(given, dict):  # a whole table: the message says which field
+        return msg
     if "got " not in msg and not any(repr(x) in msg for x in shown):
         msg += f" (got {given!r})"
     return msg
@@ -173,10 +187,12 @@ def format_validation_error(exc: ValidationError, source: str,
     flag) or its dotted path, what is wrong and the value given."""
     lines: list[str] = []
     for err in exc.errors():
-        path = ".".join(str(p) for p in err["loc"]) or "(top level)"
+        path = ".".join(str(p) for p in err["loc"])
         flag = (flags or {}).get(path)
-        lines.append(f"{flag}: {_what_is_wrong(err)}" if flag else
-                     f"  {path}: {_what_is_wrong(err)}")
+        if flag:
+            lines.append(f"{flag}: {_what_is_wrong(err)}")
+        else:  # a check of the whole config names its fields itself
+            lines.append(f"  {path + ': ' if path else ''}{_what_is_wrong(err)}")
     if all(not line.startswith(" ") for line in lines):
         return "\n".join(lines)  # every mistake was a flag: the flags say where
     return "\n".join([f"invalid configuration in {source}:", *lines])

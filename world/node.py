@@ -53,6 +53,10 @@ log = logging.getLogger(__name__)
 clock = time.perf_counter
 
 
+#: How often a world that waits for its decoys says which it waits for.
+READY_REMINDER_S = 5.0
+
+
 class NotReady(DecoynetError, TimeoutError):
     """Not every decoy became ready in time."""
 
@@ -278,19 +282,38 @@ class WorldNode:
             self.report.rejected["wrong_key"] += 1
 
     async def _wait_ready(self, ready: Subscription, n: int) -> None:
+        """Wait for every decoy's ready token; say every few seconds which are missing and
+        why, and name them when the wait times out."""
         seen: set[int] = set()
-        try:
-            async with asyncio.timeout(self.runtime.ready_timeout_s):
-                while len(seen) < n:
-                    d = await ready.get()
-                    idx = self.keys.agent_of(d.key)
-                    if idx is not None and idx < n:
-                        (seen.add if d.alive else seen.discard)(idx)
-        except TimeoutError as exc:
-            missing = sorted(set(range(n)) - seen)
-            raise NotReady(f"decoys {missing} not ready after "
-                           f"{self.runtime.ready_timeout_s} s") from exc
+        deadline = clock() + self.runtime.ready_timeout_s
+        while len(seen) < n:
+            if clock() >= deadline:
+                raise NotReady(f"not every decoy was ready after "
+                               f"{self.runtime.ready_timeout_s} s: {self._why_not(seen, n)}")
+            try:
+                async with asyncio.timeout(min(READY_REMINDER_S, deadline - clock())):
+                    while len(seen) < n:
+                        d = await ready.get()
+                        idx = self.keys.agent_of(d.key)
+                        if idx is not None and idx < n:
+                            (seen.add if d.alive else seen.discard)(idx)
+            except TimeoutError:
+                log.warning("run %s waits for its decoys: %s", self.keys.run,
+                            self._why_not(seen, n))
         log.info("all %d decoys ready", n)
+
+    def _why_not(self, ready: set[int], n: int) -> str:
+        """Which decoys are not ready, and what the world last heard of each."""
+        never = sorted(set(range(n)) - self._present - ready)
+        waiting = sorted(self._present - ready)
+        parts = []
+        if never:
+            parts.append(f"decoys {never} never joined (no decoy with that --id has reached "
+                         f"this world with run id {self.keys.run!r})")
+        if waiting:
+            parts.append(f"decoys {waiting} joined but are not ready (each waits to see "
+                         f"every other decoy)")
+        return "; ".join(parts) or "every decoy is ready"
 
     def _accept(self, payload: bytes, key: str, episode: int, tick: int) -> Action | None:
         try:

@@ -77,3 +77,65 @@ def test_config_round_trips_through_toml(tmp_path: Path,
     path.write_text(text)
     cfg = load_config(path)
     assert cfg.world.scenario == "front" and cfg.seed == 9
+
+
+def _error(capsys: pytest.CaptureFixture[str], argv: list[str], status: int = 2) -> str:
+    """Run ``argv``; check its exit status and that it printed no traceback; its stderr."""
+    assert main(argv) == status
+    err = capsys.readouterr().err
+    assert "Traceback" not in err, err
+    return err
+
+
+def test_flag_errors_name_the_flag(capsys: pytest.CaptureFixture[str]) -> None:
+    err = _error(capsys, ["run", "--drop", "1.5"])
+    assert "--drop: must be >= 0 and <= 1 (got 1.5)" in err
+    err = _error(capsys, ["config", "--set", "learner.rho=1.5"])
+    assert "--set learner.rho:" in err and err.count("1.5") == 1
+    err = _error(capsys, ["agent", "--run-id", "r", "--id", "0", "--connect", "bogus"])
+    assert "--connect: endpoint 'bogus'" in err and "pydantic" not in err
+
+
+def test_an_edge_list_is_checked_against_the_run(tmp_path: Path,
+                                                 capsys: pytest.CaptureFixture[str]) -> None:
+    edges = tmp_path / "edges.txt"
+    edges.write_text("0 1\n1 2\n2 3\n3 9\n")
+    err = _error(capsys, ["config", "--set", "network.topology.name=file", "--set",
+                          f"network.topology.file={edges}"])
+    assert f"{edges}:4: unknown agent 9" in err
+
+
+def test_outputs_that_cannot_be_written_are_refused_first(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    blocker = tmp_path / "a-file"
+    blocker.write_text("")
+    for argv in (["run", "--json", str(blocker / "r.json")], ["run", "--out", str(blocker)],
+                 ["table", "--json", str(tmp_path)], ["figures", "--out", str(blocker / "f")],
+                 ["secure", "init", str(blocker / "creds"), "--run-id", "r"]):
+        err = _error(capsys, argv)
+        assert str(blocker if argv[0] != "table" else tmp_path) in err, argv
+    assert not (tmp_path / "runs").exists()
+
+
+def test_secure_init_refuses_old_credentials_unless_forced(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    creds = tmp_path / "creds"
+    assert main(["secure", "init", str(creds), "--run-id", "r", "--agents", "4"]) == 0
+    err = _error(capsys, ["secure", "init", str(creds), "--run-id", "r", "--agents", "2"])
+    assert "--force" in err
+    assert main(["secure", "init", str(creds), "--run-id", "r", "--agents", "2",
+                 "--force"]) == 0
+    assert not (creds / "agent-3.pem").exists()  # nothing of the older CA is left
+
+
+def test_a_bug_is_a_traceback_that_says_so(monkeypatch: pytest.MonkeyPatch,
+                                           capsys: pytest.CaptureFixture[str]) -> None:
+    import experiments.cli as cli
+
+    def broken(_: object) -> int:
+        raise ValueError("an internal slip")
+
+    monkeypatch.setitem(cli.COMMANDS, "config", broken)
+    assert main(["config"]) == cli.BUG_EXIT
+    err = capsys.readouterr().err
+    assert "Traceback" in err and "bug in decoynet" in err

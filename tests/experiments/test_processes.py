@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import asyncio
 import json
 import os
 import signal
@@ -210,3 +211,44 @@ def _free_port() -> int:
     from experiments.processes import free_port
 
     return free_port()
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(120)
+async def test_decoys_by_hand_fail_fast_with_the_cause(tmp_path: Path) -> None:
+    """Decoys started by hand with only --connect: a wrong run id and a duplicate id stop
+    within seconds, saying why; the world's session routes between the right ones."""
+    from comms.keys import Keys
+    from comms.session import SessionConfig
+    from comms.zenoh_transport import ZenohTransport
+
+    endpoint = f"tcp/127.0.0.1:{_free_port()}"
+    cli = [sys.executable, "-m", "experiments.cli"]
+    config = tmp_path / "c.toml"
+    config.write_text("[world]\nmax_time_s = 2.0\n")
+    world = subprocess.Popen([*cli, "world", "--run-id", "A", "--config", str(config),
+                              "--out", str(tmp_path / "run"), "--listen", endpoint])
+    decoys: list[subprocess.Popen[bytes]] = []
+    try:
+        wrong = subprocess.run([*cli, "agent", "--run-id", "B", "--id", "0", "--connect",
+                                endpoint], capture_output=True, text=True, timeout=60)
+        assert wrong.returncode != 0 and "serves run(s) ['A']" in wrong.stderr
+        decoys.append(subprocess.Popen([*cli, "agent", "--run-id", "A", "--id", "0",
+                                        "--connect", endpoint]))
+        async with ZenohTransport.open(SessionConfig(mode="client",
+                                                     connect=(endpoint,))) as probe:
+            while not await probe.present_tokens(Keys("A").alive_agent(0)):
+                await asyncio.sleep(0.1)
+        twin = subprocess.run([*cli, "agent", "--run-id", "A", "--id", "0", "--connect",
+                               endpoint], capture_output=True, text=True, timeout=60)
+        assert twin.returncode == 2 and "already run" in twin.stderr
+        decoys += [subprocess.Popen([*cli, "agent", "--run-id", "A", "--id", str(i),
+                                     "--connect", endpoint]) for i in (1, 2, 3)]
+        assert world.wait(timeout=60) == 0  # clients of the world only: the run completes
+        for p in decoys:
+            assert p.wait(timeout=30) == 0
+    finally:
+        for p in (world, *decoys):
+            if p.poll() is None:
+                p.kill()
+    assert json.loads((tmp_path / "run" / "world.json").read_text())["complete"]

@@ -133,7 +133,7 @@ async def test_world_gives_up_when_decoys_never_come(run_id: str) -> None:
     world = world_node(cfg, run_id, MemoryTransport(MemoryHub()), None)
     with pytest.raises(ExceptionGroup) as exc:
         await world.serve()
-    assert exc.group_contains(NotReady, match=r"decoys \[0, 1, 2, 3\] not ready")
+    assert exc.group_contains(NotReady, match=r"decoys \[0, 1, 2, 3\] never joined")
 
 
 async def test_lockstep_over_real_zenoh_sessions(tmp_path: Path, free_endpoint: str,
