@@ -425,7 +425,9 @@ class AgentProcess:
                 self._present.add(idx)
             else:
                 self._present.discard(idx)
-                log.warning("agent %d left the run", idx)
+                # At the run's end every agent leaves: only a leaving mid-run is news.
+                (log.info if self._done.is_set() else log.warning)("agent %d left the run",
+                                                                    idx)
             await self._notify()
 
     async def _get_ready(self) -> None:

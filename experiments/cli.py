@@ -412,9 +412,14 @@ def _cmd_world(args: argparse.Namespace) -> int:
     from experiments.processes import until_signal, world_process
 
     cfg = _config_from(args)
-    report = event_loop.run(until_signal(world_process(cfg, args.run_id, _session_from(args),
+    if args.out is not None:
+        _check_outputs(out=args.out)
+    result = event_loop.run(until_signal(world_process(cfg, args.run_id, _session_from(args),
                                                     args.out)))
-    return 0 if report.get("complete") else 1
+    if args.out is not None:
+        print(f"run directory: {args.out}", file=sys.stderr)
+        _print_metrics(result.episodes, cfg)
+    return 0 if result.complete else 1
 
 
 def _cmd_agent(args: argparse.Namespace) -> int:

@@ -169,19 +169,36 @@ def make_agent(info: Info, agent: int) -> Agent:
 
 async def world_process(
     cfg: ExperimentConfig, run: str, session: SessionConfig, out: Path | None
-) -> dict[str, Any]:
-    """``decoynet world``: serve one run; write ``trace.csv`` and ``world.json`` in ``out``."""
+) -> LaunchResult:
+    """``decoynet world``: serve one run; write its run directory in ``out`` (as
+    ``decoynet run`` does: ``run.json``, ``config.toml``, ``trace.csv``, ``world.json``,
+    ``metrics.json``)."""
     node: WorldNode | None = None
+    result = LaunchResult(run_id=run, out=out or Path(), complete=False,
+                          endpoint=",".join(session.listen))
+    status = "failed"
+    if out is not None:
+        write_json(out / "run.json", _run_record(run, cfg, "running"))
+        write_atomic(out / "config.toml", to_toml(cfg.model_dump(mode="json")))
     try:
         async with ZenohTransport.open(session) as transport:
             node = world_node(cfg, run, transport, out)
             report = await node.serve()
-            return report.as_dict()
+            status = "complete" if report.complete else "incomplete"
+    except (asyncio.CancelledError, KeyboardInterrupt):
+        status = "interrupted"
+        raise
     finally:
-        if node is not None and node.trace is not None:
-            node.trace.close()
+        if node is not None:
+            if node.trace is not None:
+                node.trace.close()
+            result.world = node.report.as_dict()
+            result.complete = status == "complete"
         if out is not None and node is not None:
-            write_json(out / "world.json", node.report.as_dict())
+            write_json(out / "world.json", result.world)
+            _collect(cfg, result, out)
+            write_json(out / "run.json", _run_record(run, cfg, status))
+    return result
 
 
 async def agent_process(run: str, ids: Sequence[int], session: SessionConfig,

@@ -227,7 +227,8 @@ async def test_decoys_by_hand_fail_fast_with_the_cause(tmp_path: Path) -> None:
     config = tmp_path / "c.toml"
     config.write_text("[world]\nmax_time_s = 2.0\n")
     world = subprocess.Popen([*cli, "world", "--run-id", "A", "--config", str(config),
-                              "--out", str(tmp_path / "run"), "--listen", endpoint])
+                              "--out", str(tmp_path / "run"), "--listen", endpoint],
+                             stderr=subprocess.PIPE, text=True)
     decoys: list[subprocess.Popen[bytes]] = []
     try:
         wrong = subprocess.run([*cli, "agent", "--run-id", "B", "--id", "0", "--connect",
@@ -244,11 +245,17 @@ async def test_decoys_by_hand_fail_fast_with_the_cause(tmp_path: Path) -> None:
         assert twin.returncode == 2 and "already run" in twin.stderr
         decoys += [subprocess.Popen([*cli, "agent", "--run-id", "A", "--id", str(i),
                                      "--connect", endpoint]) for i in (1, 2, 3)]
-        assert world.wait(timeout=60) == 0  # clients of the world only: the run completes
+        _, said = world.communicate(timeout=60)
+        assert world.returncode == 0  # clients of the world only: the run completes
+        assert " left " not in said  # decoys leaving at the end are not news
         for p in decoys:
             assert p.wait(timeout=30) == 0
     finally:
         for p in (world, *decoys):
             if p.poll() is None:
                 p.kill()
-    assert json.loads((tmp_path / "run" / "world.json").read_text())["complete"]
+    run_dir = tmp_path / "run"  # the world by hand writes the run directory of `run`
+    assert json.loads((run_dir / "world.json").read_text())["complete"]
+    assert json.loads((run_dir / "run.json").read_text())["status"] == "complete"
+    assert json.loads((run_dir / "metrics.json").read_text())["episodes"]
+    assert "max_time_s = 2.0" in (run_dir / "config.toml").read_text()
