@@ -160,12 +160,30 @@ class LinkReport(_Message):
     cpu_s: Annotated[float, Field(ge=0.0)] = 0.0
 
 
+class Progress(_Message):
+    """Episode ``episode`` has reached ``tick``: said every few seconds of a long episode."""
+
+    kind: Literal["progress"] = "progress"
+    episode: Annotated[int, Field(ge=0)]
+    tick: Tick
+
+
+#: Why a well-formed message is dropped only for its timing (it came too late or too
+#: early: in real time, the network's doing, not bad input).
+TIMING_REASONS: frozenset[str] = frozenset(("stale", "future_tick", "early"))
+
+
 class EpisodeEnd(_Message):
-    """Episode ``episode`` ended after ``ticks`` ticks."""
+    """Episode ``episode`` ended after tick ``ticks`` (its last), with its health: the
+    actions that missed their tick of the ``actions`` expected, and the largest real-time
+    tick jitter."""
 
     kind: Literal["end"] = "end"
     episode: Annotated[int, Field(ge=0)]
     ticks: Tick
+    late_actions: Count = 0
+    actions: Count = 0
+    max_tick_jitter_ms: float = 0.0
 
 
 class Resend(_Message):
@@ -189,10 +207,12 @@ class Shutdown(_Message):
 
 
 Message = Annotated[
-    Info | Start | Observation | Share | Action | EpisodeEnd | Resend | Shutdown | LinkReport,
+    Info | Start | Observation | Share | Action | EpisodeEnd | Resend | Progress | Shutdown
+    | LinkReport,
     Field(discriminator="kind"),
 ]
 MESSAGE_ADAPTER: TypeAdapter[Message] = TypeAdapter(Message)
 KINDS: frozenset[str] = frozenset(
-    ("info", "start", "obs", "state", "action", "end", "resend", "shutdown", "links")
+    ("info", "start", "obs", "state", "action", "end", "resend", "progress", "shutdown",
+     "links")
 )

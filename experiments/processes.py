@@ -45,7 +45,7 @@ from comms.errors import MalformedMessage, TransportError
 from comms.keys import Keys
 from comms.loop import EventLoop
 from comms.loop import chosen as chosen_loop
-from comms.messages import EpisodeEnd, Info
+from comms.messages import EpisodeEnd, Info, Progress
 from comms.session import SessionConfig
 from comms.transport import Subscription, Transport
 from comms.zenoh_transport import ZenohTransport
@@ -455,20 +455,43 @@ async def _report_progress(session: SessionConfig, run_id: str, episodes: int,
 
 async def _print_progress(control: Subscription, episodes: int,
                           say: Callable[[str], None]) -> None:
-    done = 0
+    """A line as each episode ends (with its health) and every few seconds within one."""
+    done, ticks_done = 0, 0
     t0 = time.monotonic()
     async for d in control:
         try:
             msg = decode(d.payload, d.key)
         except MalformedMessage:
             continue
-        if isinstance(msg, EpisodeEnd):
-            done += 1
+        if isinstance(msg, Progress):
+            rate = (ticks_done + msg.tick) / max(time.monotonic() - t0, 1e-9)
+            left = (ticks_done / done * episodes - ticks_done - msg.tick) if done else None
+            until = f", ETA {left / rate:.0f} s" if left is not None and rate > 0 else ""
+            say(f"  episode {msg.episode + 1}/{episodes}: tick {msg.tick} "
+                f"({rate:.0f} ticks/s{until})")
+        elif isinstance(msg, EpisodeEnd):
+            done, ticks_done = done + 1, ticks_done + msg.ticks + 1
             width = 20
             bar = "#" * round(width * done / episodes)
             eta = (time.monotonic() - t0) / done * (episodes - done)
-            say(f"  [{bar:<{width}}] episode {done}/{episodes} ({msg.ticks + 1} ticks), "
-                f"ETA {eta:.0f} s")
+            jitter = (f", largest tick jitter {msg.max_tick_jitter_ms:.1f} ms"
+                      if msg.max_tick_jitter_ms > 0 else "")
+            say(f"  [{bar:<{width}}] episode {done}/{episodes} ({msg.ticks + 1} ticks, "
+                f"{msg.late_actions} late actions{jitter}), ETA {eta:.0f} s")
+            warning = health_warning(msg.late_actions, msg.actions)
+            if warning:
+                say(warning)
+
+
+def health_warning(late: int, actions: int) -> str | None:
+    """A warning when more than 1 % of the actions were late: the decoys then played on
+    a network other than the one configured."""
+    if actions == 0 or late <= 0.01 * actions:
+        return None
+    return (f"  warning: {late} of {actions} actions ({100 * late / actions:.0f} %) missed "
+            f"their tick: the decoys did not keep up, so the network they saw is not the one "
+            f"configured (slow the run down: a lower --speed, lock-step, or fewer decoys per "
+            f"core)")
 
 
 async def _stop_all(procs: dict[str, asyncio.subprocess.Process], pgid: int | None,
@@ -515,6 +538,7 @@ def run_json(cfg: ExperimentConfig, result: LaunchResult) -> dict[str, Any]:
         "episodes": result.episodes,
         "late_actions": late,
         "rejected": result.world.get("rejected", {}),
+        "late_or_early": result.world.get("late_or_early", {}),
         "outages": result.world.get("outages", []),
         "links": result.world.get("links", {}),
     }

@@ -23,11 +23,13 @@ from comms.errors import DecoynetError, MalformedMessage
 from comms.keys import Keys
 from comms.messages import (
     LINK_COUNTS,
+    TIMING_REASONS,
     Action,
     EpisodeEnd,
     Info,
     LinkReport,
     Observation,
+    Progress,
     Resend,
     Shutdown,
     Start,
@@ -52,6 +54,9 @@ log = logging.getLogger(__name__)
 #: uvloop's is cached once per loop iteration, to the millisecond.
 clock = time.perf_counter
 
+
+#: How often, in seconds, the world says how far a long episode has come.
+PROGRESS_EVERY_S = 2.0
 
 #: How often a world that waits for its decoys says which it waits for.
 READY_REMINDER_S = 5.0
@@ -109,7 +114,10 @@ class WorldReport:
         return {
             "complete": self.complete,
             "episodes": [vars(e) for e in self.episodes],
-            "rejected": dict(self.rejected + self.rejected_by_decoys),
+            "rejected": {k: v for k, v in (self.rejected + self.rejected_by_decoys).items()
+                         if k not in TIMING_REASONS},
+            "late_or_early": {k: v for k, v in (self.rejected + self.rejected_by_decoys).items()
+                              if k in TIMING_REASONS},
             "rejected_by_world": dict(self.rejected),
             "rejected_by_decoys": dict(self.rejected_by_decoys),
             "outages": self.outages,
@@ -424,6 +432,7 @@ class WorldNode:
         t0 = clock()
         cpu0 = process_cpu_s()
         w.reset(seed)
+        said_at = t0
         self._now_episode = episode
         while True:
             tick = self._now_tick = w.tick
@@ -432,6 +441,9 @@ class WorldNode:
                 self.report.tick_jitter_ms.append(jitter)
                 rep.max_tick_jitter_ms = max(rep.max_tick_jitter_ms, jitter)
             self._observe(episode)
+            if clock() >= said_at + PROGRESS_EVERY_S:
+                said_at = clock()
+                self.t.publish(self.keys.control, encode(Progress(episode=episode, tick=tick)))
             got = await self._actions_for(episode, tick, t0, period)
             late = [i not in got for i in range(n)]
             for i in range(n):
@@ -449,7 +461,9 @@ class WorldNode:
         rep.wall_s = clock() - t0
         rep.cpu_s = process_cpu_s() - cpu0
         rep.rss_mib = rss_mib()
-        self.t.publish(self.keys.control, encode(EpisodeEnd(episode=episode, ticks=rep.ticks)))
+        self.t.publish(self.keys.control, encode(EpisodeEnd(
+            episode=episode, ticks=rep.ticks, late_actions=rep.late_actions,
+            actions=(rep.ticks + 1) * n, max_tick_jitter_ms=rep.max_tick_jitter_ms)))
         log.info("episode %d ended after %d ticks (%d late actions)", episode, rep.ticks,
                  rep.late_actions)
 

@@ -251,9 +251,11 @@ async def test_decoys_by_hand_fail_fast_with_the_cause(tmp_path: Path) -> None:
         for p in decoys:
             assert p.wait(timeout=30) == 0
     finally:
-        for p in (world, *decoys):
-            if p.poll() is None:
-                p.kill()
+        if world.poll() is None:
+            world.kill()
+        for q in decoys:
+            if q.poll() is None:
+                q.kill()
     run_dir = tmp_path / "run"  # the world by hand writes the run directory of `run`
     assert json.loads((run_dir / "world.json").read_text())["complete"]
     assert json.loads((run_dir / "run.json").read_text())["status"] == "complete"
