@@ -118,8 +118,11 @@ class FaultParams(BaseModel):
     model_config = ConfigDict(frozen=True, extra="forbid")
 
     default: LinkParams = Field(default_factory=LinkParams)
-    links: tuple[LinkOverride, ...] = ()
-    schedule: tuple[LinkEventSpec, ...] = ()
+    links: tuple[LinkOverride, ...] = Field(
+        (), description="per-link settings: [[network.faults.links]] src, dst, params")
+    schedule: tuple[LinkEventSpec, ...] = Field(
+        (), description="timed events: [[network.faults.schedule]] kind (link_down, "
+        "agent_down, partition, set, ...), at_tick or at_s")
 
     @model_validator(mode="after")
     def _check(self) -> FaultParams:

@@ -378,9 +378,11 @@ def _cmd_figures(args: argparse.Namespace) -> int:
 
 
 def _cmd_config(args: argparse.Namespace) -> int:
+    from experiments.config import field_notes
     from experiments.toml_out import to_toml
 
-    print(to_toml(_config_from(args).model_dump(mode="json")), end="")
+    cfg = _config_from(args)
+    print(to_toml(cfg.model_dump(mode="json"), field_notes(cfg)), end="")
     return 0
 
 

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import tomllib
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal, get_args, get_origin
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 from pydantic_core import InitErrorDetails
@@ -142,6 +142,55 @@ def _located(table: str, exc: ValidationError) -> list[InitErrorDetails]:
 #: How pydantic's bound errors read in decoynet's messages.
 _BOUNDS = {"greater_than_equal": ">=", "greater_than": ">", "less_than_equal": "<=",
            "less_than": "<"}
+
+
+def field_notes(model: BaseModel, prefix: str = "") -> dict[str, str]:
+    """Each field of ``model`` and of the models inside it, dotted, with what it means
+    (its description, else its docstring's line) and what it allows (choices, bounds)."""
+    notes: dict[str, str] = {}
+    docs = _attribute_docs(type(model))
+    for name, info in type(model).model_fields.items():
+        value = getattr(model, name)
+        if isinstance(value, BaseModel):
+            notes.update(field_notes(value, f"{prefix}{name}."))
+            continue
+        meaning = info.description or docs.get(name, "")
+        unit = next((u for suffix, u in _UNITS if name.endswith(suffix)), None)
+        parts = [f"{meaning} [{unit}]" if unit and meaning else meaning or
+                 (f"[{unit}]" if unit else "")]
+        choices = get_args(info.annotation) if get_origin(info.annotation) is Literal else ()
+        if choices:
+            parts.append("one of " + ", ".join(map(str, choices)))
+        bounds = _bounds_of(info)
+        if bounds:
+            parts.append(bounds)
+        text = "; ".join(p for p in parts if p)
+        if text:
+            notes[f"{prefix}{name}"] = text
+    return notes
+
+
+#: The unit a field's name ends with.
+_UNITS = (("_mps", "m/s"), ("_ms", "ms"), ("_deg", "degrees"), ("_s", "s"), ("_m", "m"),
+          ("_ticks", "ticks"), ("_mib", "MiB"))
+
+
+def _attribute_docs(cls: type) -> dict[str, str]:
+    """``name: text`` lines of a class docstring's Attributes section, first line each."""
+    out: dict[str, str] = {}
+    for line in (cls.__doc__ or "").splitlines():
+        name, sep, text = line.strip().partition(": ")
+        if sep and name.isidentifier() and text:
+            out.setdefault(name, text.rstrip())
+    return out
+
+
+def _bounds_of(info: Any) -> str | None:
+    """``">= 0, <= 1"`` from a field's constraints, or None."""
+    ops = [(attr, op) for attr, op in (("ge", ">="), ("gt", ">"), ("le", "<="), ("lt", "<"))]
+    found = [f"{op} {getattr(m, attr):g}" for m in info.metadata for attr, op in ops
+             if isinstance(getattr(m, attr, None), int | float)]
+    return ", ".join(found) or None
 
 
 def _field_bounds(loc: tuple[Any, ...]) -> str | None:

@@ -37,7 +37,8 @@ class WorldParams(BaseModel):
     attacker_speed_mps: float = Field(306.27, gt=0.0, description="attacker speed V_m")
     initial_range_m: float = Field(18_000.0, gt=0.0, description="initial attacker-HVA range")
 
-    scenario: Scenario = "behind"
+    scenario: Scenario = Field("behind", description="the paper's geometry: attackers "
+                               "behind the HVA, in front of it, or on curved paths")
     attack_bearing_deg: float | None = Field(
         None, description="compass bearing of the attackers' centre; None: scenario default"
     )
@@ -57,8 +58,9 @@ class WorldParams(BaseModel):
     )
     decoy_offset_m: float = Field(100.0, ge=0.0, description="decoy distance from its FT")
 
-    honeypot_distance_m: float = Field(300.0, gt=0.0)
-    honeypot_diameter_m: float = Field(50.0, gt=0.0)
+    honeypot_distance_m: float = Field(300.0, gt=0.0,
+                                       description="honeypot centre's distance from the HVA")
+    honeypot_diameter_m: float = Field(50.0, gt=0.0, description="the honeypot's diameter")
     honeypot_speed_factor: float = Field(0.5, ge=0.0, description="honeypot speed / v")
     honeypot_side: Literal["lateral", "opposite", "same"] = Field(
         "lateral",

@@ -139,3 +139,17 @@ def test_a_bug_is_a_traceback_that_says_so(monkeypatch: pytest.MonkeyPatch,
     assert main(["config"]) == cli.BUG_EXIT
     err = capsys.readouterr().err
     assert "Traceback" in err and "bug in decoynet" in err
+
+
+def test_config_explains_every_field(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["config"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    fields = [k for k, line in enumerate(lines)
+              if " = " in line and not line.startswith("[") and not line.endswith("(unset)")
+              and not line.startswith("# ")]
+    assert len(fields) > 50
+    for k in fields:
+        assert lines[k - 1].startswith("# "), lines[k]
+    text = "\n".join(lines)
+    assert "# independent loss probability; >= 0, <= 1\ndrop_p = 0.0" in text
+    assert "one of behind, front, curved" in text and "[m/s]" in text
