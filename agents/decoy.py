@@ -79,12 +79,13 @@ class StepReport:
 
     Attributes:
         reward: the reward actually received, ``Uᵢ(a)``.
-        max_regret: the largest average regret over the new action set.
+        max_avg_regret: the largest average regret R̄(θ) over the new action set (negative
+            when every heading there did worse on average than the ones played).
         fallback: whether the new policy is the argmin-|D| fallback.
     """
 
     reward: F64
-    max_regret: F64
+    max_avg_regret: F64
     fallback: Mask
 
 
@@ -329,9 +330,9 @@ def learn(
         learner, params, state_next, agents, regret, count, r
     )
     reward = pick(u, played)
-    max_regret = np.where(aset, regret, -np.inf).max(axis=-1)
+    max_avg_regret = np.where(aset, regret, -np.inf).max(axis=-1)
     new = replace(
         memory, regret=regret, count=count, t=t, action_set=aset, weights=weights, gate=gate,
         lookahead=look,
     )
-    return new, StepReport(reward=reward, max_regret=max_regret, fallback=fell_back)
+    return new, StepReport(reward=reward, max_avg_regret=max_avg_regret, fallback=fell_back)

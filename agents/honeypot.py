@@ -71,7 +71,7 @@ class HoneypotDecoy:
             played = state.ft_heading[:, me]
             self._memory, info = decoy.learn(lp, w, self._memory, played, state)
             report = {"reward": float(info.reward[0, 0]),
-                      "max_regret": float(info.max_regret[0, 0]),
+                      "max_avg_regret": float(info.max_avg_regret[0, 0]),
                       "fallback": bool(info.fallback[0, 0])}
         u = self._uniforms[min(tick, self._uniforms.size - 1)]
         heading = int(decoy.choose(self._memory, np.array([[u]]))[0, 0])

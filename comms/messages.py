@@ -174,7 +174,7 @@ TIMING_REASONS: frozenset[str] = frozenset(("stale", "future_tick", "early"))
 
 
 class EpisodeEnd(_Message):
-    """Episode ``episode`` ended after tick ``ticks`` (its last), with its health: the
+    """Episode ``episode`` ended after ``ticks`` ticks (0 … ticks − 1), with its health: the
     actions that missed their tick of the ``actions`` expected, and the largest real-time
     tick jitter."""
 

@@ -105,7 +105,7 @@ def _message_sizes(n_agents: int) -> tuple[int, int]:
     share = {k: obs[k] for k in ("ft", "heading", "attacker", "gamma", "los")}
     return (len(encode(Observation(**tag, data=obs))),
             len(encode(Action(**tag, data={"heading": 3}, report={
-                "reward": -123.4, "max_regret": 5.6, "fallback": False},
+                "reward": -123.4, "max_avg_regret": 5.6, "fallback": False},
                 forecast={**share, "position": obs["ft"]}))))
 
 
@@ -285,7 +285,7 @@ def deliveries_per_tick(n_agents: int = 16, max_time_s: float = 2.0) -> dict[str
                                         loop=LAUNCHER_LOOP)
             else:
                 result = event_loop.run(run_in_memory(cfg, Path(tmp)))
-        ticks = sum(e["ticks"] + 1 for e in result.world["episodes"])
+        ticks = sum(e["ticks"] for e in result.world["episodes"])
         edges = int(adjacency(cfg.network.topology, n_agents, cfg.seed)[0].sum())
         out[f"{name}_{n_agents}"] = {**_deliveries(result.world, ticks), "edges": edges,
                                      "world_expected": 2 * n_agents}
@@ -314,8 +314,8 @@ async def soak(episodes: int = 200, max_time_s: float = 3.0) -> dict[str, Any]:
            for role, series in result.world["rss_mib_by_episode"].items() if series}
     return {"episodes": episodes, "completed": len(eps) if result.complete else 0,
             "stalled": sum(e["late_actions"] > 0 for e in eps),
-            "ticks": sum(e["ticks"] + 1 for e in eps), "wall_s": time.perf_counter() - t0,
-            "links_dropped": result.world.get("links", {}).get("dropped", 0),
+            "ticks": sum(e["ticks"] for e in eps), "wall_s": time.perf_counter() - t0,
+            "links_dropped": (result.world.get("links") or {}).get("dropped", 0),
             "rss_mib": rss}
 
 
@@ -343,7 +343,7 @@ async def work_in_memory(n_agents: int = 4, episodes: int = 2) -> dict[str, Any]
             report = await tg.create_task(world.serve())
         if world.trace is not None:
             world.trace.close()
-    ticks = sum(e.ticks + 1 for e in report.episodes)
+    ticks = sum(e.ticks for e in report.episodes)
     cpu = sum(e.cpu_s for e in report.episodes)
     return {"n_agents": n_agents, "ticks": ticks, "cpu_ms_per_tick": 1e3 * cpu / ticks}
 
@@ -367,7 +367,7 @@ async def lockstep(n_agents: int = 4, agents_per_process: int = 1,
         result = await launch(cfg, LaunchOptions(out=Path(tmp),
                                                  agents_per_process=agents_per_process))
     ep = result.world["episodes"][0]
-    ticks = ep["ticks"] + 1
+    ticks = ep["ticks"]
     traffic = result.world.get("traffic", {})
     msgs = traffic.get("world_published", 0) + traffic.get("decoys_published", 0)
     size = traffic.get("world_published_bytes", 0) + traffic.get("decoys_published_bytes", 0)

@@ -126,7 +126,7 @@ def write_figures(world: WorldParams, trace: Trace, out: Path, b: int = 0) -> li
     fig, ax = _series_axes("Theorem 1: each agent's maximum average regret",
                            "max_θ∈A [R̄(θ)]⁺")
     for i in range(n):
-        r = np.nan_to_num(trace.max_regret[:end, b, i], nan=0.0, neginf=0.0)
+        r = np.nan_to_num(trace.max_avg_regret[:end, b, i], nan=0.0, neginf=0.0)
         ax.plot(time_s, np.maximum(r, 0.0), lw=1, label=f"decoy {i + 1}")
     ax.set_yscale("symlog")
     ax.legend(fontsize=7)

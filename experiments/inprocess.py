@@ -39,7 +39,7 @@ class Trace:
         in_fov: HVA inside each attacker's FOV ``(T+1, B, N)``.
         passed: attacker past its closest approach to its FT ``(T+1, B, N)``.
         reward: reward received ``Uᵢ(a)`` at each tick ``(T+1, B, N)`` (NaN at tick 0).
-        max_regret: largest average regret over the action set ``(T+1, B, N)``.
+        max_avg_regret: largest average regret over the action set ``(T+1, B, N)``.
         fallback: policy is the argmin-|D| fallback ``(T+1, B, N)``.
     """
 
@@ -59,7 +59,7 @@ class Trace:
     in_fov: NDArray[np.bool_]
     passed: NDArray[np.bool_]
     reward: F64
-    max_regret: F64
+    max_avg_regret: F64
     fallback: NDArray[np.bool_]
 
     @property
@@ -125,7 +125,7 @@ def run_inprocess(world: WorldParams, learner: LearnerParams, seeds: Sequence[in
     memory = decoy.start(learner, world, state, agents, noise)
     nan = np.full((len(seeds_arr), n), np.nan)
     rec = _Recorder()
-    rec.add(**observe(world, learner, state), reward=nan, max_regret=nan,
+    rec.add(**observe(world, learner, state), reward=nan, max_avg_regret=nan,
             fallback=np.zeros_like(nan, dtype=bool))
     end_tick = np.full(len(seeds_arr), t_max, dtype=np.int64)
     done = np.zeros(len(seeds_arr), dtype=bool)
@@ -134,7 +134,7 @@ def run_inprocess(world: WorldParams, learner: LearnerParams, seeds: Sequence[in
         state = dyn.step(world, state, headings)
         memory, info = decoy.learn(learner, world, memory, headings, state)
         rec.add(**observe(world, learner, state), reward=info.reward,
-                max_regret=info.max_regret, fallback=info.fallback)
+                max_avg_regret=info.max_avg_regret, fallback=info.fallback)
         finished = dyn.attackers_passed(world, state).all(axis=1) & ~done
         end_tick[finished] = tick + 1
         done |= finished

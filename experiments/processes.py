@@ -149,14 +149,14 @@ def run_info(cfg: ExperimentConfig, run: str, world: World) -> Info:
 
 def world_node(cfg: ExperimentConfig, run: str, transport: Transport,
                out: Path | None) -> WorldNode:
-    """The world node of run ``run`` for ``cfg`` on ``transport``, recording its trace (and,
-    on a faulty network, its link events) in ``out``; the caller closes ``node.trace``."""
+    """The world node of run ``run`` for ``cfg`` on ``transport``, recording its trace and
+    its link events (a header only on an ideal network) in ``out``; the caller closes
+    ``node.trace``."""
     world = cfg.plugin.world(cfg.world)
     trace = None
     if out is not None:
-        trace = TraceWriter(out / "trace.csv", world.schema, world.n_agents)
-        if not cfg.network.ideal:
-            trace.log_links(out / "links.csv")
+        trace = TraceWriter(out / "trace.csv", world.schema, world.n_agents, world.dt_s)
+        trace.log_links(out / "links.csv")
     return WorldNode(transport, world, run_info(cfg, run, world), cfg.runtime, trace)
 
 
@@ -470,13 +470,13 @@ async def _print_progress(control: Subscription, episodes: int,
             say(f"  episode {msg.episode + 1}/{episodes}: tick {msg.tick} "
                 f"({rate:.0f} ticks/s{until})")
         elif isinstance(msg, EpisodeEnd):
-            done, ticks_done = done + 1, ticks_done + msg.ticks + 1
+            done, ticks_done = done + 1, ticks_done + msg.ticks
             width = 20
             bar = "#" * round(width * done / episodes)
             eta = (time.monotonic() - t0) / done * (episodes - done)
             jitter = (f", largest tick jitter {msg.max_tick_jitter_ms:.1f} ms"
                       if msg.max_tick_jitter_ms > 0 else "")
-            say(f"  [{bar:<{width}}] episode {done}/{episodes} ({msg.ticks + 1} ticks, "
+            say(f"  [{bar:<{width}}] episode {done}/{episodes} ({msg.ticks} ticks, "
                 f"{msg.late_actions} late actions{jitter}), ETA {eta:.0f} s")
             warning = health_warning(msg.late_actions, msg.actions)
             if warning:
@@ -540,7 +540,7 @@ def run_json(cfg: ExperimentConfig, result: LaunchResult) -> dict[str, Any]:
         "rejected": result.world.get("rejected", {}),
         "late_or_early": result.world.get("late_or_early", {}),
         "outages": result.world.get("outages", []),
-        "links": result.world.get("links", {}),
+        "links": result.world.get("links"),
     }
 
 

@@ -30,7 +30,7 @@ from world.recorder import trace_columns
 TRACE_COLUMNS: tuple[str, ...] = (
     "tick", "time_s", "agent", "ship_x", "ship_y", "honeypot_x", "honeypot_y", "ft_x", "ft_y",
     "ft_heading_deg", "decoy_x", "decoy_y", "attacker_x", "attacker_y", "attacker_heading_deg",
-    "miss_m", "gate_m", "in_fov", "passed", "reward", "max_regret", "fallback",
+    "miss_m", "gate_m", "in_fov", "passed", "reward", "max_avg_regret", "fallback",
 )
 
 
@@ -125,7 +125,7 @@ def trace_rows(trace: Trace, episode: int = 0) -> list[list[Any]]:
                 math.degrees(float(trace.gamma[t, b, i])),
                 float(trace.miss[t, b, i]), float(trace.gate[t, b, i]),
                 int(trace.in_fov[t, b, i]), int(trace.passed[t, b, i]),
-                float(trace.reward[t, b, i]), float(trace.max_regret[t, b, i]),
+                float(trace.reward[t, b, i]), float(trace.max_avg_regret[t, b, i]),
                 int(trace.fallback[t, b, i]),
             ])
     return rows
@@ -162,7 +162,7 @@ def read_trace(
     for e in sorted(episodes):
         ticks = sorted(t for t, rows in episodes[e].items() if len(rows) == n)
         ticks = [t for k, t in enumerate(ticks) if t == k]  # contiguous from 0
-        rows = [sorted(episodes[e][t], key=lambda r: int(r[2])) for t in ticks]
+        rows = [sorted(episodes[e][t], key=lambda r: int(r[index["agent"]])) for t in ticks]
         table = np.array(rows, dtype=object)  # (T+1, N, columns)
 
         def col(name: str, dtype: type = np.float64, table: Any = table) -> NDArray[Any]:
@@ -184,8 +184,8 @@ def read_trace(
         arrays = observe(world, learner, state)  # the ticks act as the batch axis
         arrays["reward"] = col("reward")
         arrays["reward"][0] = np.nan
-        arrays["max_regret"] = col("max_regret")
-        arrays["max_regret"][0] = np.nan
+        arrays["max_avg_regret"] = col("max_avg_regret")
+        arrays["max_avg_regret"][0] = np.nan
         arrays["fallback"] = np.nan_to_num(col("fallback")).astype(bool)
         per_episode.append(arrays)
         ends.append(len(ticks) - 1)

@@ -175,7 +175,7 @@ def run_cell(spec: SweepSpec, cell: dict[str, Any], out: Path) -> list[list[str]
                launch(cfg, LaunchOptions(out=where, agents_per_process=spec.agents_per_process)))
         result = event_loop.run(job, loop=LAUNCHER_LOOP)
         episodes = result.episodes
-        links = result.world.get("links", {})
+        links = result.world.get("links") or {}
         late = [e.get("late_actions", 0) for e in result.world.get("episodes", [])]
     wall = round(time.monotonic() - t0, 3)
     rows = []

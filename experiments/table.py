@@ -33,7 +33,10 @@ def compute_table(
         cfg = config.with_scheme(name)
         t0 = time.perf_counter()
         trace = run_inprocess(cfg.world, cfg.learner, seeds)
-        summary = summarise(episode_metrics(cfg.world, trace))
+        metrics = episode_metrics(cfg.world, trace)
+        summary = summarise(metrics)
+        summary["per_seed"] = [{"seed": int(s), **m.as_dict()}
+                               for s, m in zip(seeds, metrics, strict=True)]
         summary["wall_s"] = time.perf_counter() - t0
         out[name] = summary
         if progress is not None:

@@ -36,8 +36,9 @@ def schema(params: WorldParams) -> Schema:
         obs={"ship": _VEC, "honeypot": _VEC, **own},
         action={"heading": heading},
         share={**own, "position": _VEC},
-        report={"reward": _SCALAR, "max_regret": _SCALAR, "fallback": Field("b")},
-        record={name: _SCALAR for name in RECORD_COLUMNS} | {"ft_heading": Field("i")},
+        report={"reward": _SCALAR, "max_avg_regret": _SCALAR, "fallback": Field("b")},
+        record={name: _SCALAR for name in RECORD_COLUMNS} | {"ft_heading": Field("i"),
+                                                             "ft_heading_deg": _SCALAR},
     )
 
 
@@ -107,5 +108,7 @@ class HoneypotWorld:
         return {"ship_x": np.full(n, sx), "ship_y": np.full(n, sy),
                 "honeypot_x": np.full(n, hx), "honeypot_y": np.full(n, hy),
                 "ft_x": s.ft[0, :, 0], "ft_y": s.ft[0, :, 1],
-                "ft_heading": s.ft_heading[0], "attacker_x": s.attacker[0, :, 0],
+                "ft_heading": s.ft_heading[0],
+                "ft_heading_deg": s.ft_heading[0] * (360.0 / self.params.n_headings),
+                "attacker_x": s.attacker[0, :, 0],
                 "attacker_y": s.attacker[0, :, 1], "gamma": s.gamma[0], "los": s.los[0]}

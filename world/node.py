@@ -83,7 +83,7 @@ class EpisodeReport:
     @property
     def ticks_per_s(self) -> float:
         """Ticks per second of wall clock."""
-        return (self.ticks + 1) / self.wall_s if self.wall_s > 0 else 0.0
+        return self.ticks / self.wall_s if self.wall_s > 0 else 0.0
 
 
 @dataclass
@@ -122,7 +122,8 @@ class WorldReport:
             "rejected_by_decoys": dict(self.rejected_by_decoys),
             "outages": self.outages,
             "resends": self.resends,
-            "links": self.link_totals(),
+            # None, not zeros, when no decoy reported its links (an interrupted run).
+            "links": self.link_totals() if self.by_pair else None,
             "links_by_pair": self.by_pair,
             "tick_jitter_ms": self.tick_jitter_ms,
             "rss_mib_by_episode": {"world": [e.rss_mib for e in self.episodes],
@@ -452,7 +453,7 @@ class WorldNode:
             if self.trace is not None:
                 self.trace.write_tick(episode, tick, w.record(),
                                       [got.get(i) for i in range(n)], late)
-            rep.ticks = tick
+            rep.ticks = tick + 1  # ticks played, the first being tick 0
             if w.done():
                 break
             w.step([got[i].data if i in got else None for i in range(n)])
@@ -463,7 +464,7 @@ class WorldNode:
         rep.rss_mib = rss_mib()
         self.t.publish(self.keys.control, encode(EpisodeEnd(
             episode=episode, ticks=rep.ticks, late_actions=rep.late_actions,
-            actions=(rep.ticks + 1) * n, max_tick_jitter_ms=rep.max_tick_jitter_ms)))
+            actions=rep.ticks * n, max_tick_jitter_ms=rep.max_tick_jitter_ms)))
         log.info("episode %d ended after %d ticks (%d late actions)", episode, rep.ticks,
                  rep.late_actions)
 

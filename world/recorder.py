@@ -1,6 +1,6 @@
 """The world process's trace: one CSV row per (episode, tick, agent), flushed as it goes.
 
-The columns come from the scenario's schema: ``episode, tick, agent``, what the world
+The columns come from the scenario's schema: ``episode, tick, time_s, agent``, what the world
 records per agent (``schema.record``), ``late``, the action's fields (``action_<name>``),
 what the agent reports (``schema.report``), ``stale_peers`` and the age in ticks of the
 freshest share heard from each agent (``age_<j>``: 0 for itself, -1 never heard, empty when
@@ -30,7 +30,7 @@ LINK_COLUMNS: tuple[str, ...] = (
 
 def trace_columns(schema: Schema, n_agents: int) -> tuple[str, ...]:
     """The header of a trace of ``schema`` with ``n_agents`` agents."""
-    return ("episode", "tick", "agent", *schema.record, "late",
+    return ("episode", "tick", "time_s", "agent", *schema.record, "late",
             *(f"action_{k}" for k in schema.action), *schema.report, "stale_peers",
             *(f"age_{j}" for j in range(n_agents)))
 
@@ -69,9 +69,10 @@ class TraceWriter:
     only ever appended to, and a partial last line is dropped when read.
     """
 
-    def __init__(self, path: Path, schema: Schema, n_agents: int) -> None:
+    def __init__(self, path: Path, schema: Schema, n_agents: int, dt_s: float) -> None:
         path.parent.mkdir(parents=True, exist_ok=True)
         self.path = path
+        self.dt_s = dt_s
         self.schema = schema
         self.n_agents = n_agents
         self._fh: IO[str] | None = path.open("w", encoding="utf-8", newline="")
@@ -105,7 +106,8 @@ class TraceWriter:
             raise ValueError(f"{self.path}: trace already closed")
         columns = [_texts(record[k]) for k in self.schema.record]
         per_agent = zip(*columns, strict=True) if columns else ([] for _ in actions)
-        rows = [[episode, tick, i, *values] for i, values in enumerate(per_agent)]
+        time_s = repr(round(tick * self.dt_s, 10))  # as series.csv writes it
+        rows = [[episode, tick, time_s, i, *values] for i, values in enumerate(per_agent)]
         for i, (row, act) in enumerate(zip(rows, actions, strict=True)):
             row.append(int(late[i]))
             if act is None:

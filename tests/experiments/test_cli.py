@@ -33,6 +33,7 @@ def test_table_json(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
                       "max_separation_m"}
     assert set(s["time_to_honeypot_s"]) == {"mean", "std"}
     assert doc["schemes"]["non_cooperative"]["time_to_honeypot_s"]["mean"] is None
+    assert [r["seed"] for r in s["per_seed"]] == [0, 1, 2]  # the values behind the means
     assert "paper" in capsys.readouterr().out
 
 
@@ -153,3 +154,17 @@ def test_config_explains_every_field(capsys: pytest.CaptureFixture[str]) -> None
     text = "\n".join(lines)
     assert "# independent loss probability; >= 0, <= 1\ndrop_p = 0.0" in text
     assert "one of behind, front, curved" in text and "[m/s]" in text
+
+
+def test_run_files_agree_with_each_other(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    assert main(["run", "--inprocess", "--set", "world.max_time_s=2.0", "--out",
+                 str(out)]) == 0
+    trace = pd.read_csv(out / "trace.csv")
+    world = json.loads((out / "world.json").read_text())
+    assert world["episodes"][0]["ticks"] == trace["tick"].nunique() == 21  # one count
+    assert trace["time_s"].tolist()[::4] == [round(0.1 * t, 10) for t in range(21)]
+    assert set(trace["ft_heading_deg"] / 10.0) == set(trace["ft_heading"].astype(float))
+    assert "max_avg_regret" in trace.columns and "max_regret" not in trace.columns
+    links = (out / "links.csv").read_text().splitlines()
+    assert links == ["episode,tick,src,dst,msg_tick,reason,delay_ticks"]  # ideal: a header

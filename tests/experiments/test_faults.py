@@ -89,11 +89,11 @@ async def test_harsh_networks_finish_and_record_everything(tmp_path: Path, run_i
     ep = report.episodes[0]
     assert ep.late_actions == 0  # nobody waited for a message the links had dropped
     df = pd.read_csv(tmp_path / "trace.csv")
-    assert len(df) == 4 * (ep.ticks + 1)
+    assert len(df) == 4 * ep.ticks
     ages = _ages(df).astype(int)
     assert ages.shape == (len(df), 4)
     assert ((ages > 0) | (ages == -1)).any()  # some decoy knew something old, or nothing
-    assert int(trace.end_tick[0]) == ep.ticks
+    assert int(trace.end_tick[0]) == ep.ticks - 1
 
 
 async def test_partition_ages_grow_then_heal(tmp_path: Path, run_id: str) -> None:

@@ -51,7 +51,7 @@ async def test_full_episode_over_processes_equals_in_process(
     assert result.complete
     trace, _ = read_trace(tmp_path / "trace.csv", cfg.world, cfg.learner, 21)
     ref = run_inprocess(cfg.world, cfg.learner, [21])
-    for name in ("ft", "attacker", "gamma", "heading", "reward", "max_regret", "end_tick"):
+    for name in ("ft", "attacker", "gamma", "heading", "reward", "max_avg_regret", "end_tick"):
         assert np.array_equal(getattr(trace, name), getattr(ref, name), equal_nan=True), name
     metrics = json.loads((tmp_path / "metrics.json").read_text())
     assert metrics["seed"] == 21 and metrics["complete"] is True

@@ -29,7 +29,7 @@ def _assert_same(a: object, b: object, fields: tuple[str, ...]) -> None:
 
 
 FIELDS = ("ft", "attacker", "gamma", "heading", "ship", "honeypot", "miss", "gate", "reward",
-          "max_regret", "fallback", "end_tick")
+          "max_avg_regret", "fallback", "end_tick")
 
 
 @pytest.mark.parametrize("agents_first", [True, False])
@@ -77,7 +77,7 @@ async def test_missed_deadline_keeps_heading_and_is_counted(tmp_path: Path, run_
                                     [[0], [1], [2]], tmp_path)
     del silent
     ep = report.episodes[0]
-    assert ep.late_by_agent == [0, 0, 0, ep.ticks + 1]
+    assert ep.late_by_agent == [0, 0, 0, ep.ticks]
     assert np.all(trace.heading[:, 0, 3] == 9)  # FT 3 keeps its initial heading North
     assert not np.all(trace.heading[:, 0, 0] == 9)
 
@@ -121,9 +121,9 @@ async def test_realtime_ticks_on_the_wall_clock(tmp_path: Path, run_id: str) -> 
     elapsed = loop.time() - t0
     ticks = report.episodes[0].ticks
     period = cfg.world.dt_s / 10.0
-    assert ticks == cfg.world.max_ticks
+    assert ticks == cfg.world.max_ticks + 1  # ticks 0 … max_ticks
     # Deadlines come from the loop clock: no drift over the episode.
-    assert elapsed == pytest.approx((ticks + 1) * period, abs=0.25)
+    assert elapsed == pytest.approx(ticks * period, abs=0.25)
     # Ticks start on time: a stall (a busy machine) is caught up, not carried over.
     assert float(np.median(report.tick_jitter_ms)) < 0.25 * 1e3 * period
 
