@@ -14,7 +14,7 @@ from comms.errors import DecoynetError
 from comms.loop import EventLoop
 from comms.session import Mode
 from comms.topology import TopologyName
-from experiments.config import SCHEMES, ExperimentConfig, load_config
+from experiments.config import SCHEMES, ExperimentConfig, load_config, scheme_of
 from experiments.errors import ExperimentError
 from experiments.executors import ExecutorName
 from experiments.processes import RestartPolicy
@@ -305,13 +305,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", type=Path, metavar="PATH", help="write the table as JSON")
 
     p = sub.add_parser("figures", help="write the paper's Figures 3-9 (PNG) and series (CSV)",
-                       description="Run one seed of one scheme and write the trajectories, "
-                       "FT separation, range gate, miss distance, reward and regret plots.")
+                       description="Run one seed of one scheme, or read a finished run's "
+                       "trace (--from RUNDIR), and write the trajectories, FT separation, "
+                       "range gate, miss distance, reward and regret plots.")
     _add_config_args(p)
     p.add_argument("--seed", type=int, default=0, help="seed of the episode (default 0)")
     p.add_argument("--scheme", choices=list(SCHEMES), default="rm_rho_0.95",
                    help="learning scheme (default rm_rho_0.95)")
-    p.add_argument("--out", type=Path, default=Path("figures"), help="output folder")
+    p.add_argument("--from", dest="run_dir", type=Path, metavar="RUNDIR",
+                   help="draw a finished run's figures from its trace.csv and config.toml, "
+                   "without simulating")
+    p.add_argument("--episode", type=int, default=0, metavar="E",
+                   help="with --from: the episode to draw (default 0)")
+    p.add_argument("--out", type=Path, default=Path("figures"),
+                   help="output folder (default ./figures, which git ignores)")
 
     p = sub.add_parser("config", help="print the resolved configuration as TOML",
                        description="Print every configuration field with its value: a "
@@ -369,12 +376,35 @@ def _cmd_figures(args: argparse.Namespace) -> int:
     from experiments.figures import write_figures
     from experiments.inprocess import run_inprocess
 
-    cfg = _config_from(args).with_scheme(args.scheme)
     _check_outputs(out=args.out)
-    trace = run_inprocess(cfg.world, cfg.learner, [args.seed])
-    for path in write_figures(cfg.world, trace, args.out):
+    if args.run_dir is not None:
+        cfg, trace, b = _recorded(args.run_dir, args.episode)
+        label = f"{scheme_of(cfg.learner)}, run {args.run_dir.name}"
+    else:
+        cfg = _config_from(args).with_scheme(args.scheme)
+        trace, b, label = run_inprocess(cfg.world, cfg.learner, [args.seed]), 0, args.scheme
+    for path in write_figures(cfg.world, trace, args.out, b, label):
         print(path)
     return 0
+
+
+def _recorded(run_dir: Path, episode: int) -> tuple[ExperimentConfig, Any, int]:
+    """A finished honeypot run's configuration, trace and the trace's index of
+    ``episode``."""
+    from experiments.records import read_trace
+
+    cfg = load_config(run_dir / "config.toml")
+    if cfg.scenario != "honeypot":
+        raise ExperimentError(f"--from {run_dir}: figures draws the honeypot's figures; this "
+                              f"run is of scenario {cfg.scenario!r}")
+    path = run_dir / "trace.csv"
+    if not path.exists():
+        raise ExperimentError(f"--from {run_dir}: no trace.csv there")
+    trace, episodes = read_trace(path, cfg.world, cfg.learner, cfg.seed)
+    if episode not in episodes:
+        raise ExperimentError(f"--from {run_dir}: no episode {episode} in its trace "
+                              f"(episodes {episodes})")
+    return cfg, trace, episodes.index(episode)
 
 
 def _cmd_config(args: argparse.Namespace) -> int:

@@ -40,6 +40,14 @@ SCHEMES: dict[str, dict[str, Any]] = {
     "rm_rho_0.95": {"reward": "cooperative", "rho": 0.95},
 }
 
+def scheme_of(learner: Any) -> str:
+    """The name of Table 1's scheme ``learner`` is, or ``"custom learner"``."""
+    for name, fields in SCHEMES.items():
+        if all(getattr(learner, k, object()) == v for k, v in fields.items()):
+            return name
+    return "custom learner"
+
+
 #: The paper's Table 1: (reached, time mean, time std, miss mean, miss std, sep mean, sep std).
 PAPER_TABLE1: dict[str, dict[str, float | None]] = {
     "non_cooperative": {

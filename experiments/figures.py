@@ -4,7 +4,11 @@
   (scenario ``behind`` / ``front`` / ``curved``);
 * Fig. 5: separation of each FT pair; Fig. 6: range gate ``D`` per decoy;
 * Fig. 7: miss distance ``dᵢ`` per decoy; Fig. 8: reward ``Uᵢ`` per decoy;
-* Theorem 1 diagnostic: each agent's maximum positive average regret over time.
+* Theorem 1: each decoy's largest positive average regret ``max_θ [R̄(θ)]⁺`` on a log
+  axis (the theorem: it goes to zero under ρ = 1/t; a discounted ρ keeps it from it).
+
+Every title names the run's learner (``label``); decoys are numbered from 0, as in the
+trace and in ``--id``.
 """
 
 from __future__ import annotations
@@ -28,9 +32,9 @@ import matplotlib.pyplot as plt
 TRAJECTORY_FIGURE = {"behind": "fig3", "front": "fig4", "curved": "fig9"}
 
 
-def _series_axes(title: str, ylabel: str) -> tuple[Figure, Axes]:
+def _series_axes(title: str, ylabel: str, label: str) -> tuple[Figure, Axes]:
     fig, ax = plt.subplots(figsize=(7.0, 4.0), dpi=120)
-    ax.set_title(title)
+    ax.set_title(f"{title} ({label})" if label else title)
     ax.set_xlabel("time (s)")
     ax.set_ylabel(ylabel)
     ax.grid(alpha=0.3)
@@ -44,7 +48,8 @@ def _save(fig: Figure, path: Path) -> Path:
     return path
 
 
-def plot_trajectories(world: WorldParams, trace: Trace, b: int, path: Path) -> Path:
+def plot_trajectories(world: WorldParams, trace: Trace, b: int, path: Path,
+                      label: str = "") -> Path:
     """Trajectories: the whole engagement, and a close-up around the HVA."""
     end = int(trace.end_tick[b]) + 1
     fig, (wide, near) = plt.subplots(1, 2, figsize=(12.0, 5.5), dpi=120)
@@ -59,10 +64,10 @@ def plot_trajectories(world: WorldParams, trace: Trace, b: int, path: Path) -> P
         ax.add_patch(hp)
         for i in range(trace.ft.shape[2]):
             c = colours[i % len(colours)]
-            ax.plot(*trace.ft[:end, b, i].T, "-", color=c, lw=1.2, label=f"FT {i + 1}")
-            ax.plot(*trace.decoy[:end, b, i].T, "--", color=c, lw=0.8, label=f"decoy {i + 1}")
+            ax.plot(*trace.ft[:end, b, i].T, "-", color=c, lw=1.2, label=f"FT {i}")
+            ax.plot(*trace.decoy[:end, b, i].T, "--", color=c, lw=0.8, label=f"decoy {i}")
             ax.plot(*trace.attacker[:end, b, i].T, "-.", color=c, lw=0.8,
-                    label=f"attacker {i + 1}")
+                    label=f"attacker {i}")
         ax.set_aspect("equal", adjustable="box" if ax is near else "datalim")
         ax.set_xlabel("East (m)")
         ax.set_ylabel("North (m)")
@@ -72,8 +77,12 @@ def plot_trajectories(world: WorldParams, trace: Trace, b: int, path: Path) -> P
     lo, hi = pts.min(axis=0) - 150.0, pts.max(axis=0) + 150.0
     near.set_xlim(lo[0], hi[0])
     near.set_ylim(lo[1], hi[1])
-    wide.set_title(f"scenario {world.scenario!r}: whole engagement")
-    near.set_title("close-up: FTs lured into the honeypot")
+    wide.set_title(f"scenario {world.scenario!r}, {label}: whole engagement" if label else
+                   f"scenario {world.scenario!r}: whole engagement")
+    gap = trace.ft[end - 1, b] - trace.honeypot[end - 1, b]
+    lured = bool((np.hypot(gap[:, 0], gap[:, 1]) <= world.honeypot_diameter_m / 2).all())
+    near.set_title("close-up: every FT lured into the honeypot" if lured else
+                   "close-up around the HVA: not every FT reached the honeypot")
     handles, labels = near.get_legend_handles_labels()
     fig.legend(handles, labels, loc="lower center", ncol=6, fontsize=7)
     fig.tight_layout(rect=(0.0, 0.1, 1.0, 1.0))
@@ -82,25 +91,27 @@ def plot_trajectories(world: WorldParams, trace: Trace, b: int, path: Path) -> P
     return path
 
 
-def write_figures(world: WorldParams, trace: Trace, out: Path, b: int = 0) -> list[Path]:
-    """Write Figures 3–9, the regret diagnostic and ``series.csv`` into ``out``."""
+def write_figures(world: WorldParams, trace: Trace, out: Path, b: int = 0,
+                  label: str = "") -> list[Path]:
+    """Write Figures 3–9, the regret diagnostic and ``series.csv`` of episode ``b`` into
+    ``out``; ``label`` (the learning scheme) goes into every title."""
     out.mkdir(parents=True, exist_ok=True)
     end = int(trace.end_tick[b]) + 1
     time_s = trace.time_s[:end]
     n = trace.ft.shape[2]
     paths = [plot_trajectories(world, trace, b, out / f"{TRAJECTORY_FIGURE[world.scenario]}"
-                               f"_trajectories_{world.scenario}.png")]
+                               f"_trajectories_{world.scenario}.png", label)]
 
-    fig, ax = _series_axes("Fig. 5: separation between each FT pair", "separation (m)")
+    fig, ax = _series_axes("Fig. 5: separation between each FT pair", "separation (m)", label)
     for j, k in itertools.combinations(range(n), 2):
         d = trace.ft[:end, b, j] - trace.ft[:end, b, k]
-        ax.plot(time_s, np.hypot(d[:, 0], d[:, 1]), lw=1, label=f"FT {j + 1}–{k + 1}")
+        ax.plot(time_s, np.hypot(d[:, 0], d[:, 1]), lw=1, label=f"FT {j}–{k}")
     ax.legend(fontsize=7, ncol=3)
     paths.append(_save(fig, out / "fig5_separation.png"))
 
-    fig, ax = _series_axes("Fig. 6: range gate D per decoy", "D (m)")
+    fig, ax = _series_axes("Fig. 6: range gate D per decoy", "D (m)", label)
     for i in range(n):
-        ax.plot(time_s, trace.gate[:end, b, i], lw=1, label=f"decoy {i + 1}")
+        ax.plot(time_s, trace.gate[:end, b, i], lw=1, label=f"decoy {i}")
     for sign in (-1, 1):
         ax.axhline(sign * world.gate_m, color="k", ls="--", lw=0.8)
     fov_any = trace.in_fov[:end, b].any(axis=-1)
@@ -110,25 +121,28 @@ def write_figures(world: WorldParams, trace: Trace, out: Path, b: int = 0) -> li
     ax.legend(fontsize=7)
     paths.append(_save(fig, out / "fig6_range_gate.png"))
 
-    fig, ax = _series_axes("Fig. 7: miss distance per decoy", "miss distance (m)")
+    fig, ax = _series_axes("Fig. 7: miss distance per decoy", "miss distance (m)", label)
     for i in range(n):
-        ax.plot(time_s, trace.miss[:end, b, i], lw=1, label=f"decoy {i + 1}")
+        ax.plot(time_s, trace.miss[:end, b, i], lw=1, label=f"decoy {i}")
     ax.axhline(100.0, color="r", ls="--", lw=0.8, label="satisfaction threshold")
     ax.legend(fontsize=7)
     paths.append(_save(fig, out / "fig7_miss_distance.png"))
 
-    fig, ax = _series_axes("Fig. 8: reward per decoy (eq. 2)", "reward U")
+    fig, ax = _series_axes("Fig. 8: reward per decoy (eq. 2)", "reward U", label)
     for i in range(n):
-        ax.plot(time_s, trace.reward[:end, b, i], lw=1, label=f"decoy {i + 1}")
+        ax.plot(time_s, trace.reward[:end, b, i], lw=1, label=f"decoy {i}")
     ax.legend(fontsize=7)
     paths.append(_save(fig, out / "fig8_reward.png"))
 
-    fig, ax = _series_axes("Theorem 1: each agent's maximum average regret",
-                           "max_θ∈A [R̄(θ)]⁺")
+    fig, ax = _series_axes("Theorem 1: largest average regret", "max_θ∈A [R̄(θ)]⁺ (m)", label)
+    regret = trace.max_avg_regret[:end, b]
     for i in range(n):
-        r = np.nan_to_num(trace.max_avg_regret[:end, b, i], nan=0.0, neginf=0.0)
-        ax.plot(time_s, np.maximum(r, 0.0), lw=1, label=f"decoy {i + 1}")
-    ax.set_yscale("symlog")
+        ax.plot(time_s, np.where(regret[:, i] > 0.0, regret[:, i], np.nan), lw=1,
+                label=f"decoy {i}")
+    top = float(np.nanmax(np.where(regret > 0.0, regret, np.nan), initial=0.0))
+    if top > 0.0:  # log axis, six decades: the theorem is about the approach to zero
+        ax.set_yscale("log")
+        ax.set_ylim(top * 1e-6, top * 2.0)
     ax.legend(fontsize=7)
     paths.append(_save(fig, out / "regret_convergence.png"))
 

@@ -168,3 +168,23 @@ def test_run_files_agree_with_each_other(tmp_path: Path) -> None:
     assert "max_avg_regret" in trace.columns and "max_regret" not in trace.columns
     links = (out / "links.csv").read_text().splitlines()
     assert links == ["episode,tick,src,dst,msg_tick,reason,delay_ticks"]  # ideal: a header
+
+
+def test_figures_from_a_run_directory_draw_what_was_recorded(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    run = tmp_path / "run"
+    assert main(["run", "--inprocess", "--seed", "2", "--set", "world.max_time_s=20.0",
+                 "--out", str(run)]) == 0
+    assert main(["figures", "--from", str(run), "--out", str(tmp_path / "from")]) == 0
+    assert main(["figures", "--seed", "2", "--scheme", "rm_rho_1_over_t", "--set",
+                 "world.max_time_s=20.0", "--out", str(tmp_path / "sim")]) == 0
+    recorded = pd.read_csv(tmp_path / "from" / "series.csv")
+    pd.testing.assert_frame_equal(recorded, pd.read_csv(tmp_path / "sim" / "series.csv"))
+    trace = pd.read_csv(run / "trace.csv")
+    for column in ("time_s", "ft_heading_deg"):  # the run's files agree
+        assert recorded[column].tolist() == trace[column].tolist()
+    assert sorted(p.name for p in (tmp_path / "from").glob("*.png")) == sorted(
+        p.name for p in (tmp_path / "sim").glob("*.png"))
+    err = _error(capsys, ["figures", "--from", str(run), "--episode", "5", "--out",
+                          str(tmp_path / "x")])
+    assert "no episode 5" in err
