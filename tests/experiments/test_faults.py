@@ -144,12 +144,12 @@ async def test_faulty_runs_over_processes_reproduce(tmp_path: Path, run_id: str)
 
 
 async def test_realtime_latency_in_milliseconds(tmp_path: Path, run_id: str) -> None:
-    """Real time: a 300 ms link delay (six 50 ms ticks at speed 2) ages what decoys know.
-    Ticks of 50 ms leave a busy machine time to act in most of them."""
+    """Real time: a 1.2 s link delay (six 200 ms ticks at speed 0.5) ages what decoys know.
+    Ticks of 200 ms leave a loaded machine time to act in most of them."""
     cfg = ExperimentConfig.model_validate({
         "seed": 1, "world": {"max_time_s": 3.0},
-        "runtime": {"realtime": True, "speed": 2.0, "peer_deadline_s": 0.002},
-        "network": {"faults": {"default": {"latency_ms": 300.0}}}})
+        "runtime": {"realtime": True, "speed": 0.5, "peer_deadline_s": 0.002},
+        "network": {"faults": {"default": {"latency_ms": 1200.0}}}})
     hub = MemoryHub()
     report, _ = await run_nodes(cfg, run_id, MemoryTransport(hub),
                                 [MemoryTransport(hub) for _ in range(4)], [[0], [1], [2], [3]],

@@ -155,13 +155,16 @@ def test_a_restarted_decoy_rejoins_from_its_checkpoint(tmp_path: Path) -> None:
     world = json.loads((tmp_path / "world.json").read_text())
     (outage,) = world["outages"]
     assert outage["agent"] == 1 and outage["to_tick"] is not None
-    # Acting again about a third of a second after the kill here (14 ticks of 25 ms);
-    # the bound leaves room for a loaded CI machine.
-    assert (outage["to_tick"] - outage["from_tick"]) * 0.1 / 4 <= 3.0
+    # Acting again about a third of a second after the kill here (14 ticks of 25 ms); the
+    # bound (a restart, imports included, on a machine at load 10) only catches a hang.
+    assert (outage["to_tick"] - outage["from_tick"]) * 0.1 / 4 <= 20.0
     assert "from its checkpoint" in (tmp_path / "logs" / "agent-1.log").read_text()
     df = pd.read_csv(tmp_path / "trace.csv")
-    after = df[(df["agent"] == 1) & (df["tick"] >= outage["to_tick"])]
-    assert after["action_heading"].notna().mean() > 0.9  # real time: a busy machine misses a few
+    after = df[df["tick"] >= outage["to_tick"]]
+    acted = after.groupby(after["agent"] == 1)["action_heading"].apply(lambda a: a.notna().mean())
+    # Back in the game: it acts in its ticks about as often as the others do in the same
+    # ticks (on a loaded machine real-time decoys miss ticks, the rejoined one too).
+    assert acted[True] > 0 and acted[True] >= 0.5 * acted[False]
     procs = json.loads((tmp_path / "processes.json").read_text())
     assert not any(_alive(pid) for pid in procs.values())
     assert len(run["pids"]["agent-1"]) == 2

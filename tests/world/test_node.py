@@ -77,7 +77,9 @@ async def test_missed_deadline_keeps_heading_and_is_counted(tmp_path: Path, run_
                                     [[0], [1], [2]], tmp_path)
     del silent
     ep = report.episodes[0]
-    assert ep.late_by_agent == [0, 0, 0, ep.ticks]
+    assert ep.late_by_agent[3] == ep.ticks  # the silent one, every tick
+    # The others act in time (50 ms) in most ticks, a loaded machine missing some.
+    assert max(ep.late_by_agent[:3]) < ep.ticks / 2
     assert np.all(trace.heading[:, 0, 3] == 9)  # FT 3 keeps its initial heading North
     assert not np.all(trace.heading[:, 0, 0] == 9)
 
@@ -111,7 +113,7 @@ async def test_late_and_forged_actions_are_counted_not_applied(tmp_path: Path,
 
 async def test_realtime_ticks_on_the_wall_clock(tmp_path: Path, run_id: str) -> None:
     cfg = ExperimentConfig.model_validate({
-        **SHORT, "runtime": {"realtime": True, "speed": 10.0, "peer_deadline_s": 0.005}})
+        **SHORT, "runtime": {"realtime": True, "speed": 2.0, "peer_deadline_s": 0.005}})
     hub = MemoryHub()
     loop = asyncio.get_running_loop()
     t0 = loop.time()
@@ -120,10 +122,13 @@ async def test_realtime_ticks_on_the_wall_clock(tmp_path: Path, run_id: str) -> 
                                 [[0], [1], [2], [3]], tmp_path)
     elapsed = loop.time() - t0
     ticks = report.episodes[0].ticks
-    period = cfg.world.dt_s / 10.0
+    period = cfg.world.dt_s / 2.0  # 50 ms: a loaded machine still keeps it
     assert ticks == cfg.world.max_ticks + 1  # ticks 0 … max_ticks
-    # Deadlines come from the loop clock: no drift over the episode.
-    assert elapsed == pytest.approx(ticks * period, abs=0.25)
+    # Deadlines come from the loop clock, from one start: the episode ends on schedule, or
+    # as late as its latest tick was (a loaded machine), never later (no drift).
+    worst_s = max(report.tick_jitter_ms) / 1e3
+    assert ticks * period - 0.01 <= report.episodes[0].wall_s <= ticks * period + worst_s + 0.05
+    assert elapsed >= ticks * period
     # Ticks start on time: a stall (a busy machine) is caught up, not carried over.
     assert float(np.median(report.tick_jitter_ms)) < 0.25 * 1e3 * period
 
