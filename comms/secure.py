@@ -136,6 +136,26 @@ def role_config(out: Path, role: str, run: str, n_agents: int) -> dict[str, Any]
     return {"transport": {"link": {"tls": tls}}, "access_control": access_control(run, n_agents)}
 
 
+def check_issued(out: Path, roles_: list[str]) -> None:
+    """Refuse role certificates in ``out`` that its ``ca.pem`` did not issue (files of two
+    ``secure init``s side by side), naming them: TLS would refuse them only after a wait."""
+    from cryptography import x509
+    from cryptography.exceptions import InvalidSignature
+
+    ca = x509.load_pem_x509_certificate((out / "ca.pem").read_bytes())
+    strangers = []
+    for role in roles_:
+        cert = x509.load_pem_x509_certificate((out / f"{role}.pem").read_bytes())
+        try:
+            cert.verify_directly_issued_by(ca)
+        except (ValueError, TypeError, InvalidSignature):
+            strangers.append(f"{role}.pem")
+    if strangers:
+        raise UsageError(f"{out}: {', '.join(strangers)} were not issued by its ca.pem "
+                         f"(credentials of another `decoynet secure init`); make them all "
+                         f"anew with `decoynet secure init {out} --force`")
+
+
 #: The files of a credentials folder: the CA's and each role's.
 CREDENTIAL_GLOBS = ("ca.pem", "ca.key", "world.*", "router.*", "watcher.*", "agent-*.pem",
                     "agent-*.key", "agent-*.json5")

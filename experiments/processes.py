@@ -570,4 +570,5 @@ def _secure_dir(path: Path, run_id: str, n_agents: int) -> None:
     if f"decoynet/v1/{run_id}/" not in text:
         raise ExperimentError(f"the credentials in {path} were made for another run id; "
                               f"pass that --run-id, or init new ones")
+    secure.check_issued(path, secure.roles(n_agents))
 

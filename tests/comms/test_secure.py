@@ -69,6 +69,20 @@ def test_init_writes_every_role(tmp_path: Path) -> None:
     assert (tmp_path / "ca.key").stat().st_mode & 0o077 == 0
 
 
+def test_certificates_of_another_ca_are_named_at_once(tmp_path: Path) -> None:
+    import shutil
+
+    from comms.errors import UsageError
+
+    secure.init(tmp_path / "a", "r1", 4)
+    secure.init(tmp_path / "b", "r1", 4)
+    secure.check_issued(tmp_path / "a", secure.roles(4))  # one init: all issued by its CA
+    for name in ("agent-2.pem", "agent-2.key"):  # a file of another init beside them
+        shutil.copy(tmp_path / "b" / name, tmp_path / "a" / name)
+    with pytest.raises(UsageError, match=r"agent-2\.pem were not issued by its ca\.pem"):
+        secure.check_issued(tmp_path / "a", secure.roles(4))
+
+
 @pytest.mark.slow
 @pytest.mark.timeout(180)
 async def test_a_secured_run_under_attack_equals_a_clean_one(tmp_path: Path,
