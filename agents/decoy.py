@@ -176,6 +176,34 @@ def _others_max_separation(ft: F64, agents: I64) -> F64:
     return result
 
 
+def _max_sq_distance_to_others(own: F64, ft: F64, agents: I64) -> F64:
+    """``max_{j ≠ i} ‖own_i(θ) − p_j‖²`` ``(B, M, K)`` for agent i's FT under every heading
+    θ (``own``, ``(B, M, K, 2)``) and the others' FTs ``ft`` ``(B, N, 2)``.
+
+    The max of the squared distances, then one square root by the caller: exact (sqrt is
+    monotone). Two layouts of the same arithmetic, so the choice never changes a value: a
+    big batch loops over the N peers on ``(B, M, K)`` arrays (eight times faster than one
+    4-D array there); a single decoy's few elements take one 4-D array (fewer calls).
+    """
+    others = agents[:, None] != np.arange(ft.shape[1])[None, :]  # (M, N)
+    if own[..., 0].size <= 64:
+        dx = own[..., 0][..., None] - ft[:, None, None, :, 0]
+        dy = own[..., 1][..., None] - ft[:, None, None, :, 1]
+        small: F64 = np.where(others[None, :, None, :], dx * dx + dy * dy, 0.0).max(axis=-1)
+        return small
+    ox, oy = np.ascontiguousarray(own[..., 0]), np.ascontiguousarray(own[..., 1])
+    best = np.zeros(ox.shape)
+    for j in range(ft.shape[1]):
+        dx = ox - ft[:, None, None, j, 0]
+        dy = oy - ft[:, None, None, j, 1]
+        dx *= dx
+        dy *= dy
+        dx += dy
+        dx[:, ~others[:, j], :] = 0.0
+        np.maximum(best, dx, out=best)
+    return best
+
+
 def payoffs(
     learner: LearnerParams, params: WorldParams, state_next: WorldState, look: Propagation,
     agents: I64,
@@ -203,12 +231,7 @@ def payoffs(
         return own_miss
     d_all = miss(params, learner.miss_model, state_next)
     min_miss = np.minimum(own_miss, _others_min(d_all, agents)[..., None])
-    excluded = agents[:, None] == np.arange(state_next.n_agents)[None, :]
-    # max of the squared distances, then one square root: exact (sqrt is monotone) and
-    # a fifth of the work of a norm per pair on this, the largest array of the step.
-    dx = look.ft[..., 0][..., None] - state_next.ft[:, None, None, :, 0]
-    dy = look.ft[..., 1][..., None] - state_next.ft[:, None, None, :, 1]
-    own_sep = np.sqrt(np.where(excluded[None, :, None, :], 0.0, dx * dx + dy * dy).max(axis=-1))
+    own_sep = np.sqrt(_max_sq_distance_to_others(look.ft, state_next.ft, agents))
     max_sep = np.maximum(own_sep, _others_max_separation(state_next.ft, agents)[..., None])
     to_honeypot = norm(look.ft - state_next.honeypot[:, None, None, :])
     reward: F64 = min_miss - learner.w1 * max_sep - learner.w2 * to_honeypot

@@ -2,13 +2,16 @@
 
 from __future__ import annotations
 
+import multiprocessing as mp
+import os
 import time
 from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor
 from typing import Any
 
 from experiments.config import PAPER_TABLE1, SCHEMES, ExperimentConfig
 from experiments.inprocess import run_inprocess
-from experiments.metrics import episode_metrics, relative_error, summarise
+from experiments.metrics import EpisodeMetrics, episode_metrics, relative_error, summarise
 
 #: Metric key in a scheme's summary → key prefix in PAPER_TABLE1, printed name, unit.
 COLUMNS: tuple[tuple[str, str, str, str], ...] = (
@@ -18,29 +21,55 @@ COLUMNS: tuple[tuple[str, str, str, str], ...] = (
 )
 
 
+def _scheme_metrics(config: ExperimentConfig, scheme: str,
+                    seeds: Sequence[int]) -> tuple[list[EpisodeMetrics], float]:
+    """One scheme over ``seeds`` in process: each episode's metrics, and the wall time."""
+    cfg = config.with_scheme(scheme)
+    t0 = time.perf_counter()
+    metrics = episode_metrics(cfg.world, run_inprocess(cfg.world, cfg.learner, seeds))
+    return metrics, time.perf_counter() - t0
+
+
 def compute_table(
     config: ExperimentConfig,
     seeds: Sequence[int],
     schemes: Sequence[str] = tuple(SCHEMES),
     progress: Callable[[str, float], None] | None = None,
+    workers: int | None = None,
 ) -> dict[str, Any]:
     """Run every scheme over ``seeds`` in process and summarise as Table 1.
 
+    The seeds of each scheme are split into one batch per worker process (``workers``,
+    by default one per CPU): an episode's metrics do not depend on the batch it ran in,
+    so the table is the same, to the last digit, as from one batch.
+
     Returns the JSON document of ``decoynet table --json``.
     """
+    workers = max(1, min(workers or os.cpu_count() or 1, len(seeds)))
+    chunks = [list(seeds[k::workers]) for k in range(workers)]  # interleaved: even loads
+    jobs = [(scheme, chunk) for scheme in schemes for chunk in chunks if chunk]
+    if workers == 1:
+        done = [_scheme_metrics(config, scheme, chunk) for scheme, chunk in jobs]
+    else:
+        with ProcessPoolExecutor(workers, mp_context=mp.get_context("fork")) as pool:
+            done = list(pool.map(_scheme_metrics, [config] * len(jobs),
+                                 [scheme for scheme, _ in jobs], [chunk for _, chunk in jobs]))
     out: dict[str, Any] = {}
-    for name in schemes:
-        cfg = config.with_scheme(name)
-        t0 = time.perf_counter()
-        trace = run_inprocess(cfg.world, cfg.learner, seeds)
-        metrics = episode_metrics(cfg.world, trace)
-        summary = summarise(metrics)
+    for scheme in schemes:
+        by_seed: dict[int, EpisodeMetrics] = {}
+        wall = 0.0
+        for (name, chunk), (metrics, wall_s) in zip(jobs, done, strict=True):
+            if name == scheme:
+                by_seed.update(zip(chunk, metrics, strict=True))
+                wall += wall_s
+        ordered = [by_seed[s] for s in seeds]
+        summary = summarise(ordered)
+        summary["wall_s"] = wall  # CPU-side seconds of its batches, over the workers
         summary["per_seed"] = [{"seed": int(s), **m.as_dict()}
-                               for s, m in zip(seeds, metrics, strict=True)]
-        summary["wall_s"] = time.perf_counter() - t0
-        out[name] = summary
+                               for s, m in zip(seeds, ordered, strict=True)]
+        out[scheme] = summary
         if progress is not None:
-            progress(name, summary["wall_s"])
+            progress(scheme, wall)
     return {
         "scenario": config.world.scenario,
         "seeds": len(seeds),

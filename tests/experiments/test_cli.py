@@ -188,3 +188,14 @@ def test_figures_from_a_run_directory_draw_what_was_recorded(
     err = _error(capsys, ["figures", "--from", str(run), "--episode", "5", "--out",
                           str(tmp_path / "x")])
     assert "no episode 5" in err
+
+
+def test_the_table_is_the_same_from_one_worker_or_several() -> None:
+    from experiments.table import compute_table
+
+    cfg = load_config(None)
+    one = compute_table(cfg, list(range(6)), ["rm_rho_0.95"], workers=1)
+    two = compute_table(cfg, list(range(6)), ["rm_rho_0.95"], workers=2)
+    for doc in (one, two):
+        doc["schemes"]["rm_rho_0.95"].pop("wall_s")
+    assert one == two
