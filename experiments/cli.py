@@ -332,11 +332,13 @@ def build_parser() -> argparse.ArgumentParser:
                        "(agent-steps per second, wall time of Table 1), the Zenoh round trip "
                        "through the asyncio bridge, lock-step ticks per second for the world "
                        "and 4 decoy processes beside the same tick with no work in it, CPU per "
-                       "tick per process, real-time tick jitter, and scaling to 64 decoys. "
-                       "Prints a table with each target met or missed; takes about 5 minutes.")
+                       "tick per process, the work of a tick, the links' cost, deliveries per "
+                       "topology, a 200-episode soak, real-time tick jitter, and scaling to 64 "
+                       "decoys. Prints a table with each target met or missed; takes about 7 "
+                       "minutes.")
     p.add_argument("--seeds", type=_positive, default=100, help="seeds for the table timing")
     p.add_argument("--no-scaling", action="store_true",
-                   help="skip the scaling runs (N = 4 ... 64), about 3 minutes of the total")
+                   help="skip the scaling runs (N = 4 ... 64), about 2 minutes of the total")
     p.add_argument("--json", type=Path, metavar="PATH", help="write the figures as JSON")
     return parser
 
