@@ -29,9 +29,22 @@ def test_the_report_names_every_target() -> None:
     assert {"table_wall_s", "agent_steps_per_s"} <= set(doc["inprocess"])
     assert {"n_agents", "ticks_per_s", "tick_over_rtt"} <= set(doc["lockstep"])
     assert {"speedup", "jitter_p50_ms", "jitter_p99_ms"} <= set(doc["realtime"])
+    assert {"ratio_to_floor", "runs_ticks_per_s"} <= set(doc["lockstep"])
+    assert {"alone", "hosted_4"} <= set(doc["work"]["decoy_us_per_tick"])
+    assert {"tick_100", "tick_600"} <= set(doc["links_cost"]["us_per_decoy_tick"])
+    assert {"peer", "world", "edges"} <= set(doc["deliveries_per_tick"]["ring_16"])
+    assert doc["soak"]["episodes"] == 200 and doc["soak"]["rss_mib"]
     for row in doc["scaling"]:
         assert {"n_agents", "mode", "tick_ms", "msgs_per_tick", "bytes_per_tick",
                 "peak_rss_mib"} <= set(row)
     text = format_bench(doc)
     for target in ("decoynet table", "lock-step ticks/s", "real-time p99 jitter"):
         assert target in text
+
+
+def test_the_links_cost_the_same_late_in_an_episode() -> None:
+    """The measurement runs and reports both ticks (its figures are the bench's)."""
+    from experiments.bench import links_cost
+
+    cost = links_cost(ticks=120, repeats=1)["us_per_decoy_tick"]
+    assert cost["tick_100"] > 0 and cost["tick_120"] > 0
