@@ -122,15 +122,16 @@ def test_a_failed_job_is_reported_and_the_others_finish(cluster: Any) -> None:
 @pytest.mark.timeout(180)
 def test_a_crashed_cell_is_reported_with_its_error(tmp_path: Path,
                                                    capsys: pytest.CaptureFixture[str]) -> None:
+    # A cell that is valid but fails as it runs: its world gives up on decoy processes
+    # that cannot start within a millisecond.
     spec = tmp_path / "s.toml"
-    spec.write_text('seeds = 1\n[base]\nworld = { max_time_s = 1.0 }\n'
-                    f'network.topology.file = "{tmp_path / "missing.txt"}"\n'
-                    '[grid]\n"network.topology.name" = ["complete", "file"]\n')
+    spec.write_text('seeds = 1\nmode = "processes"\n[base]\nworld = { max_time_s = 1.0 }\n'
+                    '[grid]\n"runtime.ready_timeout_s" = [60.0, 0.001]\n')
     assert main(["sweep", str(spec), "--out", str(tmp_path / "o")]) == 1
     err = capsys.readouterr().err
-    assert "'network.topology.name': 'file'" in err and "missing.txt" in err
+    assert "'runtime.ready_timeout_s': 0.001" in err and "ready" in err
     df = pd.read_csv(tmp_path / "o" / "results.csv")
-    assert list(df["network.topology.name"]) == ["complete"]
+    assert list(df["runtime.ready_timeout_s"]) == [60.0]
 
 
 def test_dask_without_distributed_names_the_extra(monkeypatch: pytest.MonkeyPatch) -> None:
