@@ -1,6 +1,7 @@
 """A player of a repeated normal-form game as an :class:`~agents.protocol.Agent`:
-:class:`~agents.regret.RegretMatcher` (ρ as in eq. (4), or regret matching+), learning
-from the joint play it hears.
+:class:`~agents.regret.RegretMatcher` (ρ as in eq. (4), or regret matching+), or
+:class:`~agents.regret.ConditionalRegretMatcher` (Hart & Mas-Colell 2000), learning from
+the joint play it hears.
 
 The world tells a player only its own payoff. Each player shares what it played over the
 agent-to-agent network; its regrets for a round use what it heard of the others' plays in
@@ -18,7 +19,13 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 from agents.protocol import Decision, Heard
-from agents.regret import F64, RegretMatcher, RegretMatcherPlus, Rho
+from agents.regret import (
+    F64,
+    ConditionalRegretMatcher,
+    RegretMatcher,
+    RegretMatcherPlus,
+    Rho,
+)
 from comms.payload import Payload
 from world.matrix import MatrixParams, schema
 
@@ -30,8 +37,13 @@ class MatrixLearnerParams(BaseModel):
 
     rho: Rho = Field(
         None, description="regret discount ρ of eq. (4); None: ρ_t = 1/t (eq. (3))")
-    variant: Literal["rm", "rm_plus"] = Field(
-        "rm", description="regret matching, or regret matching+ (regrets clipped at 0)")
+    variant: Literal["rm", "rm_plus", "conditional"] = Field(
+        "rm", description="regret matching (to coarse correlated equilibria), regret "
+        "matching+ (regrets clipped at 0), or conditional regret matching (to correlated "
+        "equilibria; rho does not apply)")
+    mu: float | None = Field(
+        None, gt=0.0, description="conditional: the inertia μ; None: 2·max|uᵢ|·Aᵢ, above "
+        "Hart & Mas-Colell's bound 2·max|uᵢ|·(Aᵢ − 1)")
     missing_play: Literal["last", "uniform"] = Field(
         "last", description="a play not heard in time: the last one heard, or uniform")
 
@@ -49,9 +61,14 @@ class MatrixPlayer:
         self._last = -1
         self._saved: Payload | None = None
 
-    def _matcher(self, rng: np.random.Generator) -> RegretMatcher:
+    def _matcher(self, rng: np.random.Generator) -> RegretMatcher | ConditionalRegretMatcher:
+        k = self._actions[self.me]
+        if self.learner.variant == "conditional":
+            bound = float(np.abs(self.game.payoffs[self.me]).max())
+            mu = self.learner.mu or (2.0 * bound * k if bound > 0.0 else 1.0)
+            return ConditionalRegretMatcher(k, mu, rng=rng)
         cls = RegretMatcherPlus if self.learner.variant == "rm_plus" else RegretMatcher
-        return cls(self._actions[self.me], rho=self.learner.rho, rng=rng)
+        return cls(k, rho=self.learner.rho, rng=rng)
 
     def start(self, seed: np.random.SeedSequence) -> None:
         """Fresh regrets and the episode's generator of plays."""

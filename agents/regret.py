@@ -210,3 +210,75 @@ class RegretMatcherPlus(RegretMatcher):
 
     def _clip(self, average: F64) -> F64:
         return np.maximum(average, 0.0)
+
+
+class ConditionalRegretMatcher:
+    """Conditional regret matching (Hart & Mas-Colell 2000, "A simple adaptive procedure
+    leading to correlated equilibrium"): the empirical distribution of joint play converges
+    to the set of *correlated* equilibria, where unconditional regret matching reaches only
+    the coarse correlated ones.
+
+    The player keeps, for each pair of its actions (j, k), the average regret of having
+    played k each time it played j, ``D(j, k) = (1/t) Σ_{τ ≤ t: aᵢ = j} [uᵢ(k, a₋ᵢ) − uᵢ(a)]``.
+    After playing j it switches to k ≠ j with probability ``[D(j, k)]⁺ / μ`` and stays with
+    the rest; ``μ > 2·max|uᵢ|·(K − 1)`` keeps that a probability (their condition).
+
+    Args:
+        n_actions: number of actions ``K``.
+        mu: the inertia μ (> 0).
+        rng: a generator to draw actions from.
+    """
+
+    def __init__(self, n_actions: int, mu: float, *, rng: np.random.Generator) -> None:
+        if n_actions < 1 or not mu > 0.0:
+            raise ValueError(f"need n_actions >= 1 and mu > 0, got {n_actions} and {mu}")
+        self.n_actions = n_actions
+        self.mu = mu
+        self._rng = rng
+        self._regret = np.zeros((n_actions, n_actions))
+        self._t = 0
+        self._last = -1
+
+    @property
+    def t(self) -> int:
+        """Number of updates so far."""
+        return self._t
+
+    @property
+    def average_regret(self) -> F64:
+        """The conditional average regrets ``D`` ``(K, K)`` (a copy)."""
+        return self._regret.copy()
+
+    def restore(self, average: F64, t: int) -> None:
+        """Resume from a saved :attr:`average_regret` after ``t`` updates (a checkpoint)."""
+        regret = np.asarray(average, dtype=np.float64)
+        if regret.shape != (self.n_actions, self.n_actions) or t < 0:
+            raise ValueError(f"a saved ({self.n_actions}, {self.n_actions}) regret matrix and "
+                             f"t >= 0 are needed, got {regret.shape} and {t}")
+        self._regret, self._t = regret.copy(), int(t)
+
+    def policy(self) -> F64:
+        """The next play's distribution: uniform before the first round, else mostly the
+        last action, switching to k with probability ``[D(last, k)]⁺ / μ``."""
+        if self._last < 0:
+            return np.full(self.n_actions, 1.0 / self.n_actions)
+        p = np.maximum(self._regret[self._last], 0.0) / self.mu
+        p[self._last] = 0.0
+        p[self._last] = max(0.0, 1.0 - float(p.sum()))
+        return normalise(p)
+
+    def act(self) -> int:
+        """Sample the next action from :meth:`policy`."""
+        return int(sample(self.policy(), np.array(self._rng.random())))
+
+    def update(self, payoffs: F64, played: int) -> None:
+        """Record one round: ``payoffs[k] = u(k, a₋ᵢ)`` for every action k; ``played`` is
+        what this player played."""
+        u = np.asarray(payoffs, dtype=np.float64)
+        if u.shape != (self.n_actions,) or not 0 <= played < self.n_actions:
+            raise ValueError(f"payoffs of shape ({self.n_actions},) and a played action in "
+                             f"[0, {self.n_actions}) are needed, got {u.shape} and {played}")
+        self._t += 1
+        self._regret *= (self._t - 1) / self._t
+        self._regret[played] += (u - u[played]) / self._t
+        self._last = played

@@ -480,8 +480,8 @@ def _print_metrics(episodes: list[dict[str, Any]], cfg: ExperimentConfig) -> Non
 def _fmt(value: Any) -> str:
     if value is None:
         return "-"
-    if isinstance(value, float):
-        return f"{value:.4g}" if abs(value) < 1e-2 else f"{value:.1f}"
+    if isinstance(value, float):  # four significant digits below 10, then 0.1
+        return f"{value:.4g}" if abs(value) < 10.0 else f"{value:.1f}"
     return str(value)
 
 

@@ -11,10 +11,11 @@ import numpy as np
 
 from agents.matrix import MatrixLearnerParams, MatrixPlayer
 from experiments.scenarios import Scenario
-from world.games import cce_gap, joint_distribution
+from world.games import cce_gap, ce_gap, joint_distribution
 from world.matrix import MatrixParams, MatrixWorld
 
-METRICS: tuple[str, ...] = ("cce_gap", "cce_gap_normalised", "rounds", "mean_payoff")
+METRICS: tuple[str, ...] = ("cce_gap", "cce_gap_normalised", "ce_gap", "ce_gap_normalised",
+                             "rounds", "mean_payoff")
 
 
 def plays(trace: Path, n_players: int) -> dict[int, np.ndarray]:
@@ -33,17 +34,20 @@ def plays(trace: Path, n_players: int) -> dict[int, np.ndarray]:
 
 def metrics(world: MatrixParams, learner: MatrixLearnerParams, trace: Path,
             first_seed: int) -> list[dict[str, Any]]:
-    """Per episode: the CCE gap of the empirical joint distribution of play, divided by the
-    game's payoff range too, the rounds played and the mean payoff over players."""
+    """Per episode: the CCE and CE gaps of the empirical joint distribution of play, each
+    divided by the game's payoff range too, the rounds played and the mean payoff over
+    players."""
     game = world.load()
     out = []
     for joint in plays(trace, game.n_players).values():
         z = joint_distribution(game, joint)
-        gap = cce_gap(game, z)
+        gap, ce = cce_gap(game, z), ce_gap(game, z)
+        scale = game.payoff_range or 1.0
         mean = float(np.mean([game.payoffs[(i, *joint.T)].mean() for i in
                               range(game.n_players)])) if len(joint) else 0.0
-        out.append({"cce_gap": gap, "cce_gap_normalised": gap / (game.payoff_range or 1.0),
-                    "rounds": len(joint), "mean_payoff": mean})
+        out.append({"cce_gap": gap, "cce_gap_normalised": gap / scale, "ce_gap": ce,
+                    "ce_gap_normalised": ce / scale, "rounds": len(joint),
+                    "mean_payoff": mean})
     return out
 
 

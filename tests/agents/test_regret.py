@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -137,3 +139,52 @@ def test_same_seed_same_actions() -> None:
     a = RegretMatcher(5, seed=7)
     b = RegretMatcher(5, seed=7)
     assert [a.act() for _ in range(50)] == [b.act() for _ in range(50)]
+
+
+def _self_play(game: Any, make: Any, rounds: int) -> np.ndarray:
+    """Every player of ``game`` learning against the others' plays for ``rounds`` rounds:
+    the joint plays."""
+    rngs = np.random.default_rng(0).spawn(game.n_players)
+    players = [make(game, i, r) for i, r in enumerate(rngs)]
+    plays = np.zeros((rounds, game.n_players), dtype=np.int64)
+    for t in range(rounds):
+        a = [p.act() for p in players]
+        plays[t] = a
+        for i, p in enumerate(players):
+            others = [np.eye(game.n_actions[j])[a[j]] for j in range(game.n_players) if j != i]
+            p.update(game.against(i, others), a[i])
+    return plays
+
+
+def test_conditional_regret_matching_reaches_a_correlated_equilibrium() -> None:
+    """Shapley's game: unconditional regret matching reaches a coarse correlated
+    equilibrium that is far from a correlated one; conditional regret matching (Hart &
+    Mas-Colell 2000) comes much closer to a correlated equilibrium."""
+    from agents.regret import ConditionalRegretMatcher
+    from world.games import BUILTIN, cce_gap, ce_gap, joint_distribution
+
+    game = BUILTIN["shapley"]
+
+    def conditional(g: Any, i: int, rng: np.random.Generator) -> ConditionalRegretMatcher:
+        k = g.n_actions[i]
+        return ConditionalRegretMatcher(k, 2.0 * float(np.abs(g.payoffs[i]).max()) * k, rng=rng)
+
+    def unconditional(g: Any, i: int, rng: np.random.Generator) -> RegretMatcher:
+        return RegretMatcher(g.n_actions[i], rng=rng)
+
+    rm = joint_distribution(game, _self_play(game, unconditional, 20_000))
+    crm = joint_distribution(game, _self_play(game, conditional, 20_000))
+    assert cce_gap(game, rm) < 0.01 and ce_gap(game, rm) > 0.1  # a CCE, not a CE
+    assert ce_gap(game, crm) < 0.08 and ce_gap(game, crm) < ce_gap(game, rm) / 2
+
+
+def test_conditional_regret_matching_plays_a_distribution() -> None:
+    from agents.regret import ConditionalRegretMatcher
+
+    crm = ConditionalRegretMatcher(3, 6.0, rng=np.random.default_rng(1))
+    assert np.allclose(crm.policy(), 1 / 3)  # before any round
+    crm.update(np.array([0.0, 3.0, -1.0]), played=0)  # action 1 would have won by 3
+    p = crm.policy()
+    assert p.sum() == pytest.approx(1.0) and p[1] == pytest.approx(3.0 / 6.0) and p[2] == 0.0
+    with pytest.raises(ValueError, match="regret matrix"):
+        crm.restore(np.zeros(3), 1)
