@@ -61,6 +61,8 @@ class DecoyMemory:
         weights: the unnormalised policy over ``Aᵢ`` ``(B, M, K)``.
         gate: the look-ahead range-gate offsets ``D(θ)`` ``(B, M, K)``.
         lookahead: each agent's FT and attacker one step ahead for every heading.
+        track: adaptive ρ: the smoothed regret innovation Ē ``(B, M, K)``.
+        spread: adaptive ρ: the smoothed absolute innovation Ā ``(B, M, K)``.
     """
 
     agents: I64
@@ -71,6 +73,8 @@ class DecoyMemory:
     weights: F64
     gate: F64
     lookahead: Propagation
+    track: F64
+    spread: F64
 
 
 @dataclass(frozen=True, slots=True)
@@ -303,15 +307,38 @@ def resume(
     look, gate, aset, weights, regret, count, _ = _next_policy(
         learner, params, state, agents, regret, count, None
     )
+    zeros = np.zeros_like(regret)
     return DecoyMemory(
         agents=agents, regret=regret, count=count, t=t, action_set=aset, weights=weights,
-        gate=gate, lookahead=look,
+        gate=gate, lookahead=look, track=zeros, spread=zeros,
     )
 
 
 def choose(memory: DecoyMemory, u: F64) -> I64:
     """Sample each agent's heading from its policy (Algorithm 1 step 3), ``u`` in [0, 1)."""
     return sample(memory.weights, u)
+
+
+def _adaptive_rho(learner: LearnerParams, memory: DecoyMemory, instant: F64, domain: Mask,
+                  floor: F64 | float) -> tuple[F64, F64, F64]:
+    """ρ chosen from the learner's own regrets: the tracking signal of Trigg & Leach
+    (1967, "Exponential smoothing with an adaptive response rate").
+
+    The innovation ``e = R − R̄`` (this step's regrets against their average) is smoothed,
+    ``Ē ← (1 − φ)Ē + φe`` and ``Ā ← (1 − φ)Ā + φ|e|``; the signal ``|Ē|/Ā``, summed over the
+    regret domain, is near 1 when the regrets drift one way (the stage game has changed:
+    forget faster) and small when they only scatter (average longer; φ/(2 − φ) for a sign
+    that alternates). ρ is the signal, never below ``floor`` (ρ_t = 1/t). Returns ρ
+    ``(B, M, K)``, Ē and Ā.
+    """
+    phi = learner.rho_smoothing
+    e = np.where(domain, instant - memory.regret, 0.0)
+    track = (1.0 - phi) * memory.track + phi * e
+    spread = (1.0 - phi) * memory.spread + phi * np.abs(e)
+    total = spread.sum(axis=-1)
+    signal = np.abs(track).sum(axis=-1) / np.where(total > 0.0, total, 1.0)
+    rho: F64 = np.maximum(floor, signal[..., None]) * np.ones_like(memory.regret)
+    return rho, track, spread
 
 
 def learn(
@@ -337,12 +364,15 @@ def learn(
     in_domain = np.ones_like(memory.action_set) if domain is None else domain
     count = memory.count + in_domain
     t = memory.t + 1
+    track, spread = memory.track, memory.spread
     if learner.rho is not None:
         rho: F64 | float = learner.rho
     elif learner.rho_clock == "global":
         rho = 1.0 / t
     else:
         rho = 1.0 / np.maximum(count, 1.0)
+    if learner.rho_adaptive:
+        rho, track, spread = _adaptive_rho(learner, memory, r, in_domain, rho)
     where = in_domain
     if learner.decay == "others":
         where = where & (np.arange(params.n_headings) != played[..., None])
@@ -356,6 +386,6 @@ def learn(
     max_avg_regret = np.where(aset, regret, -np.inf).max(axis=-1)
     new = replace(
         memory, regret=regret, count=count, t=t, action_set=aset, weights=weights, gate=gate,
-        lookahead=look,
+        lookahead=look, track=track, spread=spread,
     )
     return new, StepReport(reward=reward, max_avg_regret=max_avg_regret, fallback=fell_back)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from agents.regret import Rho
 
@@ -26,6 +26,12 @@ class LearnerParams(BaseModel):
     rho: Rho = Field(
         None, description="regret discount ρ of eq. (4); None: ρ_t = 1/t (eq. (3))"
     )
+    rho_adaptive: bool = Field(
+        False, description="ρ chosen online from the learner's own regrets: the tracking "
+        "signal |Ē|/Ā of its regret innovations (Trigg & Leach 1967), never below 1/t; "
+        "rho must then be None")
+    rho_smoothing: float = Field(
+        0.1, gt=0.0, le=1.0, description="adaptive ρ: smoothing φ of Ē and Ā")
     variant: Literal["rm", "rm_plus"] = Field(
         "rm", description="regret matching, or regret matching+ (regrets clipped at 0)"
     )
@@ -60,6 +66,12 @@ class LearnerParams(BaseModel):
         "last", description="a silent peer: its last state as heard, or extrapolated along "
         "its last heading and speed"
     )
+
+    @model_validator(mode="after")
+    def _one_discount(self) -> LearnerParams:
+        if self.rho_adaptive and self.rho is not None:
+            raise ValueError("rho_adaptive chooses ρ itself: leave rho unset (None)")
+        return self
 
     @property
     def miss_model(self) -> Literal["velocity_line", "los_line", "closest_approach"]:

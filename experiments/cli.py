@@ -14,7 +14,13 @@ from comms.errors import DecoynetError
 from comms.loop import EventLoop
 from comms.session import Mode
 from comms.topology import TopologyName
-from experiments.config import SCHEMES, ExperimentConfig, load_config, scheme_of
+from experiments.config import (
+    PAPER_SCHEMES,
+    SCHEMES,
+    ExperimentConfig,
+    load_config,
+    scheme_of,
+)
 from experiments.errors import ExperimentError
 from experiments.executors import ExecutorName
 from experiments.processes import RestartPolicy
@@ -301,8 +307,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seeds", type=_positive, default=100, help="number of seeds (default 100)")
     p.add_argument("--first-seed", type=int, default=0, help="first seed (default 0)")
     p.add_argument("--scheme", action="append", choices=list(SCHEMES),
-                   help="run only this scheme (repeatable); default all three")
+                   help="run only this scheme (repeatable); default the paper's three "
+                   "(rm_rho_adaptive, beyond the paper, when named)")
     p.add_argument("--json", type=Path, metavar="PATH", help="write the table as JSON")
+    p.add_argument("--plot", type=Path, metavar="FILE.png",
+                   help="draw each metric per scheme beside the paper's")
 
     p = sub.add_parser("figures", help="write the paper's Figures 3-9 (PNG) and series (CSV)",
                        description="Run one seed of one scheme, or read a finished run's "
@@ -356,12 +365,16 @@ def _check_outputs(out: Path | None = None, json: Path | None = None) -> None:
 
 def _cmd_table(args: argparse.Namespace) -> int:
     from experiments.records import write_json
-    from experiments.table import compute_table, format_table
+    from experiments.table import compute_table, format_table, plot_table
 
     cfg = _config_from(args)
     _check_outputs(json=args.json)
+    if args.plot is not None:
+        from experiments.records import check_file
+
+        check_file(args.plot, "--plot")
     seeds = list(range(args.first_seed, args.first_seed + args.seeds))
-    schemes = args.scheme or list(SCHEMES)
+    schemes = args.scheme or list(PAPER_SCHEMES)
 
     def progress(name: str, wall_s: float) -> None:
         print(f"  {name}: {len(seeds)} seeds in {wall_s:.2f} s", file=sys.stderr)
@@ -371,6 +384,8 @@ def _cmd_table(args: argparse.Namespace) -> int:
     if args.json:
         write_json(args.json, table)
         print(f"wrote {args.json}", file=sys.stderr)
+    if args.plot:
+        print(f"wrote {plot_table(table, args.plot)}", file=sys.stderr)
     return 0
 
 

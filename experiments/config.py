@@ -35,10 +35,14 @@ from world.params import WorldParams
 
 #: The three schemes of Table 1, as overrides of the learner parameters.
 SCHEMES: dict[str, dict[str, Any]] = {
-    "non_cooperative": {"reward": "non_cooperative", "rho": None},
-    "rm_rho_1_over_t": {"reward": "cooperative", "rho": None},
-    "rm_rho_0.95": {"reward": "cooperative", "rho": 0.95},
+    "non_cooperative": {"reward": "non_cooperative", "rho": None, "rho_adaptive": False},
+    "rm_rho_1_over_t": {"reward": "cooperative", "rho": None, "rho_adaptive": False},
+    "rm_rho_0.95": {"reward": "cooperative", "rho": 0.95, "rho_adaptive": False},
+    # Beyond the paper: ρ chosen online from the regrets (agents.decoy._adaptive_rho).
+    "rm_rho_adaptive": {"reward": "cooperative", "rho": None, "rho_adaptive": True},
 }
+#: The schemes of the paper's Table 1 (``decoynet table`` runs these unless told).
+PAPER_SCHEMES: tuple[str, ...] = ("non_cooperative", "rm_rho_1_over_t", "rm_rho_0.95")
 
 def scheme_of(learner: Any) -> str:
     """The name of Table 1's scheme ``learner`` is, or ``"custom learner"``."""

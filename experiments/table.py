@@ -7,9 +7,10 @@ import os
 import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
 from typing import Any
 
-from experiments.config import PAPER_TABLE1, SCHEMES, ExperimentConfig
+from experiments.config import PAPER_SCHEMES, PAPER_TABLE1, ExperimentConfig
 from experiments.inprocess import run_inprocess
 from experiments.metrics import EpisodeMetrics, episode_metrics, relative_error, summarise
 
@@ -33,7 +34,7 @@ def _scheme_metrics(config: ExperimentConfig, scheme: str,
 def compute_table(
     config: ExperimentConfig,
     seeds: Sequence[int],
-    schemes: Sequence[str] = tuple(SCHEMES),
+    schemes: Sequence[str] = PAPER_SCHEMES,
     progress: Callable[[str, float], None] | None = None,
     workers: int | None = None,
 ) -> dict[str, Any]:
@@ -110,6 +111,9 @@ def format_table(table: dict[str, Any]) -> str:
         ours = f"{name:<18} {s['reached_fraction']:>8.0%}  " + "  ".join(
             f"{_cell(s[key], unit):<38}" for key, _, _, unit in COLUMNS
         )
+        if name not in PAPER_TABLE1:  # a scheme beyond the paper: ours alone
+            lines.append(ours)
+            continue
         paper_reached = "0%" if PAPER_TABLE1[name]["time_mean"] is None else "100%"
         paper = f"{'  paper':<18} {paper_reached:>8}  " + "  ".join(
             f"{_paper_cell(name, prefix, unit):<38}" for _, prefix, _, unit in COLUMNS
@@ -123,3 +127,36 @@ def format_table(table: dict[str, Any]) -> str:
     lines.append("")
     lines.append("(!) more than 15 % from the paper; README.md explains each such cell.")
     return "\n".join(lines)
+
+
+def plot_table(table: dict[str, Any], path: Path) -> Path:
+    """Each metric of the table as bars (mean ± std) per scheme, the paper's means beside
+    them as markers (where the paper has the scheme)."""
+    import matplotlib as mpl
+
+    mpl.use("Agg")
+    import matplotlib.pyplot as plt
+
+    names = list(table["schemes"])
+    fig, axes = plt.subplots(1, len(COLUMNS), figsize=(4.2 * len(COLUMNS), 3.8), dpi=120)
+    for ax, (key, prefix, title, unit) in zip(axes, COLUMNS, strict=True):
+        means = [table["schemes"][n][key]["mean"] for n in names]
+        stds = [table["schemes"][n][key]["std"] or 0.0 for n in names]
+        xs = range(len(names))
+        ax.bar(xs, [m if m is not None else 0.0 for m in means], yerr=stds, capsize=4,
+               color="tab:blue", alpha=0.8, label="decoynet")
+        paper = [PAPER_TABLE1.get(n, {}).get(f"{prefix}_mean") for n in names]
+        ax.plot([x for x, p in zip(xs, paper, strict=True) if p is not None],
+                [p for p in paper if p is not None], "D", color="tab:red", label="paper")
+        ax.set_xticks(list(xs), [n.replace("rm_rho_", "ρ = ").replace("_over_", "/")
+                                 for n in names], rotation=20, fontsize=8)
+        ax.set_title(f"{title} ({unit})", fontsize=9)
+        ax.grid(axis="y", alpha=0.3)
+    axes[0].legend(fontsize=8)
+    fig.suptitle(f"{table['seeds']} seeds, scenario {table['scenario']!r} (mean ± std)",
+                 fontsize=10)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path)
+    plt.close(fig)
+    return path

@@ -119,3 +119,36 @@ def test_learner_params_validate() -> None:
         LearnerParams(rho=0.0)
     with pytest.raises(ValueError, match="reward"):
         LearnerParams.model_validate({"reward": "selfish"})
+
+
+def test_adaptive_rho_follows_drift_and_averages_noise() -> None:
+    """The tracking signal: regrets that drift one way forget fast (ρ near 1); regrets that
+    only scatter average long (ρ small: φ/(2 − φ) for a sign that alternates)."""
+    from dataclasses import replace as with_
+
+    from agents.decoy import _adaptive_rho
+
+    learner = LearnerParams(rho_adaptive=True, rho_smoothing=0.2)
+    domain = np.ones((1, 1, 4), dtype=bool)
+    zeros = np.zeros((1, 1, 4))
+
+    def run(instants: list[np.ndarray]) -> float:
+        start = dyn.initial(WorldParams(), batch=1)
+        memory = with_(decoy.start(learner, WorldParams(), start, np.array([0])),
+                       regret=zeros, track=zeros, spread=zeros)
+        rho: np.ndarray = np.zeros(1)
+        for t, r in enumerate(instants, start=1):
+            rho, track, spread = _adaptive_rho(learner, memory, r, domain, 1.0 / t)
+            memory = with_(memory, regret=memory.regret + rho * (r - memory.regret),
+                           track=track, spread=spread)
+        return float(rho.max())
+
+    drift = [np.full((1, 1, 4), 5.0 * t) for t in range(60)]
+    noise = [np.full((1, 1, 4), (-1.0) ** t) for t in range(60)]
+    assert run(drift) > 0.5
+    assert run(noise) == pytest.approx(0.2 / (2 - 0.2), abs=0.01)
+
+
+def test_adaptive_rho_refuses_a_fixed_rho_too() -> None:
+    with pytest.raises(ValueError, match="leave rho unset"):
+        LearnerParams(rho_adaptive=True, rho=0.95)

@@ -45,6 +45,17 @@ async def test_lockstep_over_memory_equals_in_process(tmp_path: Path, run_id: st
     _assert_same(trace, run_inprocess(cfg.world, cfg.learner, [11]), FIELDS)
 
 
+async def test_adaptive_rho_over_the_runtime_equals_in_process(tmp_path: Path,
+                                                               run_id: str) -> None:
+    cfg = ExperimentConfig.model_validate({"seed": 4, **SHORT,
+                                           "learner": {"rho_adaptive": True}})
+    hub = MemoryHub()
+    _, trace = await run_nodes(cfg, run_id, MemoryTransport(hub),
+                               [MemoryTransport(hub) for _ in range(4)],
+                               [[0], [1], [2], [3]], tmp_path)
+    _assert_same(trace, run_inprocess(cfg.world, cfg.learner, [4]), FIELDS)
+
+
 async def test_several_decoys_per_process_and_episodes(tmp_path: Path, run_id: str) -> None:
     cfg = ExperimentConfig.model_validate({"seed": 5, "episodes": 2, **SHORT,
                                            "learner": {"rho": 0.95}})
