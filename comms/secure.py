@@ -102,6 +102,8 @@ def access_control(run: str, n_agents: int) -> dict[str, Any]:
          "key_exprs": [k.world_all, k.alive_world]},
         {"id": "from-router", "permission": "allow", "flows": ["ingress"],
          "messages": ["put", "delete", "liveliness_token"], "key_exprs": [k.everything]},
+        {"id": "to-watcher", "permission": "allow", "flows": ["egress"],
+         "messages": ["put", "delete", "liveliness_token"], "key_exprs": [k.everything]},
     ]
     policies: list[dict[str, Any]] = [
         {"id": "everyone", "rules": ["subscribe"], "subjects": every},
@@ -109,6 +111,8 @@ def access_control(run: str, n_agents: int) -> dict[str, Any]:
         {"id": "world", "rules": ["from-world"], "subjects": ["world"]},
         # The world's session is the run's router: it forwards what it accepted.
         {"id": "router", "rules": ["from-router"], "subjects": ["router", "world"]},
+        # The watcher hears the run (what its router forwards to it) and sends nothing.
+        {"id": "watcher", "rules": ["to-watcher"], "subjects": ["watcher"]},
     ]
     for i in range(n_agents):
         rules.append({"id": f"from-agent-{i}", "permission": "allow", "flows": ["ingress"],

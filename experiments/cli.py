@@ -278,6 +278,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--every", type=float, default=0.5, metavar="S", help="refresh period")
     p.add_argument("--for", dest="duration", type=float, metavar="S",
                    help="stop after S seconds (default: when the run ends)")
+    p.add_argument("--zenoh-config", type=Path, metavar="FILE.json5",
+                   help="a Zenoh config file, e.g. the watcher's credentials of a secured "
+                   "run (creds/watcher.json5)")
 
     p = sub.add_parser("sweep", help="run a grid of runs, here or on a Dask cluster; table "
                        "and plots",
@@ -588,7 +591,8 @@ def _cmd_secure(args: argparse.Namespace) -> int:
 def _cmd_watch(args: argparse.Namespace) -> int:
     from experiments.watch import watch
 
-    return event_loop.run(watch(args.connect, args.run_id, args.every, args.duration))
+    return event_loop.run(watch(args.connect, args.run_id, args.every, args.duration,
+                                args.zenoh_config))
 
 
 COMMANDS = {

@@ -51,6 +51,17 @@ def metrics(world: MatrixParams, learner: MatrixLearnerParams, trace: Path,
     return out
 
 
+def joint_status(world: MatrixParams, rounds: list[dict[int, Any]]) -> str:
+    """The CCE and CE gaps of the joint play so far (for ``decoynet watch``)."""
+    game = world.load()
+    joint = np.array([[r[i]["play"] for i in range(game.n_players)] for r in rounds],
+                     dtype=np.int64)
+    z = joint_distribution(game, joint)
+    scale = game.payoff_range or 1.0
+    return (f"{game.name}, {len(joint)} rounds: CCE gap {cce_gap(game, z) / scale:.4f}, "
+            f"CE gap {ce_gap(game, z) / scale:.4f} (of the payoff range)")
+
+
 def notes(world: MatrixParams, learner: MatrixLearnerParams) -> list[str]:
     """What the gap is measured against."""
     game = world.load()
@@ -67,4 +78,5 @@ SCENARIO = Scenario(
     metrics=metrics,
     metric_names=METRICS,
     notes=notes,
+    joint_status=joint_status,
 )

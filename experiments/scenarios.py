@@ -57,6 +57,8 @@ class Scenario:
         notes: lines printed under a run's metrics (the paper's figures, say).
         status: one line of what the agents sense now, for ``decoynet watch``, from each
             agent's latest observation.
+        joint_status: one line of what the play so far adds up to, for ``decoynet
+            watch``: ``(world params, the joint actions of every complete tick so far)``.
     """
 
     name: str
@@ -68,6 +70,7 @@ class Scenario:
     metric_names: tuple[str, ...] = ()
     notes: Callable[[Any, Any], list[str]] | None = None
     status: Callable[[dict[int, Payload]], str] | None = None
+    joint_status: Callable[[Any, list[dict[int, Payload]]], str] | None = None
 
 
 def resolve(name: str) -> Scenario:

@@ -1,25 +1,34 @@
 """``decoynet watch``: a live view of a run, from any machine that reaches its endpoint.
 
-It shows, for any scenario, the episode and tick and each agent's latest report (what its
-learner says of the last step); for a built-in scenario, also its own status line (the
-honeypot's: miss distances, FT separation, distance to the honeypot).
+In a terminal it is a table refreshed every ``--every`` seconds (rich): the episode and
+tick with the rate and an ETA, and per agent its latest report (for the honeypot, the last
+reward and its largest average regret), the age in ticks of what it last heard of each
+other agent, its late actions so far and the loss so far on each of its incoming links;
+the scenario may add lines (the honeypot: miss distances and separation; a matrix game:
+the CCE gap of the play so far). Piped, it prints the same as one line per refresh.
 """
 
 from __future__ import annotations
 
 import asyncio
 import sys
-from collections.abc import Callable
+import time
+from collections import Counter
 from dataclasses import dataclass, field
+from typing import Any
 
 from comms.codec import decode
 from comms.errors import MalformedMessage
 from comms.keys import PREFIX
-from comms.messages import Action, Observation, Shutdown
+from comms.messages import Action, Info, Observation, Shutdown
 from comms.payload import Payload
 from comms.session import SessionConfig
 from comms.zenoh_transport import ZenohTransport
-from experiments.scenarios import BUILTIN, ScenarioError, resolve
+from experiments.scenarios import Scenario, ScenarioError, resolve
+
+#: Link events that lost the message (the others delayed or duplicated it).
+LOST = frozenset(("dropped", "dropped_burst", "link_down", "agent_down", "partitioned",
+                  "out_of_range"))
 
 
 @dataclass
@@ -30,68 +39,176 @@ class RunView:
     episode: int = 0
     tick: int = 0
     schema: str = ""
+    info: Info | None = None
     obs: dict[int, Payload] = field(default_factory=dict)
     reports: dict[int, Payload] = field(default_factory=dict)
+    ages: dict[int, tuple[int, ...]] = field(default_factory=dict)
+    observed: dict[int, set[int]] = field(default_factory=dict)  # ticks sensed, per agent
+    acted: dict[int, set[int]] = field(default_factory=dict)  # ticks acted, per agent
+    lost: Counter[tuple[int, int]] = field(default_factory=Counter)  # (src, dst) lost
+    reported: Counter[int] = field(default_factory=Counter)  # actions seen per agent
+    joint: dict[int, dict[int, Payload]] = field(default_factory=dict)  # tick → actions
+    clock: tuple[float, int] | None = None  # (wall time, tick) when first seen
 
-    def take(self, msg: Observation | Action) -> None:
-        """Fold one observation or action into the view."""
+    def take(self, msg: Observation | Action | Info) -> None:
+        """Fold one message into the view."""
+        if isinstance(msg, Info):
+            self.info = msg
+            return
+        if msg.episode > self.episode:  # a new episode: its counts start afresh
+            self.observed, self.acted, self.joint, self.clock = {}, {}, {}, None
         if (msg.episode, msg.tick) >= (self.episode, self.tick):
             self.episode, self.tick = msg.episode, msg.tick
+        if self.clock is None:
+            self.clock = (time.monotonic(), msg.tick)
         self.schema = msg.schema_name
         if isinstance(msg, Observation):
             self.obs[msg.agent] = msg.data
-        elif msg.report:
+            self.observed.setdefault(msg.agent, set()).add(msg.tick)
+            return
+        self.acted.setdefault(msg.agent, set()).add(msg.tick)
+        self.joint.setdefault(msg.tick, {})[msg.agent] = msg.data
+        self.reported[msg.agent] += 1
+        if msg.report:
             self.reports[msg.agent] = msg.report
+        if msg.ages:
+            self.ages[msg.agent] = msg.ages
+        for _, src, reason, _ in msg.link_events:
+            if reason in LOST:
+                self.lost[(src, msg.agent)] += 1
+
+    def late(self, agent: int) -> int:
+        """Ticks before the current one that ``agent`` sensed but did not act in."""
+        return len(self.observed.get(agent, set()) - self.acted.get(agent, set())
+                   - {self.tick})
+
+    def pace(self) -> str:
+        """Ticks per second since the watcher joined, and an ETA when the run's world says
+        how long an episode is."""
+        if self.clock is None:
+            return ""
+        elapsed, ticks = time.monotonic() - self.clock[0], self.tick - self.clock[1]
+        if elapsed <= 0 or ticks <= 0:
+            return ""
+        rate = ticks / elapsed
+        cap = _episode_ticks(self.info)
+        eta = f", ETA {(cap - self.tick) / rate:.0f} s" if cap and cap > self.tick else ""
+        return f"{rate:.0f} ticks/s{eta}"
+
+    def extra(self) -> list[str]:
+        """The scenario's own lines: what the agents sense, and what the play adds up to."""
+        plugin = _plugin(self.schema)
+        lines = []
+        if plugin is not None and plugin.status is not None and self.obs:
+            lines.append(plugin.status(self.obs))
+        if plugin is not None and plugin.joint_status is not None and self.info is not None:
+            n = self.info.n_agents
+            rounds = [self.joint[t] for t in sorted(self.joint) if len(self.joint[t]) == n]
+            if rounds:
+                world = plugin.world_params.model_validate(self.info.world)
+                lines.append(plugin.joint_status(world, rounds))
+        return lines
 
     def line(self) -> str:
-        """One line: episode, tick, the scenario's status, each agent's report."""
-        parts = [f"{self.run} ep {self.episode} tick {self.tick:5d}"]
-        status = _status(self.schema)
-        if status is not None and self.obs:
-            parts.append(status(self.obs))
+        """One line: episode, tick, the scenario's lines, each agent's report."""
+        parts = [f"{self.run} ep {self.episode} tick {self.tick:5d}", *self.extra()]
         for i in sorted(self.reports):
             values = " ".join(f"{k}={_short(v)}" for k, v in self.reports[i].items())
             parts.append(f"agent {i}: {values}")
         return " | ".join(parts)
 
+    def table(self) -> Any:
+        """The view as a rich table."""
+        from rich.table import Table
 
-def _status(schema: str) -> Callable[[dict[int, Payload]], str] | None:
-    if schema not in BUILTIN:
-        return None
+        pace = self.pace()
+        title = f"run {self.run}: episode {self.episode}, tick {self.tick}" + (
+            f" ({pace})" if pace else "")
+        table = Table(title=title, caption="\n".join(self.extra()) or None)
+        keys = sorted({k for r in self.reports.values() for k in r})
+        for name in ("agent", *keys, "ages of the others' states", "late",
+                     "loss so far on its links"):
+            table.add_column(name, justify="right" if name != "agent" else "left")
+        for i in sorted(set(self.observed) | set(self.reports)):
+            report = self.reports.get(i, {})
+            ages = " ".join("-" if a < 0 else str(a) for j, a in enumerate(self.ages.get(i, ()))
+                            if j != i)
+            seen = self.reported[i] or 1
+            loss = " ".join(f"{src}:{100 * c / seen:.0f}%" for (src, dst), c in
+                            sorted(self.lost.items()) if dst == i) or "0%"
+            table.add_row(str(i), *(_short(report.get(k)) for k in keys), ages or "-",
+                          str(self.late(i)), loss)
+        return table
+
+
+def _plugin(schema: str) -> Scenario | None:
     try:
-        return resolve(schema).status
+        return resolve(schema) if schema else None
     except ScenarioError:
         return None
 
 
+def _episode_ticks(info: Info | None) -> int | None:
+    """An episode's length in ticks, where the world's parameters say it."""
+    if info is None:
+        return None
+    world = info.world
+    if "rounds" in world:
+        return int(world["rounds"])
+    if "max_time_s" in world and info.dt_s > 0:
+        return int(world["max_time_s"] / info.dt_s)
+    return None
+
+
 def _short(value: object) -> str:
-    return f"{value:.1f}" if isinstance(value, float) else str(value)
+    if value is None:
+        return "-"
+    return f"{value:.4g}" if isinstance(value, float) else str(value)
 
 
-async def watch(endpoint: str, run: str, every_s: float, duration_s: float | None) -> int:
-    """Print a status line every ``every_s`` seconds until the run shuts down."""
-    session = SessionConfig(mode="client", connect=(endpoint,))
+async def watch(endpoint: str, run: str, every_s: float, duration_s: float | None,
+                zenoh_config: Any = None) -> int:
+    """Show the run every ``every_s`` seconds until it shuts down: a live table in a
+    terminal, a line per refresh otherwise."""
+    session = SessionConfig(mode="client", connect=(endpoint,), config_file=zenoh_config)
+    live = sys.stdout.isatty()
     async with ZenohTransport.open(session) as t:
         world = t.subscribe(f"{PREFIX}/{run}/world/**")
         actions = t.subscribe(f"{PREFIX}/{run}/agent/*/action")
         views: dict[str, RunView] = {}
-        loop = asyncio.get_running_loop()
-        stop_at = None if duration_s is None else loop.time() + duration_s
         print(f"watching {endpoint} (run {run})", file=sys.stderr)
-        while stop_at is None or loop.time() < stop_at:
-            await asyncio.sleep(every_s)
-            for sub in (world, actions):
-                while (d := sub.get_nowait()) is not None:
-                    try:
-                        msg = decode(d.payload, d.key)
-                    except MalformedMessage:
-                        continue
-                    run_id = d.key.split("/")[2]
-                    if isinstance(msg, Observation | Action):
-                        views.setdefault(run_id, RunView(run_id)).take(msg)
-                    elif isinstance(msg, Shutdown):
-                        print(f"{run_id}: run over (complete={msg.complete})")
-                        return 0
-            for run_id in sorted(views):
-                print(views[run_id].line(), flush=True)
+        if not live:
+            return await _follow(views, (world, actions), every_s, duration_s,
+                                 lambda: [print(v.line(), flush=True) for _, v in
+                                          sorted(views.items())])
+        from rich.console import Group
+        from rich.live import Live
+
+        with Live(Group(), refresh_per_second=max(2.0, 1.0 / every_s)) as screen:
+            return await _follow(views, (world, actions), every_s, duration_s,
+                                 lambda: screen.update(Group(*(v.table() for _, v in
+                                                               sorted(views.items())))))
+
+
+async def _follow(views: dict[str, RunView], subs: tuple[Any, ...], every_s: float,
+                  duration_s: float | None, show: Any) -> int:
+    """Fold what arrives into ``views`` and ``show()`` them every ``every_s``."""
+    loop = asyncio.get_running_loop()
+    stop_at = None if duration_s is None else loop.time() + duration_s
+    while stop_at is None or loop.time() < stop_at:
+        await asyncio.sleep(every_s)
+        for sub in subs:
+            while (d := sub.get_nowait()) is not None:
+                try:
+                    msg = decode(d.payload, d.key)
+                except MalformedMessage:
+                    continue
+                run_id = d.key.split("/")[2]
+                if isinstance(msg, Observation | Action | Info):
+                    views.setdefault(run_id, RunView(run_id)).take(msg)
+                elif isinstance(msg, Shutdown):
+                    show()
+                    print(f"{run_id}: run over (complete={msg.complete})")
+                    return 0
+        show()
     return 0

@@ -445,6 +445,7 @@ class WorldNode:
             if clock() >= said_at + PROGRESS_EVERY_S:
                 said_at = clock()
                 self.t.publish(self.keys.control, encode(Progress(episode=episode, tick=tick)))
+                self.t.publish(self.keys.info, self.info)  # for watchers that came late
             got = await self._actions_for(episode, tick, t0, period)
             late = [i not in got for i in range(n)]
             for i in range(n):

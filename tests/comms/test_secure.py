@@ -124,3 +124,38 @@ async def test_a_secured_run_under_attack_equals_a_clean_one(tmp_path: Path,
         assert np.array_equal(getattr(trace, name), getattr(ref, name), equal_nan=True)
     # The forgeries never reached the world: nothing was even refused by it.
     assert result.world["rejected_by_world"] == {}
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(180)
+def test_a_secured_run_is_watched_with_the_watchers_credentials(tmp_path: Path,
+                                                               run_id: str) -> None:
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    creds = tmp_path / "creds"
+    secure.init(creds, run_id, 4)
+    endpoint = f"tls/127.0.0.1:{free_port()}"
+    cli = [sys.executable, "-m", "experiments.cli"]
+    run = subprocess.Popen([*cli, "run", "--run-id", run_id, "--secure", str(creds),
+                            "--listen", endpoint, "--out", str(tmp_path / "run")],
+                           stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        trace = tmp_path / "run" / "trace.csv"
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and (
+                not trace.exists() or len(trace.read_text().splitlines()) < 40):
+            time.sleep(0.2)
+        watch = subprocess.run([*cli, "watch", "--connect", endpoint, "--run-id", run_id,
+                                "--zenoh-config", str(creds / "watcher.json5"), "--every",
+                                "0.3", "--for", "2"], capture_output=True, text=True,
+                               timeout=60, check=False)
+    finally:
+        run.send_signal(signal.SIGINT)
+        run.communicate(timeout=30)
+    assert watch.returncode == 0, watch.stderr
+    ticks = [int(x.split(" tick ")[1].split()[0]) for x in watch.stdout.splitlines()
+             if " tick " in x]
+    assert len(ticks) >= 3 and ticks[-1] > ticks[0]  # it hears the run, live

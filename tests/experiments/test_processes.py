@@ -264,3 +264,57 @@ async def test_decoys_by_hand_fail_fast_with_the_cause(tmp_path: Path) -> None:
     assert json.loads((run_dir / "run.json").read_text())["status"] == "complete"
     assert json.loads((run_dir / "metrics.json").read_text())["episodes"]
     assert "max_time_s = 2.0" in (run_dir / "config.toml").read_text()
+
+
+def _pty_watch(argv: list[str], seconds: float) -> str:
+    """Run ``decoynet watch …`` in a pseudo-terminal for ``seconds``; all it drew."""
+    import pty
+    import select
+
+    leader, follower = pty.openpty()
+    proc = subprocess.Popen([sys.executable, "-m", "experiments.cli", "watch", *argv],
+                            stdin=follower, stdout=follower, stderr=subprocess.DEVNULL,
+                            env={**os.environ, "COLUMNS": "160", "LINES": "40"})
+    os.close(follower)
+    out = b""
+    deadline = time.monotonic() + seconds + 30
+    while time.monotonic() < deadline:
+        ready, _, _ = select.select([leader], [], [], 0.5)
+        if ready:
+            try:
+                chunk = os.read(leader, 65536)
+            except OSError:  # the watcher closed the terminal
+                break
+            if not chunk:
+                break
+            out += chunk
+        elif proc.poll() is not None:
+            break
+    proc.wait(timeout=30)
+    os.close(leader)
+    return out.decode(errors="replace")
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(180)
+def test_the_live_view_in_a_terminal(tmp_path: Path) -> None:
+    """A matrix game watched in a pseudo-terminal: a table redrawn twice a second with each
+    player's report, ages, late actions and link loss, and the CCE gap of the play."""
+    port = _free_port()
+    run = subprocess.Popen(
+        [sys.executable, "-m", "experiments.cli", "run", "--scenario", "matrix", "--set",
+         "world.rounds=20000", "--drop", "0.2", "--listen",
+         f"tcp/127.0.0.1:{port}", "--out", str(tmp_path)],
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        _wait_for_rows(tmp_path / "trace.csv", 40)
+        screen = _pty_watch(["--connect", f"tcp/127.0.0.1:{port}", "--every", "0.25",
+                             "--for", "3"], 3)
+    finally:
+        run.send_signal(signal.SIGINT)
+        run.communicate(timeout=30)
+    for header in ("agent", "regret", "late", "loss so far on its links"):
+        assert header in screen, header
+    assert "CCE gap" in screen and "CE gap" in screen
+    frames = screen.count("run ")
+    assert frames >= 4  # redrawn at least twice a second over 3 s (margin for a busy host)
