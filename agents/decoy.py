@@ -36,7 +36,7 @@ from world.dynamics import (
     Propagation,
     WorldState,
     advance_ship,
-    heading_steps,
+    ft_steps,
     miss,
     propagate,
     ship_in_fov,
@@ -104,15 +104,21 @@ def lookahead(params: WorldParams, state: WorldState, agents: I64) -> Propagatio
         state.attacker[:, agents, None, :],
         state.gamma[:, agents, None],
         state.los[:, agents, None],
-        heading_steps(params),
+        ft_steps(params)[agents],
     )
 
 
-def turn_mask(params: WorldParams, heading: I64) -> Mask:
-    """Headings within ``turn_limit_deg`` of ``heading`` (Algorithm 1 step 6, first line)."""
+def turn_mask(params: WorldParams, heading: I64, agents: I64 | None = None) -> Mask:
+    """Headings within each decoy's turn limit of ``heading`` ``(..., M)`` (Algorithm 1
+    step 6, first line); ``agents`` are the decoys along its last axis (None: all)."""
     k = params.n_headings
     diff = np.remainder(np.arange(k) - heading[..., None], k)
-    result: Mask = np.minimum(diff, k - diff) <= params.turn_window
+    if params.turn_limits_deg is None:
+        window: I64 | int = params.turn_window
+    else:
+        windows = params.turn_windows
+        window = (windows if agents is None else windows[agents])[:, None]
+    result: Mask = np.minimum(diff, k - diff) <= window
     return result
 
 
@@ -136,7 +142,7 @@ def action_set(
     (two-sided ``|D| ≤ λ`` or one-sided ``D ≤ λ``). When nothing is feasible, the set is
     the turn-feasible heading with the smallest ``|D|``.
     """
-    turn = turn_mask(params, state.ft_heading[:, agents])
+    turn = turn_mask(params, state.ft_heading[:, agents], agents)
     fov = ship_in_fov(params, state)[:, agents]
     d = gate if params.gate_sides == "one_sided" else np.abs(gate)
     gate_ok = (d <= params.gate_m) | ~fov[..., None]

@@ -101,7 +101,7 @@ class HoneypotDecoy:
         ft, att = init.ft.copy(), init.attacker.copy()
         heading, gamma, los = init.ft_heading.copy(), init.gamma.copy(), init.los.copy()
         for j, heard in peers.items():
-            ft[0, j], att[0, j] = self._estimate(heard)
+            ft[0, j], att[0, j] = self._estimate(j, heard)
             d = heard.data
             heading[0, j], gamma[0, j], los[0, j] = d["heading"], d["gamma"], d["los"]
         i = int(self._me[0])
@@ -112,13 +112,13 @@ class HoneypotDecoy:
             ft=ft, ft_heading=heading, attacker=att, gamma=gamma, los=los,
         )
 
-    def _estimate(self, heard: Heard) -> tuple[np.ndarray, np.ndarray]:
+    def _estimate(self, j: int, heard: Heard) -> tuple[np.ndarray, np.ndarray]:
         """A peer's FT and attacker now: as heard, or extrapolated ``age`` ticks along its
         last heading and speed (dead reckoning)."""
         d = heard.data
         ft, att = d["ft"], d["attacker"]
         if heard.age > 0 and self.learner.peer_estimate == "dead_reckoning":
-            ft = ft + heard.age * dyn.heading_steps(self.world)[d["heading"]]
+            ft = ft + heard.age * dyn.ft_steps(self.world)[j, d["heading"]]
             v = self.world.dt_s * self.world.attacker_speed_mps
             att = att + heard.age * v * np.array([math.cos(d["gamma"]), math.sin(d["gamma"])])
         return ft, att

@@ -103,14 +103,26 @@ def heading_steps(params: WorldParams) -> F64:
     return steps
 
 
+@functools.cache
+def ft_steps(params: WorldParams) -> F64:
+    """One tick of each decoy's FT motion per heading, its speed factor times
+    :func:`heading_steps`, shape ``(N, K, 2)`` (exactly those for a homogeneous team)."""
+    steps: F64 = heading_steps(params)[None, :, :] * params.ft_speed_factors[:, None, None]
+    steps.setflags(write=False)
+    return steps
+
+
 def ship_velocity(params: WorldParams) -> F64:
     """The HVA's constant velocity (due North)."""
     return np.array([0.0, params.ship_speed_mps])
 
 
 def ft_velocity(params: WorldParams, heading: I64) -> F64:
-    """FT velocities ``v·(cos θ, sin θ)`` for heading indices of any shape."""
-    return params.ship_speed_mps * unit(heading_angles(params)[heading])
+    """FT velocities ``fᵢ·v·(cos θ, sin θ)`` for heading indices ``(..., N)`` (``fᵢ``: decoy
+    i's speed factor)."""
+    speed = params.ship_speed_mps * params.ft_speed_factors[:, None]
+    velocity: F64 = speed * unit(heading_angles(params)[heading])
+    return velocity
 
 
 def attacker_velocity(params: WorldParams, gamma: F64) -> F64:
@@ -213,7 +225,7 @@ def propagate_all_headings(params: WorldParams, state: WorldState) -> Propagatio
         state.attacker[:, :, None, :],
         state.gamma[:, :, None],
         state.los[:, :, None],
-        heading_steps(params),
+        ft_steps(params),
     )
 
 
@@ -229,7 +241,8 @@ def step(params: WorldParams, state: WorldState, headings: I64) -> WorldState:
     """Advance every episode one tick with FT heading indices ``headings`` ``(B, N)``."""
     headings = np.asarray(headings, dtype=np.int64)
     moved = propagate(
-        params, state.ft, state.attacker, state.gamma, state.los, heading_steps(params)[headings]
+        params, state.ft, state.attacker, state.gamma, state.los,
+        ft_steps(params)[np.arange(state.n_agents), headings],
     )
     ship, honeypot = advance_ship(params, state.ship, state.honeypot)
     return WorldState(

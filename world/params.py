@@ -10,6 +10,8 @@ from __future__ import annotations
 import math
 from typing import Literal
 
+import numpy as np
+from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 Scenario = Literal["behind", "front", "curved"]
@@ -85,6 +87,12 @@ class WorldParams(BaseModel):
 
     n_headings: int = Field(36, ge=4, le=3600, description="headings evenly spaced over 2π")
     turn_limit_deg: float = Field(90.0, gt=0.0, le=180.0, description="max heading change")
+    speed_factors: tuple[float, ...] | None = Field(
+        None, description="heterogeneous decoys: each FT's speed as a multiple of the HVA's "
+        "v, decoy 0 first (None: every FT at v, the paper's)")
+    turn_limits_deg: tuple[float, ...] | None = Field(
+        None, description="heterogeneous decoys: each decoy's max heading change, decoy 0 "
+        "first (None: turn_limit_deg for every decoy)")
 
     @model_validator(mode="after")
     def _check(self) -> WorldParams:
@@ -95,7 +103,25 @@ class WorldParams(BaseModel):
             )
         if self.honeypot_diameter_m >= 2 * self.honeypot_distance_m:
             raise ValueError("honeypot_diameter_m must be smaller than 2 * honeypot_distance_m")
+        for name, values, top in (("speed_factors", self.speed_factors, 10.0),
+                                  ("turn_limits_deg", self.turn_limits_deg, 180.0)):
+            if values is not None and (len(values) != self.n_agents
+                                       or not all(0.0 < v <= top for v in values)):
+                raise ValueError(f"{name} needs one value in (0, {top:g}] per decoy "
+                                 f"({self.n_agents}), got {list(values)}")
         return self
+
+    @property
+    def ft_speed_factors(self) -> NDArray[np.float64]:
+        """Each FT's speed as a multiple of v ``(N,)`` (ones for a homogeneous team)."""
+        return np.asarray(self.speed_factors or (1.0,) * self.n_agents, dtype=np.float64)
+
+    @property
+    def turn_windows(self) -> NDArray[np.int64]:
+        """Each decoy's largest feasible heading change, in heading steps ``(N,)``."""
+        limits = self.turn_limits_deg or (self.turn_limit_deg,) * self.n_agents
+        return np.array([math.floor(math.radians(x) / self.heading_step_rad + 1e-9)
+                         for x in limits], dtype=np.int64)
 
     @property
     def bearing_deg(self) -> float:

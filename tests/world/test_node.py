@@ -56,6 +56,26 @@ async def test_adaptive_rho_over_the_runtime_equals_in_process(tmp_path: Path,
     _assert_same(trace, run_inprocess(cfg.world, cfg.learner, [4]), FIELDS)
 
 
+async def test_heterogeneous_decoys_over_the_runtime_equal_in_process(
+        tmp_path: Path, run_id: str) -> None:
+    """One slow decoy that turns less: the world moves its FT at its own speed, every decoy
+    learns with it, and the runtime's trace equals the in-process run's."""
+    cfg = ExperimentConfig.model_validate({"seed": 2, **SHORT, "world": {
+        "max_time_s": 3.0, "speed_factors": [0.6, 1.0, 1.0, 1.0],
+        "turn_limits_deg": [45.0, 90.0, 90.0, 90.0]}})
+    hub = MemoryHub()
+    _, trace = await run_nodes(cfg, run_id, MemoryTransport(hub),
+                               [MemoryTransport(hub) for _ in range(4)],
+                               [[0], [1], [2], [3]], tmp_path)
+    ref = run_inprocess(cfg.world, cfg.learner, [2])
+    _assert_same(trace, ref, FIELDS)
+    step = np.hypot(*np.diff(ref.ft[:, 0], axis=0).transpose(2, 0, 1))  # (T, N) per tick
+    v = cfg.world.dt_s * cfg.world.ship_speed_mps
+    assert np.allclose(step[:, 0], 0.6 * v) and np.allclose(step[:, 1:], v)
+    turns = np.remainder(np.diff(ref.heading[:, 0], axis=0), 36)
+    assert np.minimum(turns, 36 - turns)[:, 0].max() <= 4  # 45° = 4 steps of 10°
+
+
 async def test_several_decoys_per_process_and_episodes(tmp_path: Path, run_id: str) -> None:
     cfg = ExperimentConfig.model_validate({"seed": 5, "episodes": 2, **SHORT,
                                            "learner": {"rho": 0.95}})
