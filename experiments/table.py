@@ -147,7 +147,8 @@ def plot_table(table: dict[str, Any], path: Path) -> Path:
                color="tab:blue", alpha=0.8, label="decoynet")
         paper = [PAPER_TABLE1.get(n, {}).get(f"{prefix}_mean") for n in names]
         ax.plot([x for x, p in zip(xs, paper, strict=True) if p is not None],
-                [p for p in paper if p is not None], "D", color="tab:red", label="paper")
+                [p for p in paper if p is not None], "D", color="tab:red",
+                label="paper's Table 1")
         ax.set_xticks(list(xs), [n.replace("rm_rho_", "ρ = ").replace("_over_", "/")
                                  for n in names], rotation=20, fontsize=8)
         ax.set_title(f"{title} ({unit})", fontsize=9)
