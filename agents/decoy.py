@@ -334,8 +334,8 @@ def _adaptive_rho(learner: LearnerParams, memory: DecoyMemory, instant: F64, dom
     ``Ē ← (1 − φ)Ē + φe`` and ``Ā ← (1 − φ)Ā + φ|e|``; the signal ``|Ē|/Ā``, summed over the
     regret domain, is near 1 when the regrets drift one way (the stage game has changed:
     forget faster) and small when they only scatter (average longer; φ/(2 − φ) for a sign
-    that alternates). ρ is the signal, never below ``floor`` (ρ_t = 1/t). Returns ρ
-    ``(B, M, K)``, Ē and Ā.
+    that alternates). ρ is the signal, never below ``floor`` (ρ_t = 1/t). Returns ρ (one
+    per agent, broadcast over the headings), Ē and Ā.
     """
     phi = learner.rho_smoothing
     e = np.where(domain, instant - memory.regret, 0.0)
@@ -343,7 +343,7 @@ def _adaptive_rho(learner: LearnerParams, memory: DecoyMemory, instant: F64, dom
     spread = (1.0 - phi) * memory.spread + phi * np.abs(e)
     total = spread.sum(axis=-1)
     signal = np.abs(track).sum(axis=-1) / np.where(total > 0.0, total, 1.0)
-    rho: F64 = np.maximum(floor, signal[..., None]) * np.ones_like(memory.regret)
+    rho: F64 = np.maximum(floor, signal[..., None])
     return rho, track, spread
 
 

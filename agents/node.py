@@ -401,6 +401,11 @@ class AgentProcess:
         self.t.publish(self.keys.state(me.id), pack(Share, **_tag(me, obs), tick=tick,
                                                     data=data, relayed=relayed),
                        remote_only=True)
+        await self._share_here(me, obs, tick, data, relayed)
+
+    async def _share_here(self, me: _Hosted, obs: Observation, tick: int, data: Payload,
+                          relayed: tuple[Relayed, ...]) -> None:
+        """Hand a hosted agent's share for ``tick`` to the other agents hosted here."""
         if len(self.ids) > 1:
             share = Share.model_construct(**_tag(me, obs), tick=tick, data=data,
                                           relayed=relayed)
@@ -571,11 +576,7 @@ class AgentProcess:
         if decision.forecast is not None:
             me.forecast = (obs.tick + 1, decision.forecast)
             me.said[obs.tick + 1] = (decision.forecast, relayed)
-            if len(self.ids) > 1:
-                share = Share.model_construct(**_tag(me, obs), tick=obs.tick + 1,
-                                              data=decision.forecast, relayed=relayed)
-                if self._arrive(share):
-                    await self._notify()
+            await self._share_here(me, obs, obs.tick + 1, decision.forecast, relayed)
 
     def _checkpoint_path(self, i: int) -> Path:
         if self.checkpoint_dir is None:

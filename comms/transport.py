@@ -132,16 +132,21 @@ def process_cpu_s() -> float:
     return t.user + t.system
 
 
-def rss_mib() -> float:
-    """This process's resident memory now, in MiB (0 where ``/proc`` is not there)."""
+def _status_mib(field: str) -> float | None:
+    """A ``kB`` field of ``/proc/self/status`` in MiB, or None where it cannot be read."""
     try:
         with open("/proc/self/status", encoding="ascii") as fh:
             for line in fh:
-                if line.startswith("VmRSS:"):
+                if line.startswith(f"{field}:"):
                     return int(line.split()[1]) / 1024.0
     except OSError:
         pass
-    return 0.0
+    return None
+
+
+def rss_mib() -> float:
+    """This process's resident memory now, in MiB (0 where ``/proc`` is not there)."""
+    return _status_mib("VmRSS") or 0.0
 
 
 def peak_rss_mib() -> float:
@@ -150,13 +155,9 @@ def peak_rss_mib() -> float:
     Read from ``VmHWM``: unlike ``ru_maxrss``, it is not inherited from the parent
     across ``execve``.
     """
-    try:
-        with open("/proc/self/status", encoding="ascii") as fh:
-            for line in fh:
-                if line.startswith("VmHWM:"):
-                    return int(line.split()[1]) / 1024.0
-    except OSError:
-        pass
+    peak = _status_mib("VmHWM")
+    if peak is not None:
+        return peak
     import resource
 
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0

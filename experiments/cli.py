@@ -355,15 +355,17 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _check_outputs(out: Path | None = None, json: Path | None = None) -> None:
-    """Refuse, before any work, an ``--out`` folder or a ``--json`` file that cannot be
-    written."""
+def _check_outputs(out: Path | None = None, json: Path | None = None,
+                   plot: Path | None = None) -> None:
+    """Refuse, before any work, an ``--out`` folder or a ``--json`` or ``--plot`` file that
+    cannot be written."""
     from experiments.records import check_file, check_folder
 
     if out is not None:
         check_folder(out, "--out")
-    if json is not None:
-        check_file(json, "--json")
+    for flag, path in (("--json", json), ("--plot", plot)):
+        if path is not None:
+            check_file(path, flag)
 
 
 def _cmd_table(args: argparse.Namespace) -> int:
@@ -371,11 +373,7 @@ def _cmd_table(args: argparse.Namespace) -> int:
     from experiments.table import compute_table, format_table, plot_table
 
     cfg = _config_from(args)
-    _check_outputs(json=args.json)
-    if args.plot is not None:
-        from experiments.records import check_file
-
-        check_file(args.plot, "--plot")
+    _check_outputs(json=args.json, plot=args.plot)
     seeds = list(range(args.first_seed, args.first_seed + args.seeds))
     schemes = args.scheme or list(PAPER_SCHEMES)
 
@@ -464,8 +462,7 @@ def _cmd_world(args: argparse.Namespace) -> int:
     from experiments.processes import until_signal, world_process
 
     cfg = _config_from(args)
-    if args.out is not None:
-        _check_outputs(out=args.out)
+    _check_outputs(out=args.out)
     result = event_loop.run(until_signal(world_process(cfg, args.run_id, _session_from(args),
                                                     args.out)))
     if args.out is not None:

@@ -197,12 +197,16 @@ def _attribute_docs(cls: type) -> dict[str, str]:
     return out
 
 
+def _bounds(info: Any) -> list[tuple[str, float]]:
+    """A field's numeric constraints as ``(">=", 0.0)`` pairs, in its metadata's order."""
+    return [(op, getattr(m, attr)) for m in info.metadata
+            for attr, op in (("ge", ">="), ("gt", ">"), ("le", "<="), ("lt", "<"))
+            if isinstance(getattr(m, attr, None), int | float)]
+
+
 def _bounds_of(info: Any) -> str | None:
     """``">= 0, <= 1"`` from a field's constraints, or None."""
-    ops = [(attr, op) for attr, op in (("ge", ">="), ("gt", ">"), ("le", "<="), ("lt", "<"))]
-    found = [f"{op} {getattr(m, attr):g}" for m in info.metadata for attr, op in ops
-             if isinstance(getattr(m, attr, None), int | float)]
-    return ", ".join(found) or None
+    return ", ".join(f"{op} {v:g}" for op, v in _bounds(info)) or None
 
 
 def _field_bounds(loc: tuple[Any, ...]) -> str | None:
@@ -218,11 +222,9 @@ def _field_bounds(loc: tuple[Any, ...]) -> str | None:
         model = info.annotation
     if info is None:
         return None
-    bounds = {op: getattr(m, attr) for m in info.metadata
-              for attr, op in (("ge", ">="), ("gt", ">"), ("le", "<="), ("lt", "<"))
-              if getattr(m, attr, None) is not None}
-    low = next((f"{op} {v:g}" for op, v in bounds.items() if op[0] == ">"), None)
-    high = next((f"{op} {v:g}" for op, v in bounds.items() if op[0] == "<"), None)
+    bounds = _bounds(info)
+    low = next((f"{op} {v:g}" for op, v in bounds if op[0] == ">"), None)
+    high = next((f"{op} {v:g}" for op, v in bounds if op[0] == "<"), None)
     return f"{low} and {high}" if low and high else None
 
 

@@ -111,13 +111,12 @@ class WorldReport:
 
     def as_dict(self) -> dict[str, Any]:
         """A JSON-ready summary."""
+        refused = self.rejected + self.rejected_by_decoys
         return {
             "complete": self.complete,
             "episodes": [vars(e) for e in self.episodes],
-            "rejected": {k: v for k, v in (self.rejected + self.rejected_by_decoys).items()
-                         if k not in TIMING_REASONS},
-            "late_or_early": {k: v for k, v in (self.rejected + self.rejected_by_decoys).items()
-                              if k in TIMING_REASONS},
+            "rejected": {k: v for k, v in refused.items() if k not in TIMING_REASONS},
+            "late_or_early": {k: v for k, v in refused.items() if k in TIMING_REASONS},
             "rejected_by_world": dict(self.rejected),
             "rejected_by_decoys": dict(self.rejected_by_decoys),
             "outages": self.outages,

@@ -120,8 +120,11 @@ class WorldParams(BaseModel):
     def turn_windows(self) -> NDArray[np.int64]:
         """Each decoy's largest feasible heading change, in heading steps ``(N,)``."""
         limits = self.turn_limits_deg or (self.turn_limit_deg,) * self.n_agents
-        return np.array([math.floor(math.radians(x) / self.heading_step_rad + 1e-9)
-                         for x in limits], dtype=np.int64)
+        return np.array([self._steps_within(x) for x in limits], dtype=np.int64)
+
+    def _steps_within(self, limit_deg: float) -> int:
+        """The heading steps a turn of at most ``limit_deg`` spans."""
+        return math.floor(math.radians(limit_deg) / self.heading_step_rad + 1e-9)
 
     @property
     def bearing_deg(self) -> float:
@@ -145,7 +148,7 @@ class WorldParams(BaseModel):
     @property
     def turn_window(self) -> int:
         """Largest feasible heading change, in heading steps."""
-        return math.floor(math.radians(self.turn_limit_deg) / self.heading_step_rad + 1e-9)
+        return self._steps_within(self.turn_limit_deg)
 
     @property
     def max_ticks(self) -> int:
