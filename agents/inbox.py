@@ -205,19 +205,17 @@ class Inbox:
         """Each peer's freshest share for a tick no later than ``tick``, with its age."""
         return {j: Heard(k.data, k.tick, tick - k.tick) for j, k in self.heard_latest(tick)}
 
-    def ages(self, tick: int) -> tuple[int, ...]:
-        """Per agent, how many ticks old the freshest share heard is (-1: never; 0: me)."""
-        out = []
-        for j in range(self.n):
-            heard = self.latest(j, tick)
-            out.append(0 if j == self.me else -1 if heard is None else tick - heard.tick)
-        return tuple(out)
+    def used(self, tick: int) -> tuple[tuple[int, int, bool], ...]:
+        """What :meth:`heard` gives at ``tick``, as a replay needs it: per peer heard from,
+        ``(peer, tick of its share, whether that share was its forecast)``."""
+        return tuple((j, k.tick, k.said_ahead) for j, k in self.heard_latest(tick))
 
     def relayable(self, tick: int) -> tuple[Relayed, ...]:
         """The freshest shares of the others, to forward when the run relays."""
         if not self.network.relay:
             return ()
-        return tuple(Relayed.model_construct(tick=k.tick, agent=j, data=k.data)
+        return tuple(Relayed.model_construct(tick=k.tick, agent=j, data=k.data,
+                                             said_ahead=k.said_ahead)
                      for j, k in self.heard_latest(tick))
 
     def heard_latest(self, tick: int) -> list[tuple[int, Kept]]:

@@ -29,7 +29,7 @@ from collections import Counter
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, BinaryIO
 
 import numpy as np
 
@@ -107,9 +107,11 @@ class _Hosted:
     last_tick: int = -1
     forecast: tuple[int, Payload] | None = None  # (tick, share) said ahead
     # What it sent, to send again when the world asks (lock-step): its shares of the
-    # last ticks, and its last action.
-    said: dict[int, tuple[Payload, tuple[Relayed, ...]]] = field(default_factory=dict)
+    # last ticks (and whether each was said ahead), and its last action.
+    said: dict[int, tuple[Payload, tuple[Relayed, ...], bool]] = field(default_factory=dict)
     acted: tuple[int, bytes] | None = None
+    joined: bool = True  # its next action is the first of this process
+    checkpoint_tick: int = -1  # the tick of the checkpoint it resumed from, until it acts
 
 
 class AgentProcess:
@@ -235,7 +237,7 @@ class AgentProcess:
                 self.t.publish(self.keys.state(me.id), pack(
                     Share, schema_name=schema.name, schema_version=schema.version,
                     episode=me.episode, agent=me.id, tick=msg.tick, data=said[0],
-                    relayed=said[1]), remote_only=True)
+                    relayed=said[1], said_ahead=said[2]), remote_only=True)
             if me.id in msg.agents and me.acted is not None and me.acted[0] == msg.tick:
                 self.t.publish(self.keys.action(me.id), me.acted[1], remote_only=True)
 
@@ -397,18 +399,19 @@ class AgentProcess:
         """Send a hosted agent's share for ``tick`` to the others: over the network to
         other processes, directly to the agents hosted here (the same links and faults
         apply to both). A forecast travels with the action instead (:meth:`_send`)."""
-        me.said[tick] = (data, relayed)
+        me.said[tick] = (data, relayed, False)
         self.t.publish(self.keys.state(me.id), pack(Share, **_tag(me, obs), tick=tick,
                                                     data=data, relayed=relayed),
                        remote_only=True)
-        await self._share_here(me, obs, tick, data, relayed)
+        await self._share_here(me, obs, tick, data, relayed, forecast=False)
 
     async def _share_here(self, me: _Hosted, obs: Observation, tick: int, data: Payload,
-                          relayed: tuple[Relayed, ...]) -> None:
-        """Hand a hosted agent's share for ``tick`` to the other agents hosted here."""
+                          relayed: tuple[Relayed, ...], forecast: bool) -> None:
+        """Hand a hosted agent's share for ``tick`` (said ahead: ``forecast``) to the
+        other agents hosted here."""
         if len(self.ids) > 1:
             share = Share.model_construct(**_tag(me, obs), tick=tick, data=data,
-                                          relayed=relayed)
+                                          relayed=relayed, said_ahead=forecast)
             if self._arrive(share):
                 await self._notify()
 
@@ -532,9 +535,11 @@ class AgentProcess:
         missing = await self._wait_peers(box, obs.tick) if waits else 0
         self.stats.stale_peer_ticks += missing > 0
         decision = me.agent.act(obs.tick, obs.data, box.heard(obs.tick))
+        await self._send(me, obs, decision, box, missing)
+        # Saved after the action is sent: a checkpoint never holds an act the world's
+        # record lacks.
         if self.checkpoint_dir is not None and obs.tick % info.checkpoint_every == 0:
             self._save(me, obs)
-        await self._send(me, obs, decision, box, missing)
         if obs.tick % 64 == 0:
             box.forget(obs.tick - 64)
 
@@ -551,7 +556,8 @@ class AgentProcess:
         if obs.tick > 0:
             saved = self._load(me.id, obs.episode)
             if saved is not None:
-                me.agent.load(saved)
+                me.checkpoint_tick, state = saved
+                me.agent.load(state)
 
     async def _share_sensed(self, me: _Hosted, obs: Observation, box: Inbox) -> None:
         """Share what ``me`` senses at this tick, unless its forecast already said it."""
@@ -569,14 +575,16 @@ class AgentProcess:
         action = pack(
             Action, **_tag(me, obs), tick=obs.tick, data=decision.action,
             report=decision.report, stale_peers=missing,
-            ages=box.ages(obs.tick) if not self._ideal else (), link_events=box.take_events(),
-            forecast=decision.forecast, relayed=relayed)
+            heard=box.used(obs.tick), joined=me.joined, checkpoint_tick=me.checkpoint_tick,
+            link_events=box.take_events(), forecast=decision.forecast, relayed=relayed)
         self.t.publish(self.keys.action(me.id), action, remote_only=True)
         me.acted, me.forecast = (obs.tick, action), None
+        me.joined, me.checkpoint_tick = False, -1
         if decision.forecast is not None:
             me.forecast = (obs.tick + 1, decision.forecast)
-            me.said[obs.tick + 1] = (decision.forecast, relayed)
-            await self._share_here(me, obs, obs.tick + 1, decision.forecast, relayed)
+            me.said[obs.tick + 1] = (decision.forecast, relayed, True)
+            await self._share_here(me, obs, obs.tick + 1, decision.forecast, relayed,
+                                   forecast=True)
 
     def _checkpoint_path(self, i: int) -> Path:
         if self.checkpoint_dir is None:
@@ -591,24 +599,38 @@ class AgentProcess:
         path = self._checkpoint_path(me.id)
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_suffix(".tmp.npz")
-        np.savez(tmp, **{f"state_{k}": v for k, v in state.items()}, run=self.keys.run,
-                 episode=obs.episode, tick=obs.tick)
+        write_checkpoint(tmp, state, self.keys.run, obs.episode, obs.tick)
         os.replace(tmp, path)
 
-    def _load(self, i: int, episode: int) -> Payload | None:
-        """Agent i's checkpoint of this run and episode, if asked for and found."""
+    def _load(self, i: int, episode: int) -> tuple[int, Payload] | None:
+        """Agent i's checkpoint of this run and episode, if asked for and found: its tick
+        and the agent's state."""
         if self.checkpoint_dir is None or self._run_info().rejoin != "checkpoint":
             return None
         try:
-            with np.load(self._checkpoint_path(i)) as saved:
-                if str(saved["run"]) != self.keys.run or int(saved["episode"]) != episode:
-                    return None  # another run's, or another episode's
-                log.warning("agent %d rejoins from its checkpoint of tick %d", i,
-                            int(saved["tick"]))
-                return {k[len("state_"):]: _scalar_or_array(saved[k]) for k in saved.files
-                        if k.startswith("state_")}
+            run, saved_episode, tick, state = read_checkpoint(self._checkpoint_path(i))
         except (OSError, KeyError, ValueError):
             return None
+        if run != self.keys.run or saved_episode != episode:
+            return None  # another run's, or another episode's
+        log.warning("agent %d rejoins from its checkpoint of tick %d", i, tick)
+        return tick, state
+
+
+def write_checkpoint(file: Path | BinaryIO, state: Payload, run: str, episode: int,
+                     tick: int) -> None:
+    """An agent's :meth:`~agents.protocol.Agent.save` of ``tick`` as an ``.npz``."""
+    np.savez(file, **{f"state_{k}": v for k, v in state.items()}, run=run, episode=episode,
+             tick=tick)
+
+
+def read_checkpoint(file: Path | BinaryIO) -> tuple[str, int, int, Payload]:
+    """``(run, episode, tick, state)`` of a :func:`write_checkpoint`, the state as it was
+    given (0-d arrays back to Python scalars)."""
+    with np.load(file) as saved:
+        state = {k[len("state_"):]: _scalar_or_array(saved[k]) for k in saved.files
+                 if k.startswith("state_")}
+        return str(saved["run"]), int(saved["episode"]), int(saved["tick"]), state
 
 
 def _tag(me: _Hosted, obs: Observation) -> dict[str, Any]:

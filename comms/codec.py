@@ -40,7 +40,8 @@ def pack(model: type[Tagged], **fields: Any) -> bytes:
         if name in ("data", "report") or (name == "forecast" and value is not None):
             value = to_wire(value)
         elif name == "relayed":
-            value = [{"tick": r.tick, "agent": r.agent, "data": to_wire(r.data)} for r in value]
+            value = [{"tick": r.tick, "agent": r.agent, "data": to_wire(r.data),
+                      "said_ahead": r.said_ahead} for r in value]
         wire[name] = value
     packed: bytes = msgpack.packb(wire, use_bin_type=True)
     return packed

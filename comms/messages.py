@@ -1,7 +1,7 @@
 """The messages of a run: one frozen pydantic model per kind, msgpack on the wire.
 
 Every message is a msgpack map with ``kind`` (a string naming the model) and ``v`` (the
-envelope's version, 3). The runtime's own messages (``info``, ``start``, ``end``,
+envelope's version, 4). The runtime's own messages (``info``, ``start``, ``end``,
 ``shutdown``, ``links``) are fixed; the scenario's data travels in the ``obs``, ``state``
 and ``action`` messages as :mod:`~comms.payload` maps of named arrays and scalars, tagged
 with the scenario's schema name and version (``schema_name``, ``schema_version``), so that the
@@ -17,7 +17,7 @@ from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, PlainSeriali
 
 from comms import payload
 
-SCHEMA_VERSION = 3
+SCHEMA_VERSION = 4
 MAX_AGENTS = 4096
 
 #: A scenario's payload: validated on receipt, arrays as dtype/shape/bytes on the wire.
@@ -37,7 +37,7 @@ LINK_COUNTS: tuple[str, ...] = ("sent", "delivered", "dropped", "duplicated", "d
 class _Message(BaseModel):
     model_config = ConfigDict(frozen=True, extra="forbid", arbitrary_types_allowed=True)
 
-    v: Literal[3] = 3
+    v: Literal[4] = 4
 
 
 class Tagged(_Message):
@@ -88,31 +88,39 @@ class Observation(Tagged):
 
 
 class Relayed(BaseModel):
-    """Another agent's shared data at ``tick``, as a third agent forwards it."""
+    """Another agent's shared data at ``tick``, as a third agent forwards it (``said_ahead``:
+    the data is the forecast that agent said a tick ahead)."""
 
     model_config = ConfigDict(frozen=True, extra="forbid", arbitrary_types_allowed=True)
 
     tick: Tick
     agent: AgentId
     data: Data
+    said_ahead: bool = False
 
 
 class Share(Tagged):
     """What agent ``agent`` shares with its peers for ``tick``.
 
     ``relayed`` holds the freshest shares the sender holds of other agents (multi-hop
-    relay; empty unless the run relays).
+    relay; empty unless the run relays); ``said_ahead``: this is the forecast the sender
+    said a tick ahead with its action (sent again on request, or handed over in its
+    process).
     """
 
     kind: Literal["state"] = "state"
     relayed: tuple[Relayed, ...] = ()
+    said_ahead: bool = False
 
 
 class Action(Tagged):
     """Agent ``agent``'s action for ``tick`` (``data``) and what it reports of its
-    learning (``report``), with what it heard: how many expected shares were missing, the
-    age in ticks of each peer's freshest share (-1: never heard), and its link events
-    ``(message tick, sender, reason, delay in ticks)``.
+    learning (``report``), with what it acted on: how many expected shares were missing,
+    ``heard``: each peer's share it used, as ``(peer, tick of that share, whether it was
+    the peer's forecast)``, its link events ``(message tick, sender, reason, delay in
+    ticks)``, and whether this is the first action of a process that (re)joined the run
+    (``joined``), resumed from its checkpoint of ``checkpoint_tick`` (-1: none). With the
+    world's record of which actions came in time, that is all a replay needs.
 
     ``forecast`` (with ``relayed``) is the agent's share for ``tick + 1`` said ahead, for
     its peers, who subscribe to its actions: one message per agent and tick carries both.
@@ -121,7 +129,9 @@ class Action(Tagged):
     kind: Literal["action"] = "action"
     report: Data = Field(default_factory=dict)
     stale_peers: Count = 0
-    ages: tuple[int, ...] = ()
+    heard: tuple[tuple[AgentId, Tick, bool], ...] = ()
+    joined: bool = False
+    checkpoint_tick: Annotated[int, Field(ge=-1)] = -1
     link_events: tuple[tuple[int, int, str, int], ...] = ()
     forecast: Data | None = None
     relayed: tuple[Relayed, ...] = ()
@@ -133,7 +143,7 @@ class Action(Tagged):
         return Share.model_construct(
             schema_name=self.schema_name, schema_version=self.schema_version,
             episode=self.episode, agent=self.agent, tick=self.tick + 1, data=self.forecast,
-            relayed=self.relayed)
+            relayed=self.relayed, said_ahead=True)
 
 
 class LinkReport(_Message):

@@ -241,7 +241,7 @@ def links_cost(ticks: int = 600, repeats: int = 3) -> dict[str, Any]:
                     data=data, relayed=()))
             box.missing(tick, box.expected(tick))
             box.heard(tick)
-            box.ages(tick)
+            box.used(tick)
             if tick % 64 == 0:
                 box.forget(tick - 64)
             spent[tick] = time.perf_counter() - t0

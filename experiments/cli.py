@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -332,6 +333,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, default=Path("figures"),
                    help="output folder (default ./figures, which git ignores)")
 
+    p = sub.add_parser("replay", help="recompute a recorded run in process, bit for bit",
+                       description="Play a finished run again in this process from its "
+                       "record (decisions.csv: which share of each peer every decoy acted "
+                       "on, which actions came in time, who rejoined) and check that it "
+                       "gives the recorded trace.csv and metrics.json exactly; a record that "
+                       "was tampered with or cut short is refused with the tick where it "
+                       "stops making sense. Any run of decoynet run or decoynet world: "
+                       "lock-step or real time, with faults, restarts.")
+    p.add_argument("run_dir", type=Path, metavar="RUNDIR", help="the run directory")
+    p.add_argument("--json", type=Path, metavar="PATH",
+                   help="write what the replay found (its metrics) as JSON")
+
     p = sub.add_parser("config", help="print the resolved configuration as TOML",
                        description="Print every configuration field with its value: a "
                        "starting point for --config FILE.toml.")
@@ -423,6 +436,21 @@ def _recorded(run_dir: Path, episode: int) -> tuple[ExperimentConfig, Any, int]:
         raise ExperimentError(f"--from {run_dir}: no episode {episode} in its trace "
                               f"(episodes {episodes})")
     return cfg, trace, episodes.index(episode)
+
+
+def _cmd_replay(args: argparse.Namespace) -> int:
+    from experiments.records import write_json
+    from experiments.replay import replay
+
+    _check_outputs(json=args.json)
+    found = replay(args.run_dir)
+    print(f"replayed {args.run_dir}: {found.ticks} ticks, {found.actions} actions of which "
+          f"{found.actions - found.on_time} came late; trace.csv and metrics.json identical, "
+          f"bit for bit")
+    _print_metrics(found.episodes, load_config(args.run_dir / "config.toml"))
+    if args.json:
+        write_json(args.json, found.as_dict())
+    return 0
 
 
 def _cmd_config(args: argparse.Namespace) -> int:
@@ -601,6 +629,7 @@ COMMANDS = {
     "secure": _cmd_secure,
     "table": _cmd_table,
     "figures": _cmd_figures,
+    "replay": _cmd_replay,
     "config": _cmd_config,
     "bench": _cmd_bench,
 }
@@ -637,6 +666,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"decoynet {args.command}: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # the reader left (`| head`): not an error of decoynet's
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 141
     except Exception as exc:  # anything else is a bug: shown as one
         return _bug(args.command, exc)
 

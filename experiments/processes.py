@@ -14,6 +14,8 @@ client, waits for the processes, and writes the run directory:
 ``processes.json`` role → pid, written as soon as the children start
 ``trace.csv``      what the world records, every action and report, per (episode, tick,
                    agent)
+``decisions.csv``  what each agent acted on, per action (the record ``decoynet replay``
+                   recomputes the run from)
 ``world.json``     the world's report: late actions and rejected messages
 ``metrics.json``   the scenario's metrics per episode
 ``logs/``          each child's output
@@ -155,8 +157,10 @@ def world_node(cfg: ExperimentConfig, run: str, transport: Transport,
     world = cfg.plugin.world(cfg.world)
     trace = None
     if out is not None:
-        trace = TraceWriter(out / "trace.csv", world.schema, world.n_agents, world.dt_s)
+        trace = TraceWriter(out / "trace.csv", world.schema, world.n_agents, world.dt_s,
+                            ages=not cfg.network.ideal)
         trace.log_links(out / "links.csv")
+        trace.log_decisions(out / "decisions.csv")
     return WorldNode(transport, world, run_info(cfg, run, world), cfg.runtime, trace)
 
 

@@ -42,7 +42,7 @@ class RunView:
     info: Info | None = None
     obs: dict[int, Payload] = field(default_factory=dict)
     reports: dict[int, Payload] = field(default_factory=dict)
-    ages: dict[int, tuple[int, ...]] = field(default_factory=dict)
+    ages: dict[int, dict[int, int]] = field(default_factory=dict)  # agent → peer → age
     observed: dict[int, set[int]] = field(default_factory=dict)  # ticks sensed, per agent
     acted: dict[int, set[int]] = field(default_factory=dict)  # ticks acted, per agent
     lost: Counter[tuple[int, int]] = field(default_factory=Counter)  # (src, dst) lost
@@ -71,8 +71,7 @@ class RunView:
         self.reported[msg.agent] += 1
         if msg.report:
             self.reports[msg.agent] = msg.report
-        if msg.ages:
-            self.ages[msg.agent] = msg.ages
+        self.ages[msg.agent] = {peer: msg.tick - tick for peer, tick, _ in msg.heard}
         for _, src, reason, _ in msg.link_events:
             if reason in LOST:
                 self.lost[(src, msg.agent)] += 1
@@ -131,8 +130,7 @@ class RunView:
             table.add_column(name, justify="right" if name != "agent" else "left")
         for i in sorted(set(self.observed) | set(self.reports)):
             report = self.reports.get(i, {})
-            ages = " ".join("-" if a < 0 else str(a) for j, a in enumerate(self.ages.get(i, ()))
-                            if j != i)
+            ages = " ".join(f"{j}:{a}" for j, a in sorted(self.ages.get(i, {}).items()))
             seen = self.reported[i] or 1
             loss = " ".join(f"{src}:{100 * c / seen:.0f}%" for (src, dst), c in
                             sorted(self.lost.items()) if dst == i) or "0%"

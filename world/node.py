@@ -335,6 +335,8 @@ class WorldNode:
             return None
         reason = self._refusal(msg, key)
         if reason is None and (msg.episode, msg.tick) != (episode, tick):
+            if self.trace is not None:
+                self.trace.write_late(msg)  # what the agent did all the same, for a replay
             if (msg.episode, msg.tick) in self._asked:
                 return None  # an answer to a request of ours, overtaken: not bad input
             reason = "stale"

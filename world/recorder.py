@@ -1,12 +1,16 @@
-"""The world process's trace: one CSV row per (episode, tick, agent), flushed as it goes.
+"""The world process's records, flushed as they go.
 
-The columns come from the scenario's schema: ``episode, tick, time_s, agent``, what the world
-records per agent (``schema.record``), ``late``, the action's fields (``action_<name>``),
-what the agent reports (``schema.report``), ``stale_peers`` and the age in ticks of the
-freshest share heard from each agent (``age_<j>``: 0 for itself, -1 never heard, empty when
-the network is ideal or the agent was late). Floats are written with ``repr`` (the
-shortest text that reads back to the same float64), so a trace read back equals the run
-bit for bit.
+``trace.csv``: one row per (episode, tick, agent). The columns come from the scenario's
+schema: ``episode, tick, time_s, agent``, what the world records per agent
+(``schema.record``), ``late``, the action's fields (``action_<name>``), what the agent
+reports (``schema.report``), ``stale_peers`` and the age in ticks of the freshest share heard
+from each agent (``age_<j>``: 0 for itself, -1 never heard, empty when the network is ideal
+or the agent was late). Floats are written with ``repr`` (the shortest text that reads back
+to the same float64), so a trace read back equals the run bit for bit.
+
+``decisions.csv``: one row per action the world received, in time or late (the replay's
+record, :data:`decision_columns`): which share of each peer the agent acted on, and whether
+its process had just (re)joined the run.
 """
 
 from __future__ import annotations
@@ -28,10 +32,62 @@ LINK_COLUMNS: tuple[str, ...] = (
 )
 
 
+def output_columns(schema: Schema) -> tuple[str, ...]:
+    """The columns of what an agent decided: its action's fields, then its report's."""
+    return (*(f"action_{k}" for k in schema.action), *schema.report)
+
+
+def output_cells(schema: Schema, action: Action) -> list[str]:
+    """``action``'s data and report as trace text, in :func:`output_columns` order (empty
+    for a field it lacks)."""
+    data, report = action.data, action.report
+    return [*(cell(data[k]) if k in data else "" for k in schema.action),
+            *(cell(report[k]) if k in report else "" for k in schema.report)]
+
+
+#: The columns of ``decisions.csv`` before the action's: see :func:`decision_columns`.
+DECISION_HEAD: tuple[str, ...] = (
+    "episode", "tick", "agent", "on_time", "joined", "checkpoint_tick", "stale_peers")
+
+
+def decision_columns(schema: Schema, n_agents: int) -> tuple[str, ...]:
+    """The header of ``decisions.csv``: per action, whether it came in time (``on_time``),
+    whether it is the first of a process that (re)joined (``joined``), the tick of the
+    checkpoint it resumed from (``checkpoint_tick``, -1: none), ``stale_peers``, what it
+    decided (:func:`output_columns`), and per agent ``j`` the tick of ``j``'s share it acted
+    on (``heard_<j>``: -1 never heard, empty for itself) and whether that share was ``j``'s
+    forecast (``forecast_<j>``)."""
+    return (*DECISION_HEAD, *output_columns(schema),
+            *(f"heard_{j}" for j in range(n_agents)),
+            *(f"forecast_{j}" for j in range(n_agents)))
+
+
+def ages(action: Action, n_agents: int) -> list[int]:
+    """Per agent, how many ticks old the share ``action`` was taken on is (0: its own
+    agent, -1: never heard)."""
+    out = [-1] * n_agents
+    out[action.agent] = 0
+    for peer, tick, _ in action.heard:
+        out[peer] = action.tick - tick
+    return out
+
+
+def decision_row(schema: Schema, action: Action, on_time: bool, n_agents: int) -> list[Any]:
+    """``action``'s row of ``decisions.csv``."""
+    heard: list[Any] = [-1] * n_agents
+    forecast: list[Any] = [0] * n_agents
+    heard[action.agent] = forecast[action.agent] = ""
+    for peer, tick, said_ahead in action.heard:
+        heard[peer], forecast[peer] = tick, int(said_ahead)
+    return [action.episode, action.tick, action.agent, int(on_time), int(action.joined),
+            action.checkpoint_tick, action.stale_peers, *output_cells(schema, action),
+            *heard, *forecast]
+
+
 def trace_columns(schema: Schema, n_agents: int) -> tuple[str, ...]:
     """The header of a trace of ``schema`` with ``n_agents`` agents."""
     return ("episode", "tick", "time_s", "agent", *schema.record, "late",
-            *(f"action_{k}" for k in schema.action), *schema.report, "stale_peers",
+            *output_columns(schema), "stale_peers",
             *(f"age_{j}" for j in range(n_agents)))
 
 
@@ -69,12 +125,14 @@ class TraceWriter:
     only ever appended to, and a partial last line is dropped when read.
     """
 
-    def __init__(self, path: Path, schema: Schema, n_agents: int, dt_s: float) -> None:
+    def __init__(self, path: Path, schema: Schema, n_agents: int, dt_s: float,
+                 ages: bool = True) -> None:
         path.parent.mkdir(parents=True, exist_ok=True)
         self.path = path
         self.dt_s = dt_s
         self.schema = schema
         self.n_agents = n_agents
+        self.ages = ages
         self._fh: IO[str] | None = path.open("w", encoding="utf-8", newline="")
         self._csv = csv.writer(self._fh, lineterminator="\n")
         self._csv.writerow(trace_columns(schema, n_agents))
@@ -84,12 +142,34 @@ class TraceWriter:
             0, *self._blank_ages]
         self._links_fh: IO[str] | None = None
         self._links: Any = None
+        self._decisions_fh: IO[str] | None = None
+        self._decisions: Any = None
+        self._decided: dict[int, set[tuple[int, int]]] = {}  # episode → (tick, agent)
 
     def log_links(self, path: Path) -> None:
         """Also log every dropped, delayed or duplicated message to ``path``."""
         self._links_fh = path.open("w", encoding="utf-8", newline="")
         self._links = csv.writer(self._links_fh, lineterminator="\n")
         self._links.writerow(LINK_COLUMNS)
+
+    def log_decisions(self, path: Path) -> None:
+        """Also record every action's :func:`decision_row` in ``path``."""
+        self._decisions_fh = path.open("w", encoding="utf-8", newline="")
+        self._decisions = csv.writer(self._decisions_fh, lineterminator="\n")
+        self._decisions.writerow(decision_columns(self.schema, self.n_agents))
+
+    def write_late(self, action: Action) -> None:
+        """An action that missed its tick (once, however often it arrives)."""
+        self._decide(action, on_time=False)
+        if self._decisions_fh is not None:
+            self._decisions_fh.flush()
+
+    def _decide(self, action: Action, on_time: bool) -> None:
+        decided = self._decided.setdefault(action.episode, set())
+        if self._decisions is None or (action.tick, action.agent) in decided:
+            return
+        decided.add((action.tick, action.agent))
+        self._decisions.writerow(decision_row(self.schema, action, on_time, self.n_agents))
 
     def write_tick(self, episode: int, tick: int, record: dict[str, NDArray[np.generic]],
                    actions: Sequence[Action | None], late: Sequence[bool]) -> None:
@@ -104,6 +184,8 @@ class TraceWriter:
         """
         if self._fh is None:
             raise ValueError(f"{self.path}: trace already closed")
+        if tick == 0:  # an action is never more than an episode late
+            self._decided = {e: d for e, d in self._decided.items() if e >= episode - 1}
         columns = [_texts(record[k]) for k in self.schema.record]
         per_agent = zip(*columns, strict=True) if columns else ([] for _ in actions)
         time_s = repr(round(tick * self.dt_s, 10))  # as series.csv writes it
@@ -113,25 +195,24 @@ class TraceWriter:
             if act is None:
                 row += self._blank_tail
                 continue
-            data, report = act.data, act.report
-            row += [cell(data[k]) if k in data else "" for k in self.schema.action]
-            row += [cell(report[k]) if k in report else "" for k in self.schema.report]
+            row += output_cells(self.schema, act)
             row.append(act.stale_peers)
-            row += act.ages or self._blank_ages
+            row += ages(act, self.n_agents) if self.ages else self._blank_ages
+            self._decide(act, on_time=True)
             if act.link_events and self._links is not None:
                 for msg_tick, src, reason, delay in act.link_events:
                     self._links.writerow((episode, tick, src, i, msg_tick, reason, delay))
         self._csv.writerows(rows)
         self.rows += len(actions)
-        self._fh.flush()
-        if self._links_fh is not None:
-            self._links_fh.flush()
+        for fh in (self._fh, self._links_fh, self._decisions_fh):
+            if fh is not None:
+                fh.flush()
 
     def close(self) -> None:
         """Flush to disk and close."""
-        for fh in (self._fh, self._links_fh):
+        for fh in (self._fh, self._links_fh, self._decisions_fh):
             if fh is not None:
                 fh.flush()
                 os.fsync(fh.fileno())
                 fh.close()
-        self._fh = self._links_fh = None
+        self._fh = self._links_fh = self._decisions_fh = None

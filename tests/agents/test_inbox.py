@@ -27,7 +27,7 @@ def test_the_freshest_state_no_later_than_the_tick_whatever_the_arrival_order() 
     latest = box.latest(1, 5)
     assert latest is not None and latest.tick == 5  # tick 6 is not used before its time
     assert box.latest(1, 0) is None and box.latest(2, 5) is None
-    assert box.ages(5) == (0, 0, -1)
+    assert box.used(5) == ((1, 5, False),)
     heard = box.heard(5)
     assert list(heard) == [1] and heard[1].tick == 5 and heard[1].data == {"x": 5.0}
     assert box.heard(7)[1].age == 1  # tick 6 is the freshest by tick 7

@@ -46,9 +46,11 @@ tagged = {"schema_name": st.sampled_from(["honeypot", "matrix", "pkg.mod:attr"])
 messages = st.one_of(
     st.builds(Observation, **tagged),
     st.builds(Share, **tagged, relayed=st.lists(st.builds(
-        Relayed, tick=ticks, agent=ids, data=payloads), max_size=3).map(tuple)),
+        Relayed, tick=ticks, agent=ids, data=payloads, said_ahead=st.booleans()),
+        max_size=3).map(tuple), said_ahead=st.booleans()),
     st.builds(Action, **tagged, report=payloads, stale_peers=st.integers(0, 100),
-              ages=st.lists(st.integers(-1, 99), max_size=5).map(tuple)),
+              heard=st.lists(st.tuples(ids, ticks, st.booleans()), max_size=5).map(tuple),
+              joined=st.booleans(), checkpoint_tick=st.integers(-1, 99)),
     st.builds(Start, episode=st.integers(0, 1000), seed=st.integers(0, 2**32)),
     st.builds(EpisodeEnd, episode=st.integers(0, 1000), ticks=ticks),
     st.builds(Shutdown, complete=st.booleans(), reason=st.text(max_size=40)),
@@ -68,7 +70,8 @@ def _same(a: object, b: object) -> bool:
             _same(a[k], b[k]) for k in a)
     if isinstance(a, tuple) and a and isinstance(a[0], Relayed):
         return isinstance(b, tuple) and len(a) == len(b) and all(
-            _same(x.data, y.data) and (x.tick, x.agent) == (y.tick, y.agent)
+            _same(x.data, y.data) and (x.tick, x.agent, x.said_ahead) == (
+                y.tick, y.agent, y.said_ahead)
             for x, y in zip(a, b, strict=True))
     return a == b and type(a) is type(b)
 

@@ -20,6 +20,7 @@ from experiments.config import ExperimentConfig
 from experiments.inprocess import run_inprocess
 from experiments.processes import LaunchOptions, launch
 from experiments.records import read_trace
+from experiments.replay import replay
 
 
 def _alive(pid: int) -> bool:
@@ -138,6 +139,7 @@ def test_a_dead_decoy_leaves_the_world_going_and_fails_the_launcher(tmp_path: Pa
     assert gone["action_heading"].isna().all()  # its FT kept its heading, every tick counted
     metrics = json.loads((tmp_path / "metrics.json").read_text())
     assert len(metrics["episodes"]) == 2 and metrics["outages"] == world["outages"]
+    assert replay(tmp_path).episodes == metrics["episodes"]  # the lost decoy, replayed
 
 
 @pytest.mark.slow
@@ -168,6 +170,13 @@ def test_a_restarted_decoy_rejoins_from_its_checkpoint(tmp_path: Path) -> None:
     procs = json.loads((tmp_path / "processes.json").read_text())
     assert not any(_alive(pid) for pid in procs.values())
     assert len(run["pids"]["agent-1"]) == 2
+    # The record says where the new process joined and which checkpoint it resumed from;
+    # the replay recomputes the run from it, bit for bit.
+    decisions = pd.read_csv(tmp_path / "decisions.csv")
+    joined = decisions[(decisions["agent"] == 1) & (decisions["joined"] == 1)]
+    assert len(joined) == 2 and joined["checkpoint_tick"].iloc[1] >= 0
+    found = replay(tmp_path)
+    assert found.episodes == json.loads((tmp_path / "metrics.json").read_text())["episodes"]
 
 
 @pytest.mark.slow
