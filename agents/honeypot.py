@@ -123,8 +123,11 @@ class HoneypotDecoy:
             att = att + heard.age * v * np.array([math.cos(d["gamma"]), math.sin(d["gamma"])])
         return ft, att
 
-    def _forecast(self, memory: decoy.DecoyMemory, heading: int) -> Payload:
-        """This decoy's share one tick ahead, if the world applies ``heading``."""
+    def _forecast(self, memory: decoy.DecoyMemory, heading: int) -> Payload | None:
+        """This decoy's share one tick ahead, if the world applies ``heading`` (None when
+        it senses with noise: what it will sense is not known ahead)."""
+        if self.world.noisy_sensing:
+            return None
         look = memory.lookahead
         ft, att = look.ft[0, 0, heading], look.attacker[0, 0, heading]
         return {"ft": ft, "heading": heading, "attacker": att,

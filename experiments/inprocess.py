@@ -16,6 +16,7 @@ from agents import decoy
 from agents.params import LearnerParams
 from agents.seeding import agent_draws, run_seeds
 from world import dynamics as dyn
+from world import sensing
 from world.params import WorldParams
 
 F64 = NDArray[np.float64]
@@ -106,23 +107,59 @@ def observe(
     }
 
 
+class _Team:
+    """The decoys' learners over a batch of episodes: the whole team in one call when every
+    decoy knows the same state, one call per decoy when each senses its own (noisy sensing,
+    :mod:`world.sensing`, whose ``(B, T + 1, N, 6)`` draws are ``noise``)."""
+
+    def __init__(self, learner: LearnerParams, world: WorldParams, state: dyn.WorldState,
+                 initial_noise: F64, noise: F64 | None) -> None:
+        self.learner, self.world, self.noise = learner, world, noise
+        n = world.n_agents
+        self.groups = ([np.arange(n, dtype=np.int64)] if noise is None
+                       else [np.array([i], dtype=np.int64) for i in range(n)])
+        self.memories = [decoy.start(learner, world, self._view(state, g), g,
+                                     initial_noise[:, g]) for g in self.groups]
+
+    def _view(self, state: dyn.WorldState, agents: NDArray[np.int64]) -> dyn.WorldState:
+        if self.noise is None:
+            return state
+        return sensing.view(state, self.noise[:, state.tick], int(agents[0]))
+
+    def choose(self, uniforms: F64) -> NDArray[np.int64]:
+        """Every decoy's heading ``(B, N)`` from this tick's uniforms ``(B, N)``."""
+        return np.concatenate([decoy.choose(m, uniforms[:, g])
+                               for m, g in zip(self.memories, self.groups, strict=True)], axis=1)
+
+    def learn(self, headings: NDArray[np.int64], state: dyn.WorldState) -> decoy.StepReport:
+        """Algorithm 1 steps 4–7 for every decoy, after the world stepped to ``state``."""
+        reports = []
+        for k, g in enumerate(self.groups):
+            self.memories[k], report = decoy.learn(self.learner, self.world, self.memories[k],
+                                                   headings[:, g], self._view(state, g))
+            reports.append(report)
+        if len(reports) == 1:
+            return reports[0]
+        return decoy.StepReport(*(np.concatenate([getattr(r, f) for r in reports], axis=1)
+                                  for f in ("reward", "max_avg_regret", "fallback")))
+
+
 def run_inprocess(world: WorldParams, learner: LearnerParams, seeds: Sequence[int]) -> Trace:
     """Run one episode per seed, all seeds stepped together, and return the trace.
 
     Episode ``b`` uses the randomness of ``run_seeds(seeds[b], N)``: agent i's Dirichlet
-    noise and its per-tick uniforms, exactly as a decoy process draws them.
+    noise and its per-tick uniforms, exactly as a decoy process draws them, and the world's
+    sensing noise, as the world process draws it.
     """
     n, k, t_max = world.n_agents, world.n_headings, world.max_ticks
     seeds_arr = np.asarray(seeds, dtype=np.int64)
-    draws = [
-        [agent_draws(seq, k, t_max) for seq in run_seeds(int(s), n).agents] for s in seeds_arr
-    ]
+    spawned = [run_seeds(int(s), n) for s in seeds_arr]
+    draws = [[agent_draws(seq, k, t_max) for seq in run.agents] for run in spawned]
     noise = np.array([[d.initial_noise for d in row] for row in draws])
     uniforms = np.array([[d.uniforms for d in row] for row in draws])  # (B, N, T)
-
-    agents = np.arange(n, dtype=np.int64)
     state = dyn.initial(world, batch=len(seeds_arr))
-    memory = decoy.start(learner, world, state, agents, noise)
+    team = _Team(learner, world, state, noise,
+                 sensing.batch_draws(world, [run.world for run in spawned]))
     nan = np.full((len(seeds_arr), n), np.nan)
     rec = _Recorder()
     rec.add(**observe(world, learner, state), reward=nan, max_avg_regret=nan,
@@ -130,9 +167,9 @@ def run_inprocess(world: WorldParams, learner: LearnerParams, seeds: Sequence[in
     end_tick = np.full(len(seeds_arr), t_max, dtype=np.int64)
     done = np.zeros(len(seeds_arr), dtype=bool)
     for tick in range(t_max):
-        headings = decoy.choose(memory, uniforms[:, :, tick])
+        headings = team.choose(uniforms[:, :, tick])
         state = dyn.step(world, state, headings)
-        memory, info = decoy.learn(learner, world, memory, headings, state)
+        info = team.learn(headings, state)
         rec.add(**observe(world, learner, state), reward=info.reward,
                 max_avg_regret=info.max_avg_regret, fallback=info.fallback)
         finished = dyn.attackers_passed(world, state).all(axis=1) & ~done

@@ -15,6 +15,8 @@ A sweep file::
     [grid]                    # dotted config fields and the values they take
     "network.topology.name" = ["complete", "ring", "line"]
     "network.faults.default.drop_p" = [0.0, 0.5, 0.9]
+    # scheme = ["rm_rho_1_over_t", "rm_rho_0.95"]     # Table 1's schemes, as a dimension
+    # "world.sensing_sigma_m+world.sensing_sigma_deg" = [[0, 0], [5, 0.1]]  # varied together
 
 Every cell of the grid (the product of the lists) runs as world + agent processes over
 Zenoh (``mode = "processes"``), as the same world and agents in one process over the
@@ -61,6 +63,12 @@ from experiments.scenarios import resolve
 
 #: Columns of results.csv that are neither a grid dimension nor a metric.
 BOOKKEEPING = ("cell", "config_hash", "seed", "late_actions", "wall_s")
+
+#: A grid key that is a scheme of Table 1 (:data:`~experiments.config.SCHEMES`), not a field.
+SCHEME = "scheme"
+
+#: Joins the fields of a grid key that varies them together: ``"a+b" = [[a1, b1], ...]``.
+COUPLED = "+"
 Mode = Literal["processes", "memory", "inprocess"]
 
 
@@ -90,11 +98,22 @@ class SweepSpec(BaseModel):
             raise ValueError("scheduler is for executor = \"dask\"")
         return self
 
+    @property
+    def dimensions(self) -> list[tuple[str, ...]]:
+        """The grid's dimensions, each the fields it sets (several, for ``"a+b"``)."""
+        return [tuple(key.split(COUPLED)) for key in self.grid]
+
+    @property
+    def fields(self) -> list[str]:
+        """Every field the grid sets, in order: the columns of its cells."""
+        return [f for dim in self.dimensions for f in dim]
+
     def cells(self) -> list[dict[str, Any]]:
-        """Every combination of the grid's values, as dotted overrides."""
-        keys = list(self.grid)
-        return [dict(zip(keys, values, strict=True))
-                for values in itertools.product(*(self.grid[k] for k in keys))]
+        """Every combination of the grid's values, as dotted overrides (and ``scheme``)."""
+        choices = [[_coupled(dim, v) for v in self.grid[key]]
+                   for key, dim in zip(self.grid, self.dimensions, strict=True)]
+        return [{k: v for part in parts for k, v in part.items()}
+                for parts in itertools.product(*choices)]
 
     @property
     def metrics(self) -> tuple[str, ...]:
@@ -104,7 +123,7 @@ class SweepSpec(BaseModel):
     @property
     def columns(self) -> list[str]:
         """The header of results.csv."""
-        return ["cell", "config_hash", *self.grid, "seed", *self.metrics,
+        return ["cell", "config_hash", *self.fields, "seed", *self.metrics,
                 *(f"links_{k}" for k in LINK_COUNTS), "late_actions", "wall_s"]
 
 
@@ -120,6 +139,12 @@ def load_sweep(path: Path, **overrides: Any) -> SweepSpec:
     for key, values in spec.grid.items():
         if not values:
             raise ConfigError(f"{path}: grid.{key} has no values")
+        parts = key.split(COUPLED)
+        bad = [v for v in values if len(parts) > 1 and (
+            not isinstance(v, list) or len(v) != len(parts))]
+        if bad:
+            raise ConfigError(f"{path}: grid.{key} varies {len(parts)} fields together: each "
+                              f"value is a list of {len(parts)} (got {bad[0]!r})")
     for cell in spec.cells():
         cfg = cell_config(spec, cell, str(path))
         if spec.mode == "inprocess" and (cfg.scenario != "honeypot" or not cfg.network.ideal):
@@ -132,13 +157,20 @@ def load_sweep(path: Path, **overrides: Any) -> SweepSpec:
 
 def cell_config(spec: SweepSpec, cell: dict[str, Any], source: str = "sweep"
                 ) -> ExperimentConfig:
-    """The experiment config of one cell."""
+    """The experiment config of one cell (a ``scheme`` in it applied last)."""
     data = json.loads(json.dumps(spec.base))
     for key, value in cell.items():
-        set_dotted(data, key, value)
+        if key != SCHEME:
+            set_dotted(data, key, value)
     data["seed"] = spec.first_seed
     data["episodes"] = spec.seeds
-    return build_config(data, f"{source} cell {cell}")
+    cfg = build_config(data, f"{source} cell {cell}")
+    return cfg.with_scheme(cell[SCHEME]) if SCHEME in cell else cfg
+
+
+def _coupled(fields: tuple[str, ...], value: Any) -> dict[str, Any]:
+    """One value of a grid dimension as the overrides it makes."""
+    return {fields[0]: value} if len(fields) == 1 else dict(zip(fields, value, strict=True))
 
 
 def cell_id(cell: dict[str, Any]) -> str:
@@ -314,7 +346,7 @@ def plot_sweep(spec: SweepSpec, results: Path, out: Path) -> list[Path]:
         rows = list(csv.DictReader(fh))
     if not rows:
         return []
-    dims = [d for d in spec.grid if d in rows[0]]
+    dims = [d for d in spec.dimensions if all(f in rows[0] for f in d)]
     varying = [m for m in spec.metrics if m in rows[0] and len({r[m] for r in rows}) > 1]
     panels = [(m, TITLES.get(m, m)) for m in varying[:4]]
     if not panels:
@@ -324,32 +356,48 @@ def plot_sweep(spec: SweepSpec, results: Path, out: Path) -> list[Path]:
     for dim in dims:
         others = [d for d in dims if d != dim]
         group = others[0] if others else None
-        xs = sorted({r[dim] for r in rows}, key=_order)
+        xs = sorted({_at(r, dim) for r in rows}, key=_orders)
         fig, axes = plt.subplots(1, len(panels), figsize=(4 * len(panels), 3.8), dpi=110,
                                  squeeze=False)
         axes = axes[0]
         for ax, (metric, label) in zip(axes, panels, strict=True):
-            for g in sorted({r[group] for r in rows} if group else {""}, key=_order):
+            for g in sorted({_at(r, group) for r in rows} if group else {()}, key=_orders):
                 ys = []
                 for x in xs:
-                    sel = [r for r in rows if r[dim] == x and (not group or r[group] == g)]
+                    sel = [r for r in rows if _at(r, dim) == x and (
+                        not group or _at(r, group) == g)]
                     vals = [v for v in (_num(r[metric]) for r in sel) if v is not None]
                     ys.append(float(np.mean(vals)) if vals else np.nan)
-                ax.plot(range(len(xs)), ys, "o-", label=f"{group.rsplit('.', 1)[-1]}={g}"
+                ax.plot(range(len(xs)), ys, "o-", label=f"{_name(group)}={'/'.join(g)}"
                         if group else None)
-            ax.set_xticks(range(len(xs)), xs, rotation=30)
-            ax.set_xlabel(dim.rsplit(".", 1)[-1])
+            ax.set_xticks(range(len(xs)), ["/".join(x) for x in xs], rotation=30)
+            ax.set_xlabel(_name(dim))
             ax.set_title(label)
             ax.grid(alpha=0.3)
         if group:
             axes[0].legend(fontsize=7)
-        fig.suptitle(f"{scenario} vs {dim} (mean over seeds and the other dimensions)")
+        fig.suptitle(f"{scenario} vs {'/'.join(dim)} (mean over seeds and the other "
+                     f"dimensions)")
         fig.tight_layout()
-        path = out / f"sweep_{dim.rsplit('.', 1)[-1]}.png"
+        path = out / f"sweep_{'_'.join(d.rsplit('.', 1)[-1] for d in dim)}.png"
         fig.savefig(path)
         plt.close(fig)
         paths.append(path)
     return paths
+
+
+def _at(row: dict[str, str], dim: tuple[str, ...]) -> tuple[str, ...]:
+    """A results row's value of a dimension."""
+    return tuple(row[f] for f in dim)
+
+
+def _name(dim: tuple[str, ...]) -> str:
+    """A dimension's short name: its fields' last parts."""
+    return "/".join(f.rsplit(".", 1)[-1] for f in dim)
+
+
+def _orders(values: tuple[str, ...]) -> tuple[tuple[int, float | str], ...]:
+    return tuple(_order(v) for v in values)
 
 
 def _num(text: str) -> float | None:

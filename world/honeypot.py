@@ -15,8 +15,10 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import NDArray
 
+from agents.seeding import run_seeds
 from comms.payload import Field, Payload, Schema
 from world import dynamics as dyn
+from world import sensing
 from world.params import WorldParams
 
 SCHEMA_NAME = "honeypot"
@@ -71,6 +73,7 @@ class HoneypotWorld:
         self.dt_s = params.dt_s
         self._initial = dyn.initial(params, batch=1)
         self.state = self._initial
+        self._noise: NDArray[np.float64] | None = None
 
     @property
     def tick(self) -> int:
@@ -78,15 +81,24 @@ class HoneypotWorld:
         return self.state.tick
 
     def reset(self, seed: int) -> None:
-        """Back to t = 0 (the world itself draws nothing: the randomness is the agents')."""
+        """Back to t = 0; the episode's sensing noise, if the decoys sense with noise (the
+        dynamics draw nothing: the rest of the randomness is the agents')."""
         self.state = self._initial
+        self._noise = sensing.draws(self.params, run_seeds(seed, self.n_agents).world)
 
     def observe(self, agent: int) -> Payload:
-        """What decoy ``agent`` senses: the HVA, the honeypot, its FT and its attacker."""
+        """What decoy ``agent`` senses: the HVA, the honeypot, its FT and its attacker
+        (with noise: :mod:`world.sensing`)."""
         s = self.state
-        return {"ship": s.ship[0], "honeypot": s.honeypot[0], "ft": s.ft[0, agent],
-                "heading": int(s.ft_heading[0, agent]), "attacker": s.attacker[0, agent],
-                "gamma": float(s.gamma[0, agent]), "los": float(s.los[0, agent])}
+        obs: Payload = {
+            "ship": s.ship[0], "honeypot": s.honeypot[0], "ft": s.ft[0, agent],
+            "heading": int(s.ft_heading[0, agent]), "attacker": s.attacker[0, agent],
+            "gamma": float(s.gamma[0, agent]), "los": float(s.los[0, agent])}
+        if self._noise is not None:
+            ship, attacker, gamma, los = sensing.sensed(s, self._noise[s.tick][None])
+            obs |= {"ship": ship[0, agent], "attacker": attacker[0, agent],
+                    "gamma": float(gamma[0, agent]), "los": float(los[0, agent])}
+        return obs
 
     def step(self, actions: Sequence[Payload | None]) -> None:
         """Every FT takes its decoy's heading (a late decoy's FT keeps its own)."""

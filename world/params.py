@@ -93,6 +93,14 @@ class WorldParams(BaseModel):
     turn_limits_deg: tuple[float, ...] | None = Field(
         None, description="heterogeneous decoys: each decoy's max heading change, decoy 0 "
         "first (None: turn_limit_deg for every decoy)")
+    sensing_sigma_m: float = Field(
+        0.0, ge=0.0, le=10_000.0, description="noisy sensing: std of the Gaussian noise on "
+        "each coordinate of the HVA's and its attacker's positions as a decoy senses them "
+        "(0: exact, the paper's)")
+    sensing_sigma_deg: float = Field(
+        0.0, ge=0.0, le=180.0, description="noisy sensing: std of the Gaussian noise on its "
+        "attacker's heading and line of sight as a decoy senses them (0: exact, the "
+        "paper's)")
 
     @model_validator(mode="after")
     def _check(self) -> WorldParams:
@@ -110,6 +118,11 @@ class WorldParams(BaseModel):
                 raise ValueError(f"{name} needs one value in (0, {top:g}] per decoy "
                                  f"({self.n_agents}), got {list(values)}")
         return self
+
+    @property
+    def noisy_sensing(self) -> bool:
+        """Whether decoys sense with noise (:mod:`world.sensing`)."""
+        return self.sensing_sigma_m > 0.0 or self.sensing_sigma_deg > 0.0
 
     @property
     def ft_speed_factors(self) -> NDArray[np.float64]:

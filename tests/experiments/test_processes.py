@@ -68,6 +68,27 @@ async def test_full_episode_over_processes_equals_in_process(
 
 @pytest.mark.slow
 @pytest.mark.timeout(120)
+async def test_noisy_sensing_over_processes_equals_in_process(tmp_path: Path,
+                                                              run_id: str) -> None:
+    """Each decoy senses the HVA and its attacker with its own noise (and so forecasts
+    nothing): the world and 4 decoy processes give the batch runner's episode exactly."""
+    cfg = ExperimentConfig.model_validate({"seed": 11, "world": {
+        "max_time_s": 12.0, "sensing_sigma_m": 15.0, "sensing_sigma_deg": 0.3}})
+    assert (await launch(cfg, LaunchOptions(out=tmp_path, run_id=run_id))).complete
+    trace, _ = read_trace(tmp_path / "trace.csv", cfg.world, cfg.learner, 11)
+    ref = run_inprocess(cfg.world, cfg.learner, [11])
+    exact = run_inprocess(cfg.world.model_copy(update={"sensing_sigma_m": 0.0,
+                                                       "sensing_sigma_deg": 0.0}),
+                          cfg.learner, [11])
+    for name in ("ft", "heading", "reward", "max_avg_regret"):
+        assert np.array_equal(getattr(trace, name), getattr(ref, name), equal_nan=True), name
+    assert not np.array_equal(ref.reward, exact.reward, equal_nan=True)  # the noise acts
+    decisions = pd.read_csv(tmp_path / "decisions.csv")
+    assert not decisions[[f"forecast_{j}" for j in range(4)]].eq(1).any().any()
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(120)
 async def test_tasks_mode_hosts_several_decoys_per_process(tmp_path: Path, run_id: str) -> None:
     cfg = ExperimentConfig.model_validate({"seed": 4, "world": {"max_time_s": 2.0}})
     result = await launch(cfg, LaunchOptions(out=tmp_path, run_id=run_id, agents_per_process=3))

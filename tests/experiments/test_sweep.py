@@ -64,11 +64,36 @@ def test_in_process_sweeps(tmp_path: Path) -> None:
     assert len(df) == 6 and df["reached"].all()
 
 
+def test_schemes_and_fields_varied_together_are_dimensions(tmp_path: Path) -> None:
+    """``scheme`` is one of Table 1's schemes; ``"a+b"`` varies two fields together."""
+    spec = tmp_path / "n.toml"
+    spec.write_text('mode = "inprocess"\nseeds = 2\n[base]\nworld = { max_time_s = 3.0 }\n'
+                    '[grid]\n"world.sensing_sigma_m+world.sensing_sigma_deg" = '
+                    '[[0.0, 0.0], [20.0, 0.5]]\nscheme = ["non_cooperative", "rm_rho_0.95"]\n')
+    cells = load_sweep(spec).cells()
+    assert cells[1] == {"world.sensing_sigma_m": 0.0, "world.sensing_sigma_deg": 0.0,
+                        "scheme": "rm_rho_0.95"}
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "o")]) == 0
+    df = pd.read_csv(tmp_path / "o" / "results.csv")
+    assert len(df) == 8 and set(df["scheme"]) == {"non_cooperative", "rm_rho_0.95"}
+    assert set(zip(df["world.sensing_sigma_m"], df["world.sensing_sigma_deg"],
+                   strict=True)) == {(0.0, 0.0), (20.0, 0.5)}
+    assert (tmp_path / "o" / "sweep_sensing_sigma_m_sensing_sigma_deg.png").exists()
+    spec.write_text('[grid]\n"world.sensing_sigma_m+world.sensing_sigma_deg" = [1.0]\n')
+    with pytest.raises(ConfigError, match="each value is a list of 2"):
+        load_sweep(spec)
+    spec.write_text('[grid]\nscheme = ["rm_rho_0.5"]\n')
+    with pytest.raises(ConfigError, match=r"unknown scheme 'rm_rho_0\.5'"):
+        load_sweep(spec)
+
+
 def test_the_default_sweep_is_valid() -> None:
     spec = load_sweep(Path(__file__).parents[2] / "experiments" / "default_sweep.toml")
     assert len(spec.cells()) == 36
     assert len(load_sweep(Path(__file__).parents[2] / "experiments" / "bearing_sweep.toml")
                .cells()) == 13
+    assert len(load_sweep(Path(__file__).parents[2] / "experiments" / "noise_sweep.toml")
+               .cells()) == 12
 
 
 def test_a_cell_is_reused_only_with_the_same_resolved_configuration(
