@@ -47,6 +47,7 @@ from comms.messages import (
     LinkReport,
     Message,
     Observation,
+    Progress,
     Relayed,
     Resend,
     Share,
@@ -222,6 +223,8 @@ class AgentProcess:
             elif isinstance(msg, Start):
                 self._cpu_mark = process_cpu_s()
                 log.debug("%s", msg)
+            elif isinstance(msg, Progress):
+                pass  # for the launcher and watchers
             elif msg is not None:
                 self.stats.rejected["wrong_kind"] += 1
 

@@ -1,4 +1,5 @@
-"""``decoynet replay``: recompute a recorded multi-process run in this process, bit for bit.
+"""Any scenario played in this process: ``decoynet replay`` recomputes a recorded run bit
+for bit, and :func:`play_lockstep` runs one in lock-step on the paper's network.
 
 A run's world records, beside its trace, every action it received (``decisions.csv``, in
 time or late): which share of each peer the agent acted on (the peer, the tick of that
@@ -15,6 +16,7 @@ from __future__ import annotations
 
 import csv
 import io
+import itertools
 import json
 import tempfile
 from dataclasses import dataclass, field
@@ -60,7 +62,7 @@ class Decided:
     joined: bool
     checkpoint_tick: int
     stale_peers: int
-    outputs: tuple[str, ...]  # its action and report, as text
+    outputs: tuple[str, ...] | None  # its action and report, as text (None: unchecked)
     heard: tuple[tuple[int, int, bool], ...]
 
 
@@ -170,47 +172,57 @@ class _Episode:
 
 
 class Replay:
-    """Plays a recorded run again, writing its trace to ``trace``."""
+    """Plays a run in this process, writing its trace to ``trace_path``: as ``decided``
+    records it (episode → (tick, agent) → what the agent acted on), or, with ``decided``
+    None, in lock-step on the paper's network (every agent acts at every tick on every
+    peer's share of that tick)."""
 
-    def __init__(self, rec: Recorded, trace_path: Path) -> None:
-        cfg = rec.cfg
-        self.rec = rec
+    def __init__(self, cfg: ExperimentConfig, run_id: str, trace_path: Path,
+                 decided: dict[int, dict[tuple[int, int], Decided]] | None) -> None:
         self.world: World = cfg.plugin.world(cfg.world)
         self.n = self.world.n_agents
-        self.info: Info = run_info(cfg, rec.run_id, self.world)
+        self.info: Info = run_info(cfg, run_id, self.world)
+        self.decided = decided
         self.trace = TraceWriter(trace_path, self.world.schema, self.n, self.world.dt_s,
                                  ages=not cfg.network.ideal)
         self.members: dict[int, _Member] = {}
         self.actions = self.on_time = 0
 
-    def run(self) -> None:
-        """Every recorded episode, for as many ticks as it was played."""
+    def run(self, ticks: list[int | None]) -> None:
+        """Episode ``e`` for ``ticks[e]`` ticks (None: until the world says it is done)."""
         try:
-            for e, ticks in enumerate(self.rec.ticks):
-                self._episode(e, ticks)
-            extra = sorted((e, t) for e, rows in self.rec.decided.items() for t, _ in rows
-                           if e >= len(self.rec.ticks) or t >= self.rec.ticks[e])
+            for e, played in enumerate(ticks):
+                self._episode(e, played)
+            extra = sorted((e, t) for e, rows in (self.decided or {}).items() for t, _ in rows
+                           if e >= len(ticks) or t >= (ticks[e] or 0))
             if extra:
                 raise stop(*extra[0], "an action for a tick the world never played")
         finally:
             self.trace.close()
 
-    def _episode(self, e: int, ticks: int) -> None:
-        decided = self.rec.decided.get(e, {})
+    def _episode(self, e: int, ticks: int | None) -> None:
+        decided = {} if self.decided is None else self.decided.get(e, {})
         ep = _Episode(e, decided)
         for d in decided.values():
             ep.needed |= {(p, t) for p, t, ahead in d.heard if not ahead}
         ep.checkpoints = {(i, d.checkpoint_tick) for (_, i), d in decided.items()
                           if d.checkpoint_tick >= 0}
         self.world.reset(self.info.seed + e)
-        for tick in range(ticks):
+        for tick in range(ticks) if ticks is not None else itertools.count():
             if self._tick(ep, tick):
                 break
+
+    def _rows(self, ep: _Episode, tick: int) -> dict[int, Decided]:
+        """What each agent that acted at ``tick`` acted on."""
+        if self.decided is None:
+            return {i: Decided(True, tick == 0 and ep.index == 0, -1, 0, None, tuple(
+                (j, tick, False) for j in range(self.n) if j != i)) for i in range(self.n)}
+        return {i: d for i in range(self.n) if (d := ep.decided.get((tick, i))) is not None}
 
     def _tick(self, ep: _Episode, tick: int) -> bool:
         """Play one tick as the world did; whether the episode ended at it."""
         obs = [wired(self.world.observe(i)) for i in range(self.n)]
-        rows = {i: d for i in range(self.n) if (d := ep.decided.get((tick, i))) is not None}
+        rows = self._rows(ep, tick)
         for i, d in rows.items():
             self._begin(ep, tick, i, d)
         for p in range(self.n):
@@ -269,7 +281,8 @@ class Replay:
             tick=tick, agent=i, data=wired(decision.action), report=wired(decision.report),
             stale_peers=d.stale_peers, heard=d.heard, link_events=())
         cells = output_cells(schema, action)
-        for col, ours, theirs in zip(output_columns(schema), cells, d.outputs, strict=True):
+        for col, ours, theirs in zip(output_columns(schema), cells, d.outputs or cells,
+                                     strict=True):
             if ours != theirs:
                 raise stop(ep.index, tick, f"agent {i}'s {col} replays as {ours!r}, recorded "
                            f"{theirs!r} (in decisions.csv)")
@@ -340,8 +353,8 @@ def replay(run_dir: Path) -> ReplayResult:
     rec = read_run(run_dir)
     with tempfile.TemporaryDirectory() as tmp:
         trace_path = Path(tmp) / "trace.csv"
-        play = Replay(rec, trace_path)
-        play.run()
+        play = Replay(rec.cfg, rec.run_id, trace_path, rec.decided)
+        play.run(list[int | None](rec.ticks))
         differs = first_difference(trace_path, run_dir / "trace.csv")
         if differs is not None:
             raise ReplayError(differs)
@@ -365,3 +378,17 @@ def _metrics(cfg: ExperimentConfig, trace_path: Path, run_dir: Path, tmp: Path
             raise ReplayError(f"{recorded_path}: the replayed metrics differ from the "
                               f"recorded ones although the traces are equal")
     return episodes
+
+
+def play_lockstep(cfg: ExperimentConfig, out: Path) -> list[dict[str, Any]]:
+    """Run ``cfg`` in lock-step on the paper's network in this process, without messages:
+    the same world and agents as a run over Zenoh, the same trace (``out/trace.csv``) and
+    metrics, at the speed of the scenario's own code. Returns the metrics per episode."""
+    if not cfg.network.ideal:
+        raise ReplayError("a lock-step run in process plays the paper's network only (a "
+                          "complete, lossless graph); run other networks with decoynet run")
+    out.mkdir(parents=True, exist_ok=True)
+    Replay(cfg, "inprocess", out / "trace.csv", None).run([None] * cfg.episodes)
+    measure = cfg.plugin.metrics
+    return [] if measure is None else measure(cfg.world, cfg.learner, out / "trace.csv",
+                                              cfg.seed)

@@ -20,8 +20,10 @@ A sweep file::
 
 Every cell of the grid (the product of the lists) runs as world + agent processes over
 Zenoh (``mode = "processes"``), as the same world and agents in one process over the
-in-memory transport (``"memory"``: the same network and faults, no Zenoh), or, for the
-honeypot on the paper's network, through the vectorised batch runner (``"inprocess"``).
+in-memory transport (``"memory"``: the same network and faults, no Zenoh), or, on the
+paper's network, in process without messages (``"inprocess"``: the honeypot through its
+vectorised batch runner, any other scenario in lock-step, :func:`~experiments.replay.
+play_lockstep`).
 Each finished cell appends its rows (one
 per episode) to ``results.csv`` with the hash of its resolved configuration, so that an
 interrupted sweep, run again, skips the cells it finished with the same configuration,
@@ -36,6 +38,7 @@ import hashlib
 import itertools
 import json
 import sys
+import tempfile
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -59,6 +62,7 @@ from experiments.inprocess import run_inprocess
 from experiments.metrics import episode_metrics
 from experiments.processes import LAUNCHER_LOOP, LaunchOptions, launch, run_in_memory
 from experiments.records import csv_text, write_atomic
+from experiments.replay import play_lockstep
 from experiments.scenarios import resolve
 
 #: Columns of results.csv that are neither a grid dimension nor a metric.
@@ -82,8 +86,9 @@ class SweepSpec(BaseModel):
     agents_per_process: int = Field(1, ge=1)
     mode: Mode = Field(
         "processes", description="world + agent processes over Zenoh; the same in one "
-        "process over the in-memory transport (memory); or the honeypot's vectorised batch "
-        "runner (inprocess: seeds in one batch, the paper's network only)")
+        "process over the in-memory transport (memory); or in process without messages, on "
+        "the paper's network only (inprocess: the honeypot's seeds in one vectorised batch, "
+        "other scenarios in lock-step)")
     executor: ExecutorName = Field(
         "local", description="run the cells one after another here, or as Dask tasks")
     scheduler: str | None = Field(
@@ -147,9 +152,9 @@ def load_sweep(path: Path, **overrides: Any) -> SweepSpec:
                               f"value is a list of {len(parts)} (got {bad[0]!r})")
     for cell in spec.cells():
         cfg = cell_config(spec, cell, str(path))
-        if spec.mode == "inprocess" and (cfg.scenario != "honeypot" or not cfg.network.ideal):
-            raise ConfigError(f"{path}: cell {cell}: mode \"inprocess\" is the honeypot's "
-                              "batch runner on the paper's network; use mode = \"memory\"")
+        if spec.mode == "inprocess" and not cfg.network.ideal:
+            raise ConfigError(f"{path}: cell {cell}: mode \"inprocess\" runs on the paper's "
+                              "network only; use mode = \"memory\"")
         if cfg.scenario != spec.base.get("scenario", "honeypot"):
             raise ConfigError(f"{path}: cell {cell}: the scenario is set in [base]")
     return spec
@@ -195,10 +200,13 @@ def run_cell(spec: SweepSpec, cell: dict[str, Any], out: Path) -> list[list[str]
     t0 = time.monotonic()
     links: dict[str, Any] = {}
     late: list[Any] = []
-    if spec.mode == "inprocess":
+    if spec.mode == "inprocess" and cfg.scenario == "honeypot":
         seeds = list(range(spec.first_seed, spec.first_seed + spec.seeds))
         episodes = [e.as_dict() for e in episode_metrics(
             cfg.world, run_inprocess(cfg.world, cfg.learner, seeds))]
+    elif spec.mode == "inprocess":
+        with tempfile.TemporaryDirectory() as tmp:
+            episodes = play_lockstep(cfg, Path(tmp))
     else:
         name = "cell-" + "-".join(str(v) for v in cell.values()).replace("/", "_")
         where = out / "runs" / name

@@ -485,9 +485,13 @@ class WorldNode:
 
 async def _until(when: float) -> None:
     """Return at :func:`clock` time ``when``, to a few microseconds: event-loop timers round
-    to the millisecond, so the last stretch is spun."""
+    to the millisecond, so the last stretch is slept in the thread (the kernel's timers
+    are finer) and only its last tenth of a millisecond spun."""
     early = when - clock() - 0.0015
     if early > 0:
         await asyncio.sleep(early)
+    rest = when - clock() - 0.0001
+    if rest > 0:
+        time.sleep(rest)
     while clock() < when:
         pass

@@ -56,6 +56,7 @@ async def test_full_episode_over_processes_equals_in_process(
         assert np.array_equal(getattr(trace, name), getattr(ref, name), equal_nan=True), name
     metrics = json.loads((tmp_path / "metrics.json").read_text())
     assert metrics["seed"] == 21 and metrics["complete"] is True
+    assert metrics["rejected"] == {}  # a clean run refuses nothing (the progress lines too)
     assert metrics["episodes"][0]["reached"] is True
     procs = json.loads((tmp_path / "processes.json").read_text())
     assert set(procs) == {"launcher", "world", "agent-0", "agent-1", "agent-2", "agent-3"}

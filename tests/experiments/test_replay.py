@@ -14,7 +14,7 @@ import pytest
 
 from experiments.config import ExperimentConfig
 from experiments.processes import LaunchOptions, launch, run_in_memory
-from experiments.replay import ReplayError, replay
+from experiments.replay import ReplayError, play_lockstep, replay
 
 REALTIME_LOSSY = {
     "seed": 5, "world": {"max_time_s": 15.0},
@@ -123,3 +123,21 @@ async def test_a_trace_cut_short_is_refused_where_it_ends(recorded: Path) -> Non
 def test_a_folder_that_is_not_a_run_is_named(tmp_path: Path) -> None:
     with pytest.raises(ReplayError, match=r"no config\.toml there"):
         replay(tmp_path)
+
+
+@pytest.mark.parametrize("settings", [
+    {"scenario": "matrix", "world": {"game": "shapley", "rounds": 300},
+     "learner": {"variant": "conditional"}},
+    {"seed": 4, "world": {"max_time_s": 5.0}},
+    {"scenario": "pettingzoo"},
+])
+async def test_a_lock_step_run_in_process_without_messages_gives_the_same_trace(
+        tmp_path: Path, settings: dict[str, object]) -> None:
+    """:func:`play_lockstep` (what sweeps run in process for any scenario) writes the trace
+    that the world and agent processes write over a network, line for line."""
+    cfg = ExperimentConfig.model_validate({**settings, "episodes": 2})
+    assert (await run_in_memory(cfg, tmp_path / "net")).complete
+    episodes = play_lockstep(cfg, tmp_path / "direct")
+    assert (tmp_path / "direct" / "trace.csv").read_text() == (
+        tmp_path / "net" / "trace.csv").read_text()
+    assert episodes == json.loads((tmp_path / "net" / "metrics.json").read_text())["episodes"]
