@@ -94,6 +94,8 @@ def test_the_default_sweep_is_valid() -> None:
                .cells()) == 13
     assert len(load_sweep(Path(__file__).parents[2] / "experiments" / "noise_sweep.toml")
                .cells()) == 12
+    assert len(load_sweep(Path(__file__).parents[2] / "experiments" / "crm_sweep.toml")
+               .cells()) == 10
 
 
 def test_a_cell_is_reused_only_with_the_same_resolved_configuration(
