@@ -117,11 +117,19 @@ def ship_velocity(params: WorldParams) -> F64:
     return np.array([0.0, params.ship_speed_mps])
 
 
+@functools.cache
+def ft_velocities(params: WorldParams) -> F64:
+    """Each decoy's FT velocity per heading, ``fᵢ·v·(cos θ_k, sin θ_k)``, ``(N, K, 2)``."""
+    speed = params.ship_speed_mps * params.ft_speed_factors
+    table: F64 = speed[:, None, None] * unit(heading_angles(params))[None, :, :]
+    table.setflags(write=False)
+    return table
+
+
 def ft_velocity(params: WorldParams, heading: I64) -> F64:
     """FT velocities ``fᵢ·v·(cos θ, sin θ)`` for heading indices ``(..., N)`` (``fᵢ``: decoy
-    i's speed factor)."""
-    speed = params.ship_speed_mps * params.ft_speed_factors[:, None]
-    velocity: F64 = speed * unit(heading_angles(params)[heading])
+    i's speed factor), from :func:`ft_velocities`."""
+    velocity: F64 = ft_velocities(params)[np.arange(params.n_agents), heading]
     return velocity
 
 
