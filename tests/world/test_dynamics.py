@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from world import dynamics as dyn
-from world.geometry import wrap
+from world.geometry import unit, wrap
 from world.params import WorldParams
 
 
@@ -138,3 +138,12 @@ def test_params_reject_bad_values() -> None:
         WorldParams(curved_heading_error_deg=(50.0, 40.0))
     with pytest.raises(ValueError, match="extra"):
         WorldParams(bogus=1)  # type: ignore[call-arg]
+
+
+def test_ft_velocities_come_from_the_table_bit_for_bit() -> None:
+    """The cached table gives what ``fᵢ·v·(cos θ, sin θ)`` computes, for any speed factors."""
+    params = WorldParams(speed_factors=(0.6, 1.0, 1.3, 1.0))
+    headings = np.random.default_rng(0).integers(0, params.n_headings, (50, 4))
+    speed = params.ship_speed_mps * params.ft_speed_factors[:, None]
+    expected = speed * unit(dyn.heading_angles(params)[headings])
+    assert np.array_equal(dyn.ft_velocity(params, headings), expected)
