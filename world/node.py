@@ -356,6 +356,8 @@ class WorldNode:
         if check(msg.data, self.schema.action) or check(msg.report, self.schema.report,
                                                          partial=True):
             return "bad_payload"
+        if any(p >= self.n_agents or p == msg.agent or t > msg.tick for p, t, _ in msg.heard):
+            return "bad_heard"  # a peer the run lacks, itself, or a share from its future
         return None
 
     async def _collect(self, episode: int, tick: int, deadline: float,

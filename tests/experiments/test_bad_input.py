@@ -46,6 +46,9 @@ def _garbage(keys: Keys, rng: random.Random) -> list[tuple[str, bytes]]:
         encode(obs.model_copy(update={"data": {**obs.data, "heading": 400}})),
         encode(state.model_copy(update={"data": {"ft": np.zeros(2)}})),
         encode(honeypot_action(0, 2, 1, 999)),
+        # What it acted on, impossible: a peer the run lacks, a share from its future.
+        encode(honeypot_action(0, 2, 1, 3).model_copy(update={"heard": ((7, 1, False),)})),
+        encode(honeypot_action(0, 2, 1, 3).model_copy(update={"heard": ((2, 9, True),)})),
     ]
     n = 4
     every_key = [keys.info, keys.control, *(keys.obs(i) for i in range(n)),
@@ -96,7 +99,7 @@ async def test_garbage_everywhere_changes_nothing(tmp_path: Path, free_endpoint:
     for reason in ("msgpack", "schema", "kind", "version", "oversized", "wrong_kind",
                    "wrong_key"):
         assert world[reason] > 0, reason
-    assert world["bad_payload"] > 0
+    assert world["bad_payload"] > 0 and world["bad_heard"] > 0
     decoys = report.rejected_by_decoys
     for reason in ("msgpack", "schema", "wrong_key", "wrong_schema", "bad_payload"):
         assert decoys[reason] > 0, reason
