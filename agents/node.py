@@ -140,7 +140,6 @@ class AgentProcess:
         self.info: Info | None = None
         self.schema: Schema | None = None
         self.network = NetworkParams()
-        self._ideal = True
         self._hosted: dict[int, _Hosted] = {}
         self._adjacency: tuple[Adjacency, dict[tuple[int, int], dict[str, object]]] | None = None
         self._inboxes: dict[tuple[int, int], Inbox] = {}
@@ -270,8 +269,7 @@ class AgentProcess:
             raise BadAssignment(f"agents {bad} requested, but the run has {msg.n_agents} "
                                 f"(ids 0..{msg.n_agents - 1})")
         self.network = NetworkParams.model_validate(msg.network)
-        self._ideal = self.network.ideal
-        if not self._ideal:
+        if not self.network.ideal:
             self._adjacency = adjacency(self.network.topology, msg.n_agents, msg.seed)
         self._hosted = {i: _Hosted(i, self.make_agent(msg, i)) for i in self.ids}
         self.schema = self._hosted[self.ids[0]].agent.schema

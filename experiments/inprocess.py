@@ -118,13 +118,14 @@ class _Team:
         n = world.n_agents
         self.groups = ([np.arange(n, dtype=np.int64)] if noise is None
                        else [np.array([i], dtype=np.int64) for i in range(n)])
-        self.memories = [decoy.start(learner, world, self._view(state, g), g,
-                                     initial_noise[:, g]) for g in self.groups]
+        self.memories = [decoy.start(learner, world, view, g, initial_noise[:, g])
+                         for view, g in zip(self._views(state), self.groups, strict=True)]
 
-    def _view(self, state: dyn.WorldState, agents: NDArray[np.int64]) -> dyn.WorldState:
+    def _views(self, state: dyn.WorldState) -> list[dyn.WorldState]:
+        """The state as each group knows it."""
         if self.noise is None:
-            return state
-        return sensing.view(state, self.noise[:, state.tick], int(agents[0]))
+            return [state]
+        return sensing.views(state, self.noise[:, state.tick])
 
     def choose(self, uniforms: F64) -> NDArray[np.int64]:
         """Every decoy's heading ``(B, N)`` from this tick's uniforms ``(B, N)``."""
@@ -134,9 +135,9 @@ class _Team:
     def learn(self, headings: NDArray[np.int64], state: dyn.WorldState) -> decoy.StepReport:
         """Algorithm 1 steps 4–7 for every decoy, after the world stepped to ``state``."""
         reports = []
-        for k, g in enumerate(self.groups):
+        for k, (view, g) in enumerate(zip(self._views(state), self.groups, strict=True)):
             self.memories[k], report = decoy.learn(self.learner, self.world, self.memories[k],
-                                                   headings[:, g], self._view(state, g))
+                                                   headings[:, g], view)
             reports.append(report)
         if len(reports) == 1:
             return reports[0]

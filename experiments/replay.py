@@ -215,7 +215,7 @@ class Replay:
     def _rows(self, ep: _Episode, tick: int) -> dict[int, Decided]:
         """What each agent that acted at ``tick`` acted on."""
         if self.decided is None:
-            return {i: Decided(True, tick == 0 and ep.index == 0, -1, 0, None, tuple(
+            return {i: Decided(True, False, -1, 0, None, tuple(
                 (j, tick, False) for j in range(self.n) if j != i)) for i in range(self.n)}
         return {i: d for i in range(self.n) if (d := ep.decided.get((tick, i))) is not None}
 

@@ -95,9 +95,11 @@ class HoneypotWorld:
             "heading": int(s.ft_heading[0, agent]), "attacker": s.attacker[0, agent],
             "gamma": float(s.gamma[0, agent]), "los": float(s.los[0, agent])}
         if self._noise is not None:
-            ship, attacker, gamma, los = sensing.sensed(s, self._noise[s.tick][None])
-            obs |= {"ship": ship[0, agent], "attacker": attacker[0, agent],
-                    "gamma": float(gamma[0, agent]), "los": float(los[0, agent])}
+            ship, attacker, gamma, los = sensing.sensed(
+                s.ship[0], s.attacker[0, agent], s.gamma[0, agent], s.los[0, agent],
+                self._noise[s.tick, agent])
+            obs |= {"ship": ship, "attacker": attacker, "gamma": float(gamma),
+                    "los": float(los)}
         return obs
 
     def step(self, actions: Sequence[Payload | None]) -> None:

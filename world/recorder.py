@@ -62,7 +62,7 @@ def decision_columns(schema: Schema, n_agents: int) -> tuple[str, ...]:
             *(f"forecast_{j}" for j in range(n_agents)))
 
 
-def ages(action: Action, n_agents: int) -> list[int]:
+def ages_of(action: Action, n_agents: int) -> list[int]:
     """Per agent, how many ticks old the share ``action`` was taken on is (0: its own
     agent, -1: never heard)."""
     out = [-1] * n_agents
@@ -72,16 +72,15 @@ def ages(action: Action, n_agents: int) -> list[int]:
     return out
 
 
-def decision_row(schema: Schema, action: Action, on_time: bool, n_agents: int) -> list[Any]:
-    """``action``'s row of ``decisions.csv``."""
+def decision_row(action: Action, on_time: bool, cells: list[str], n_agents: int) -> list[Any]:
+    """``action``'s row of ``decisions.csv`` (``cells``: its :func:`output_cells`)."""
     heard: list[Any] = [-1] * n_agents
     forecast: list[Any] = [0] * n_agents
     heard[action.agent] = forecast[action.agent] = ""
     for peer, tick, said_ahead in action.heard:
         heard[peer], forecast[peer] = tick, int(said_ahead)
     return [action.episode, action.tick, action.agent, int(on_time), int(action.joined),
-            action.checkpoint_tick, action.stale_peers, *output_cells(schema, action),
-            *heard, *forecast]
+            action.checkpoint_tick, action.stale_peers, *cells, *heard, *forecast]
 
 
 def trace_columns(schema: Schema, n_agents: int) -> tuple[str, ...]:
@@ -159,17 +158,16 @@ class TraceWriter:
         self._decisions.writerow(decision_columns(self.schema, self.n_agents))
 
     def write_late(self, action: Action) -> None:
-        """An action that missed its tick (once, however often it arrives)."""
-        self._decide(action, on_time=False)
-        if self._decisions_fh is not None:
-            self._decisions_fh.flush()
+        """An action that missed its tick (once, however often it arrives; flushed with
+        the next tick)."""
+        self._decide(action, False, output_cells(self.schema, action))
 
-    def _decide(self, action: Action, on_time: bool) -> None:
+    def _decide(self, action: Action, on_time: bool, cells: list[str]) -> None:
         decided = self._decided.setdefault(action.episode, set())
         if self._decisions is None or (action.tick, action.agent) in decided:
             return
         decided.add((action.tick, action.agent))
-        self._decisions.writerow(decision_row(self.schema, action, on_time, self.n_agents))
+        self._decisions.writerow(decision_row(action, on_time, cells, self.n_agents))
 
     def write_tick(self, episode: int, tick: int, record: dict[str, NDArray[np.generic]],
                    actions: Sequence[Action | None], late: Sequence[bool]) -> None:
@@ -195,10 +193,11 @@ class TraceWriter:
             if act is None:
                 row += self._blank_tail
                 continue
-            row += output_cells(self.schema, act)
+            cells = output_cells(self.schema, act)
+            row += cells
             row.append(act.stale_peers)
-            row += ages(act, self.n_agents) if self.ages else self._blank_ages
-            self._decide(act, on_time=True)
+            row += ages_of(act, self.n_agents) if self.ages else self._blank_ages
+            self._decide(act, True, cells)
             if act.link_events and self._links is not None:
                 for msg_tick, src, reason, delay in act.link_events:
                     self._links.writerow((episode, tick, src, i, msg_tick, reason, delay))

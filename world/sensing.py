@@ -50,19 +50,21 @@ def _scaled(params: WorldParams, seq: np.random.SeedSequence) -> F64:
     return scaled
 
 
-def sensed(state: WorldState, noise: F64) -> tuple[F64, F64, F64, F64]:
-    """What each decoy senses at ``state`` with this tick's ``noise`` ``(B, N, 6)``: the
-    HVA ``(B, N, 2)`` (decoy i's in column i), its attacker ``(B, N, 2)``, γ and λ
-    ``(B, N)``."""
-    ship = state.ship[:, None, :] + noise[..., 0:2]
-    return (ship, state.attacker + noise[..., 2:4], state.gamma + noise[..., 4],
-            state.los + noise[..., 5])
+def sensed(ship: F64, attacker: F64, gamma: F64, los: F64, noise: F64
+           ) -> tuple[F64, F64, F64, F64]:
+    """What a decoy senses of the HVA ``ship`` and of its attacker (position, γ, λ) with
+    ``noise`` ``(..., 6)`` (:data:`NOISY`): one decoy's scalars, or a whole batch's arrays,
+    by the same additions."""
+    return (ship + noise[..., 0:2], attacker + noise[..., 2:4], gamma + noise[..., 4],
+            los + noise[..., 5])
 
 
-def view(state: WorldState, noise: F64, agent: int) -> WorldState:
-    """The team as decoy ``agent`` knows it in lock-step: the HVA as it sensed it, each
-    attacker as that attacker's decoy sensed it (and shared), the FTs as they are."""
-    ship, attacker, gamma, los = sensed(state, noise)
-    return WorldState(tick=state.tick, ship=ship[:, agent], honeypot=state.honeypot,
-                      ft=state.ft, ft_heading=state.ft_heading, attacker=attacker,
-                      gamma=gamma, los=los)
+def views(state: WorldState, noise: F64) -> list[WorldState]:
+    """The team as each decoy knows it in lock-step, with this tick's ``noise``
+    ``(B, N, 6)``: the HVA as that decoy sensed it, each attacker as its own decoy sensed it
+    (and shared), the FTs as they are."""
+    ship, attacker, gamma, los = sensed(state.ship[:, None, :], state.attacker, state.gamma,
+                                        state.los, noise)
+    return [WorldState(tick=state.tick, ship=ship[:, i], honeypot=state.honeypot,
+                       ft=state.ft, ft_heading=state.ft_heading, attacker=attacker,
+                       gamma=gamma, los=los) for i in range(state.n_agents)]
