@@ -16,7 +16,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from agents import decoy
+from agents import compiled, decoy
 from agents.params import LearnerParams
 from agents.protocol import Decision, Heard
 from agents.seeding import agent_draws
@@ -39,6 +39,7 @@ class HoneypotDecoy:
         self._uniforms = np.zeros(1)
         self._noise = np.zeros(world.n_headings)
         self._last_tick = -1
+        compiled.warm_up(learner, world)
 
     def start(self, seed: np.random.SeedSequence) -> None:
         """Draw the episode's initial-policy noise and per-tick uniforms; forget regrets."""
@@ -60,21 +61,21 @@ class HoneypotDecoy:
         lp, w, me = self.learner, self.world, self._me
         report: Payload = {}
         if tick == 0:
-            self._memory = decoy.start(lp, w, state, me, self._noise[None, None, :])
+            self._memory = compiled.start(lp, w, state, me, self._noise[None, None, :])
         elif self._memory is None:  # joining mid-episode: from a checkpoint, or anew
-            self._memory = self._resume(state) or decoy.start(
+            self._memory = self._resume(state) or compiled.start(
                 lp, w, state, me, self._noise[None, None, :])
         elif gap:  # ticks were skipped: keep the regrets, look ahead from here
             m = self._memory
-            self._memory = decoy.resume(lp, w, state, me, m.regret, m.count, m.t)
+            self._memory = compiled.resume(lp, w, state, me, m.regret, m.count, m.t)
         else:
             played = state.ft_heading[:, me]
-            self._memory, info = decoy.learn(lp, w, self._memory, played, state)
+            self._memory, info = compiled.learn(lp, w, self._memory, played, state)
             report = {"reward": float(info.reward[0, 0]),
                       "max_avg_regret": float(info.max_avg_regret[0, 0]),
                       "fallback": bool(info.fallback[0, 0])}
         u = self._uniforms[min(tick, self._uniforms.size - 1)]
-        heading = int(decoy.choose(self._memory, np.array([[u]]))[0, 0])
+        heading = int(compiled.choose(self._memory, np.array([[u]]))[0, 0])
         return Decision({"heading": heading}, report, self._forecast(self._memory, heading))
 
     def save(self) -> Payload:
@@ -90,7 +91,7 @@ class HoneypotDecoy:
         saved, self._saved = self._saved, None
         if not saved:
             return None
-        return decoy.resume(self.learner, self.world, state, self._me, saved["regret"],
+        return compiled.resume(self.learner, self.world, state, self._me, saved["regret"],
                             saved["count"], int(saved["t"]))
 
     def _team_state(self, tick: int, obs: Payload, peers: Mapping[int, Heard]

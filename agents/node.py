@@ -531,8 +531,9 @@ class AgentProcess:
         box = self._inbox(me.id, obs.episode)
         box.advance(obs.tick)
         await self._share_sensed(me, obs, box)
-        # Just (re)joined: what the others sent before now never reached this agent.
-        waits = info.n_agents > 1 and not fresh
+        # Just (re)joined mid-episode: what the others sent before now never reached this
+        # agent. At an episode's first tick they all share after this agent subscribed.
+        waits = info.n_agents > 1 and (not fresh or obs.tick == 0)
         missing = await self._wait_peers(box, obs.tick) if waits else 0
         self.stats.stale_peer_ticks += missing > 0
         decision = me.agent.act(obs.tick, obs.data, box.heard(obs.tick))

@@ -1,7 +1,8 @@
 """The in-process runner: many seeds of one scheme stepped together, no network.
 
-It runs the very learner code a decoy process runs (:mod:`agents.decoy`), batched over
-seeds and agents, so that a distributed run can be checked against it exactly.
+It runs the very learner code a decoy process runs (:mod:`agents.compiled`, the kernels of
+:mod:`agents.decoy`), batched over seeds and agents, so that a distributed run can be
+checked against it exactly.
 """
 
 from __future__ import annotations
@@ -12,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from agents import decoy
+from agents import compiled, decoy
 from agents.params import LearnerParams
 from agents.seeding import agent_draws, run_seeds
 from world import dynamics as dyn
@@ -118,7 +119,7 @@ class _Team:
         n = world.n_agents
         self.groups = ([np.arange(n, dtype=np.int64)] if noise is None
                        else [np.array([i], dtype=np.int64) for i in range(n)])
-        self.memories = [decoy.start(learner, world, view, g, initial_noise[:, g])
+        self.memories = [compiled.start(learner, world, view, g, initial_noise[:, g])
                          for view, g in zip(self._views(state), self.groups, strict=True)]
 
     def _views(self, state: dyn.WorldState) -> list[dyn.WorldState]:
@@ -129,14 +130,14 @@ class _Team:
 
     def choose(self, uniforms: F64) -> NDArray[np.int64]:
         """Every decoy's heading ``(B, N)`` from this tick's uniforms ``(B, N)``."""
-        return np.concatenate([decoy.choose(m, uniforms[:, g])
+        return np.concatenate([compiled.choose(m, uniforms[:, g])
                                for m, g in zip(self.memories, self.groups, strict=True)], axis=1)
 
     def learn(self, headings: NDArray[np.int64], state: dyn.WorldState) -> decoy.StepReport:
         """Algorithm 1 steps 4–7 for every decoy, after the world stepped to ``state``."""
         reports = []
         for k, (view, g) in enumerate(zip(self._views(state), self.groups, strict=True)):
-            self.memories[k], report = decoy.learn(self.learner, self.world, self.memories[k],
+            self.memories[k], report = compiled.learn(self.learner, self.world, self.memories[k],
                                                    headings[:, g], view)
             reports.append(report)
         if len(reports) == 1:

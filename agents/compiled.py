@@ -1,0 +1,499 @@
+"""Algorithm 1 compiled: :mod:`agents.decoy` operation for operation, as a handful of
+calls instead of some three hundred small NumPy ones.
+
+A decoy process learns for one episode and the agents it hosts, on arrays of ``K``
+headings: NumPy's cost per call, not the arithmetic, is what its tick pays, and it pays it
+again on caches that the other processes of a small machine have evicted. These kernels
+(numba, compiled once per machine and cached on disk) take one row per agent of each
+episode, ``R = B·M`` rows of ``K`` headings, loop over them in machine code and do every
+floating-point operation of the NumPy learner in the same order, so that their results
+equal it bit for bit (tested under every learner and world switch, one decoy and batches).
+The arc tangents stay NumPy calls on arrays laid out as the NumPy learner lays them out:
+NumPy computes them with its own SIMD routines, which differ from the C library's in the
+last bit. A loop over agents and headings is the point here; everywhere else it is a bug.
+
+:func:`start`, :func:`resume`, :func:`learn` and :func:`choose` have the signatures and
+results of their twins in :mod:`agents.decoy`, which stays the readable statement of the
+algorithm and the reference these are tested against. Decoy processes and the in-process
+runner use these.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass, replace
+from typing import Any, get_args
+
+import numba
+import numpy as np
+
+from agents.decoy import I64, DecoyMemory, StepReport
+from agents.params import LearnerParams
+from agents.regret import F64
+from world import dynamics as dyn
+from world.geometry import MissModel
+from world.params import WorldParams
+
+_MISS_MODELS: tuple[str, ...] = get_args(MissModel)
+_VELOCITY_LINE, _LOS_LINE = _MISS_MODELS.index("velocity_line"), _MISS_MODELS.index("los_line")
+_RHO_CONSTANT, _RHO_GLOBAL, _RHO_PER_HEADING = 0, 1, 2  # how ρ is chosen
+
+_jit = numba.njit(cache=True, nogil=True)
+
+
+@_jit
+def _maximum(a: float, b: float) -> float:
+    """``np.maximum`` of two floats (the first on a tie, NaN first)."""
+    return a if a >= b or a != a else b
+
+
+@_jit
+def _minimum(a: float, b: float) -> float:
+    """``np.minimum`` of two floats."""
+    return a if a <= b or a != a else b
+
+
+@_jit
+def _wrap(angle: float) -> float:
+    """:func:`world.geometry.wrap` of one angle. ``np.remainder(x, 2π)`` is ``x`` itself
+    for ``0 < x < 2π`` (the remainder is exact): the common case skips the division."""
+    x = angle + math.pi
+    if not 0.0 < x < 2.0 * math.pi:
+        x %= 2.0 * math.pi
+    return x - math.pi
+
+
+@_jit
+def _line_miss(tx: float, ty: float, ox: float, oy: float, dx: float, dy: float) -> float:
+    """:func:`world.geometry.line_miss` of one path."""
+    rx, ry = tx - ox, ty - oy
+    if rx * dx + ry * dy > 0.0:
+        return abs(rx * dy - ry * dx)
+    return math.hypot(rx, ry)
+
+
+@_jit
+def _miss(model: int, sx: float, sy: float, svx: float, svy: float, ax: float, ay: float,
+          gamma: float, speed: float, fx: float, fy: float) -> float:
+    """:func:`world.geometry.miss_distance` of one attacker."""
+    if model == _VELOCITY_LINE:
+        return _line_miss(sx, sy, ax, ay, math.cos(gamma), math.sin(gamma))
+    if model == _LOS_LINE:
+        lx, ly = fx - ax, fy - ay
+        length = math.hypot(lx, ly)
+        return _line_miss(sx, sy, ax, ay, lx / length, ly / length)
+    rx, ry = sx - ax, sy - ay
+    wx, wy = svx - speed * math.cos(gamma), svy - speed * math.sin(gamma)
+    ww = wx * wx + wy * wy
+    tau = -(rx * wx + ry * wy) / ww if ww > 0.0 else 0.0
+    tau = _maximum(tau, 0.0)
+    return math.hypot(rx + tau * wx, ry + tau * wy)
+
+
+@_jit
+def _block_sum(a: Any, lo: int, n: int) -> float:
+    """NumPy's sum of at most 128 items: eight running sums, then the rest in turn."""
+    total: float = 0.0
+    if n < 8:
+        for i in range(lo, lo + n):
+            total += a[i]
+        return total
+    r = np.empty(8)
+    for j in range(8):
+        r[j] = a[lo + j]
+    i = 8
+    while i < n - n % 8:
+        for j in range(8):
+            r[j] += a[lo + i + j]
+        i += 8
+    total = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]))
+    while i < n:
+        total += a[lo + i]
+        i += 1
+    return total
+
+
+@_jit
+def _pairwise_sum(a: Any) -> float:
+    """NumPy's pairwise sum of a vector: its order of additions, so its rounding. Above
+    128 items it adds the sums of two halves (the first a multiple of 8), here walked with
+    a stack (a recursive kernel does not load from numba's cache)."""
+    depth = 64
+    lo = np.zeros(depth, dtype=np.int64)
+    size = np.zeros(depth, dtype=np.int64)
+    stage = np.zeros(depth, dtype=np.int64)
+    values = np.empty(depth)
+    size[0], top, held = a.size, 0, 0
+    while top >= 0:
+        n = size[top]
+        if n <= 128:
+            values[held] = _block_sum(a, lo[top], n)
+            held, top = held + 1, top - 1
+            continue
+        half = n // 2 - (n // 2) % 8
+        if stage[top] == 2:  # both halves summed: combine them
+            values[held - 2] += values[held - 1]
+            held, top = held - 1, top - 1
+            continue
+        child_lo = lo[top] + (0 if stage[top] == 0 else half)
+        child_size = half if stage[top] == 0 else n - half
+        stage[top] += 1
+        top += 1
+        lo[top], size[top], stage[top] = child_lo, child_size, 0
+    total: float = values[0]
+    return total
+
+
+@_jit
+def _payoffs(model: int, coop: bool, w1: float, w2: float, speed: float, ship_speed: float,
+             ship: Any, hp: Any, ft: Any, att: Any, gamma: Any, agents: Any, lft: Any,
+             latt: Any, lgamma: Any) -> Any:
+    """:func:`agents.decoy.payoffs` ``(R, K)``: the state of ``B`` episodes, the look-ahead
+    of their ``R = B·M`` agents."""
+    rows, k_count = lgamma.shape
+    b_count, n = gamma.shape
+    m_count = agents.size
+    u = np.empty((rows, k_count))
+    d_all = np.empty((b_count, n))
+    for b in range(b_count):
+        for j in range(n):
+            d_all[b, j] = _miss(model, ship[b, 0], ship[b, 1], 0.0, ship_speed, att[b, j, 0],
+                                att[b, j, 1], gamma[b, j], speed, ft[b, j, 0], ft[b, j, 1])
+    for row in range(rows):
+        b, i = row // m_count, agents[row % m_count]
+        others_min = np.inf
+        others_sep = 0.0
+        for j in range(n):
+            if j == i:
+                continue
+            others_min = min(others_min, d_all[b, j])
+            for q in range(n):
+                if q != i:
+                    others_sep = max(others_sep, math.hypot(ft[b, j, 0] - ft[b, q, 0],
+                                                            ft[b, j, 1] - ft[b, q, 1]))
+        for k in range(k_count):
+            ox, oy = lft[row, k, 0], lft[row, k, 1]
+            own = _miss(model, ship[b, 0], ship[b, 1], 0.0, ship_speed, latt[row, k, 0],
+                        latt[row, k, 1], lgamma[row, k], speed, ox, oy)
+            if not coop:
+                u[row, k] = own
+                continue
+            sq = 0.0
+            for j in range(n):
+                if j != i:
+                    dx, dy = ox - ft[b, j, 0], oy - ft[b, j, 1]
+                    sq = max(sq, dx * dx + dy * dy)
+            sep = _maximum(math.sqrt(sq), others_sep)
+            to_hp = math.hypot(ox - hp[b, 0], oy - hp[b, 1])
+            u[row, k] = _minimum(own, others_min) - w1 * sep - w2 * to_hp
+    return u
+
+
+@_jit
+def _update(u: Any, played: Any, regret: Any, count: Any, aset: Any, track: Any,
+            spread: Any, on_aset: bool, t: int, rho_kind: int, rho: float, adaptive: bool,
+            phi: float, decay_others: bool, plus: bool) -> Any:
+    """Eq. (3)–(4) of :func:`agents.decoy.learn`: the instant regrets, the counts, ρ and the
+    new average regrets ``(R, K)``."""
+    m_count, k_count = u.shape
+    r = np.empty_like(u)
+    count_new = np.empty_like(u)
+    regret_new = np.empty_like(u)
+    track_new, spread_new = track.copy(), spread.copy()
+    rho_mk = np.empty(k_count)
+    e_abs = np.empty(k_count)
+    for m in range(m_count):
+        base = u[m, played[m]]
+        for k in range(k_count):
+            r[m, k] = u[m, k] - base
+            inside = aset[m, k] or not on_aset
+            count_new[m, k] = count[m, k] + (1.0 if inside else 0.0)
+            if rho_kind == _RHO_CONSTANT:
+                rho_mk[k] = rho
+            elif rho_kind == _RHO_GLOBAL:
+                rho_mk[k] = 1.0 / t
+            else:
+                rho_mk[k] = 1.0 / _maximum(count_new[m, k], 1.0)
+        if adaptive:
+            for k in range(k_count):
+                inside = aset[m, k] or not on_aset
+                e = r[m, k] - regret[m, k] if inside else 0.0
+                track_new[m, k] = (1.0 - phi) * track[m, k] + phi * e
+                spread_new[m, k] = (1.0 - phi) * spread[m, k] + phi * abs(e)
+                e_abs[k] = abs(track_new[m, k])
+            total = _pairwise_sum(spread_new[m])
+            signal = _pairwise_sum(e_abs) / (total if total > 0.0 else 1.0)
+            for k in range(k_count):
+                rho_mk[k] = _maximum(rho_mk[k], signal)
+        for k in range(k_count):
+            inside = aset[m, k] or not on_aset
+            if decay_others and k == played[m]:
+                inside = False
+            avg = regret[m, k]
+            value = (1.0 - rho_mk[k]) * avg + rho_mk[k] * r[m, k] if inside else avg
+            regret_new[m, k] = _maximum(value, 0.0) if plus else value
+    return r, count_new, regret_new, track_new, spread_new
+
+
+@_jit
+def _ahead(ft: Any, att: Any, agents: Any, steps: Any) -> Any:
+    """The agents' FTs moved by every heading and their lines of sight from the attackers
+    (:func:`world.dynamics.propagate`, before its arc tangent) ``(R, K, 2)``."""
+    m_count, k_count = agents.size, steps.shape[1]
+    rows = ft.shape[0] * m_count
+    ft_new = np.empty((rows, k_count, 2))
+    rel = np.empty((rows, k_count, 2))
+    for row in range(rows):
+        b, i = row // m_count, agents[row % m_count]
+        for k in range(k_count):
+            for c in range(2):
+                ft_new[row, k, c] = ft[b, i, c] + steps[i, k, c]
+                rel[row, k, c] = ft_new[row, k, c] - att[b, i, c]
+    return ft_new, rel
+
+
+@_jit
+def _fov_terms(ship: Any, att: Any, gamma: Any, ft: Any, velocity: bool) -> Any:
+    """The cross and dot products of :func:`world.geometry.in_fov` for every attacker
+    ``(B, N)``."""
+    b_count, n = gamma.shape
+    cross, dot = np.empty((b_count, n)), np.empty((b_count, n))
+    for b in range(b_count):
+        for j in range(n):
+            if velocity:
+                bx, by = math.cos(gamma[b, j]), math.sin(gamma[b, j])
+            else:
+                bx, by = ft[b, j, 0] - att[b, j, 0], ft[b, j, 1] - att[b, j, 1]
+            rx, ry = ship[b, 0] - att[b, j, 0], ship[b, 1] - att[b, j, 1]
+            cross[b, j] = bx * ry - by * rx
+            dot[b, j] = bx * rx + by * ry
+    return cross, dot
+
+
+@_jit
+def _policy(ship: Any, ship_step: float, att: Any, gamma: Any, los: Any, agents: Any,
+            ft_new: Any, los_new: Any, fov: Any, regret: Any, count: Any, instant: Any,
+            has_instant: bool, nav: float, reach: float, windows: Any, heading: Any,
+            one_sided: bool, gate_m: float, on_aset: bool, instant_test: bool) -> Any:
+    """:func:`agents.decoy._next_policy` after the arc tangents, ``(R, K)``: the attackers
+    one step ahead, the range gate, the action set, the fallback and the weights."""
+    rows, k_count = los_new.shape
+    m_count = agents.size
+    att_new = np.empty((rows, k_count, 2))
+    gamma_new = np.empty((rows, k_count))
+    gate = np.empty((rows, k_count))
+    aset = np.empty((rows, k_count), dtype=np.bool_)
+    weights = np.empty((rows, k_count))
+    regret_out, count_out = regret.copy(), count.copy()
+    fell_back = np.empty(rows, dtype=np.bool_)
+    turn = np.empty(k_count, dtype=np.bool_)
+    for row in range(rows):
+        b, i = row // m_count, agents[row % m_count]
+        sx, sy = ship[b, 0] + 0.0, ship[b, 1] + ship_step
+        some = False
+        for k in range(k_count):
+            g = gamma[b, i] + nav * _wrap(los_new[row, k] - los[b, i])
+            gamma_new[row, k] = g
+            ax, ay = att[b, i, 0] + reach * math.cos(g), att[b, i, 1] + reach * math.sin(g)
+            att_new[row, k, 0], att_new[row, k, 1] = ax, ay
+            gate[row, k] = (math.hypot(ax - ft_new[row, k, 0], ay - ft_new[row, k, 1])
+                            - math.hypot(ax - sx, ay - sy))
+            diff = (k - heading[b, i]) % k_count
+            turn[k] = min(diff, k_count - diff) <= windows[row % m_count]
+            d = gate[row, k] if one_sided else abs(gate[row, k])
+            aset[row, k] = turn[k] and (d <= gate_m or not fov[row])
+            some |= aset[row, k]
+        fallback, best = 0, np.inf
+        for k in range(k_count):
+            if (aset[row, k] if some else turn[k]) and abs(gate[row, k]) < best:
+                fallback, best = k, abs(gate[row, k])
+        positive, instant_max = False, 0.0
+        for k in range(k_count):
+            if not some:
+                aset[row, k] = k == fallback
+            if on_aset and not aset[row, k]:
+                regret_out[row, k], count_out[row, k] = 0.0, 0.0
+            weights[row, k] = _maximum(regret_out[row, k], 0.0) if aset[row, k] else 0.0
+            positive |= weights[row, k] > 0.0
+            if has_instant:
+                instant_max = max(instant_max, instant[row, k] if aset[row, k] else 0.0)
+        if instant_test and has_instant:
+            positive &= instant_max > 0.0
+        if not positive:
+            for k in range(k_count):
+                weights[row, k] = 1.0 if k == fallback else 0.0
+        fell_back[row] = not positive
+    return att_new, gamma_new, gate, aset, weights, regret_out, count_out, fell_back
+
+
+@_jit
+def _sample(weights: Any, u: Any) -> Any:
+    """:func:`agents.regret.sample` of each row ``(R,)``."""
+    m_count, k_count = weights.shape
+    out = np.empty(m_count, dtype=np.int64)
+    cdf = np.empty(k_count)
+    for m in range(m_count):
+        total = 0.0
+        last_positive = k_count - 1
+        found = False
+        for k in range(k_count):
+            total += weights[m, k]
+            cdf[k] = total
+        for k in range(k_count - 1, -1, -1):
+            if weights[m, k] > 0.0 and not found:
+                last_positive, found = k, True
+        threshold = u[m] * cdf[k_count - 1]
+        below = 0
+        for k in range(k_count):
+            below += cdf[k] <= threshold
+        out[m] = min(below, last_positive)
+    return out
+
+
+@dataclass(frozen=True, slots=True)
+class _Settings:
+    """The scalars of one learner and world, as the kernels take them."""
+
+    model: int
+    coop: bool
+    w1: float
+    w2: float
+    speed: float
+    ship_speed: float
+    on_aset: bool
+    rho_kind: int
+    rho: float
+    adaptive: bool
+    phi: float
+    decay_others: bool
+    plus: bool
+    nav: float
+    reach: float
+    ship_step: float
+    one_sided: bool
+    gate_m: float
+    instant_test: bool
+    velocity_boresight: bool
+    half_angle: float
+    steps: F64
+    windows: I64
+
+
+@functools.cache
+def _settings(learner: LearnerParams, params: WorldParams) -> _Settings:
+    if learner.rho is not None:
+        rho_kind, rho = _RHO_CONSTANT, learner.rho
+    else:
+        rho_kind = _RHO_GLOBAL if learner.rho_clock == "global" else _RHO_PER_HEADING
+        rho = 0.0
+    windows = (params.turn_windows if params.turn_limits_deg is not None
+               else np.full(params.n_agents, params.turn_window, dtype=np.int64))
+    return _Settings(
+        model=_MISS_MODELS.index(learner.miss_model), coop=learner.reward == "cooperative",
+        w1=learner.w1, w2=learner.w2, speed=params.attacker_speed_mps,
+        ship_speed=params.ship_speed_mps, on_aset=learner.regret_domain == "action_set",
+        rho_kind=rho_kind, rho=rho, adaptive=learner.rho_adaptive, phi=learner.rho_smoothing,
+        decay_others=learner.decay == "others", plus=learner.variant == "rm_plus",
+        nav=params.nav_constant, reach=params.dt_s * params.attacker_speed_mps,
+        ship_step=params.dt_s * params.ship_speed_mps,
+        one_sided=params.gate_sides == "one_sided", gate_m=params.gate_m,
+        instant_test=learner.positive_test == "instant",
+        velocity_boresight=params.boresight == "velocity",
+        half_angle=math.radians(params.fov_half_angle_deg),
+        steps=np.ascontiguousarray(dyn.ft_steps(params)),
+        windows=np.ascontiguousarray(windows, dtype=np.int64))
+
+
+def _rows(a: np.ndarray) -> np.ndarray:
+    """``(B, M, ...)`` as ``(B·M, ...)``: one row per agent of each episode."""
+    return np.ascontiguousarray(a).reshape(-1, *a.shape[2:])
+
+
+def _next_policy(s: _Settings, state: dyn.WorldState, agents: I64, regret: F64, count: F64,
+                 instant: F64 | None) -> tuple[dyn.Propagation, F64, Any, F64, F64, F64, Any]:
+    """:func:`agents.decoy._next_policy`: arrays ``(B, M, K, ...)`` from rows
+    ``(B·M, K)``."""
+    shape = (state.batch, agents.size, s.steps.shape[1])
+    ft, att = state.ft, state.attacker
+    ft_new, rel = _ahead(ft, att, agents, s.steps)
+    los_new = np.arctan2(rel[..., 1], rel[..., 0])
+    cross, dot = _fov_terms(state.ship, att, state.gamma, ft, s.velocity_boresight)
+    fov = (np.abs(np.arctan2(cross, dot)) <= s.half_angle)[:, agents].reshape(-1)
+    att_new, gamma_new, gate, aset, weights, regret, count, fell_back = _policy(
+        state.ship, s.ship_step, att, state.gamma, state.los, agents, ft_new, los_new, fov,
+        regret, count, instant if instant is not None else regret, instant is not None,
+        s.nav, s.reach, s.windows[agents], state.ft_heading, s.one_sided, s.gate_m,
+        s.on_aset, s.instant_test)
+    look = dyn.Propagation(ft=ft_new.reshape(*shape, 2), attacker=att_new.reshape(*shape, 2),
+                           gamma=gamma_new.reshape(shape), los=los_new.reshape(shape))
+    return (look, gate.reshape(shape), aset.reshape(shape), weights.reshape(shape),
+            regret.reshape(shape), count.reshape(shape), fell_back.reshape(shape[:2]))
+
+
+def resume(learner: LearnerParams, params: WorldParams, state: dyn.WorldState, agents: I64,
+           regret: F64, count: F64, t: int) -> DecoyMemory:
+    """:func:`agents.decoy.resume`."""
+    agents = np.asarray(agents, dtype=np.int64)
+    look, gate, aset, weights, regret, count, _ = _next_policy(
+        _settings(learner, params), state, agents, _rows(np.asarray(regret, dtype=float)),
+        _rows(np.asarray(count, dtype=float)), None)
+    zeros = np.zeros_like(regret)
+    return DecoyMemory(agents=agents, regret=regret, count=count, t=t, action_set=aset,
+                       weights=weights, gate=gate, lookahead=look, track=zeros, spread=zeros)
+
+
+def start(learner: LearnerParams, params: WorldParams, state: dyn.WorldState, agents: I64,
+          initial_noise: F64 | None = None) -> DecoyMemory:
+    """:func:`agents.decoy.start`."""
+    agents = np.asarray(agents, dtype=np.int64)
+    zeros = np.zeros((state.batch, agents.size, params.n_headings))
+    memory = resume(learner, params, state, agents, zeros, zeros, 0)
+    if learner.initial_policy == "dirichlet" and initial_noise is not None:
+        weights = np.where(memory.action_set, initial_noise, 0.0)
+    else:
+        weights = memory.action_set.astype(np.float64)
+    return replace(memory, weights=weights)
+
+
+def learn(learner: LearnerParams, params: WorldParams, memory: DecoyMemory, played: I64,
+          state_next: dyn.WorldState) -> tuple[DecoyMemory, StepReport]:
+    """:func:`agents.decoy.learn`."""
+    s = _settings(learner, params)
+    look, agents, state = memory.lookahead, memory.agents, state_next
+    u = _payoffs(s.model, s.coop, s.w1, s.w2, s.speed, s.ship_speed, state.ship,
+                 state.honeypot, state.ft, state.attacker, state.gamma, agents, _rows(look.ft),
+                 _rows(look.attacker), _rows(look.gamma))
+    played_rows = _rows(np.asarray(played, dtype=np.int64))
+    r, count, regret, track, spread = _update(
+        u, played_rows, _rows(memory.regret), _rows(memory.count), _rows(memory.action_set),
+        _rows(memory.track), _rows(memory.spread), s.on_aset, memory.t + 1, s.rho_kind,
+        s.rho, s.adaptive, s.phi, s.decay_others, s.plus)
+    look, gate, aset, weights, regret_b, count_b, fell_back = _next_policy(
+        s, state, agents, regret, count, r)
+    masked = np.where(aset, regret_b, -np.inf)
+    reward = u[np.arange(u.shape[0]), played_rows].reshape(fell_back.shape)
+    report = StepReport(reward=reward, max_avg_regret=masked.max(axis=-1), fallback=fell_back)
+    new = replace(memory, regret=regret_b, count=count_b, t=memory.t + 1, action_set=aset,
+                  weights=weights, gate=gate, lookahead=look,
+                  track=track.reshape(aset.shape), spread=spread.reshape(aset.shape))
+    return new, report
+
+
+def choose(memory: DecoyMemory, u: F64) -> I64:
+    """:func:`agents.decoy.choose`."""
+    weights = memory.weights
+    rows = _sample(_rows(weights), _rows(np.asarray(u, dtype=float)))
+    result: I64 = rows.reshape(weights.shape[:2])
+    return result
+
+
+@functools.cache
+def warm_up(learner: LearnerParams, params: WorldParams) -> None:
+    """Load (or compile) every kernel for this learner and world now, once per process: the
+    first call of a kernel costs about half a second, which a tick should not pay."""
+    state = dyn.initial(params, batch=1)
+    memory = start(learner, params, state, np.zeros(1, dtype=np.int64))
+    played = choose(memory, np.zeros((1, 1)))
+    headings = np.zeros((1, params.n_agents), dtype=np.int64)
+    learn(learner, params, memory, played, dyn.step(params, state, headings))
