@@ -12,6 +12,7 @@ $(STAMP): pyproject.toml
 	$(PY) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
 	$(BIN)/pip install --quiet -e '.[dev,dask,pettingzoo]'
+	$(BIN)/python -m agents.compiled  # compile the learner's kernels once, not in every process
 	touch $(STAMP)
 
 # The paper scenario as world + 4 decoy processes over Zenoh on loopback, then Table 1.

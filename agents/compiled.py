@@ -497,3 +497,7 @@ def warm_up(learner: LearnerParams, params: WorldParams) -> None:
     played = choose(memory, np.zeros((1, 1)))
     headings = np.zeros((1, params.n_agents), dtype=np.int64)
     learn(learner, params, memory, played, dyn.step(params, state, headings))
+
+
+if __name__ == "__main__":  # `python -m agents.compiled`: compile and cache the kernels now
+    warm_up(LearnerParams(), WorldParams())
