@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import functools
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from typing import Any, get_args
 
@@ -147,13 +148,12 @@ def _pairwise_sum(a: Any) -> float:
 
 @_jit
 def _payoffs(model: int, coop: bool, w1: float, w2: float, speed: float, ship_speed: float,
-             ship: Any, hp: Any, ft: Any, att: Any, gamma: Any, agents: Any, lft: Any,
-             latt: Any, lgamma: Any) -> Any:
+             ship: Any, hp: Any, ft: Any, att: Any, gamma: Any, row_b: Any, row_i: Any,
+             lft: Any, latt: Any, lgamma: Any) -> Any:
     """:func:`agents.decoy.payoffs` ``(R, K)``: the state of ``B`` episodes, the look-ahead
-    of their ``R = B·M`` agents."""
+    of ``R`` agents (row r: agent ``row_i[r]`` of episode ``row_b[r]``)."""
     rows, k_count = lgamma.shape
     b_count, n = gamma.shape
-    m_count = agents.size
     u = np.empty((rows, k_count))
     d_all = np.empty((b_count, n))
     for b in range(b_count):
@@ -161,7 +161,7 @@ def _payoffs(model: int, coop: bool, w1: float, w2: float, speed: float, ship_sp
             d_all[b, j] = _miss(model, ship[b, 0], ship[b, 1], 0.0, ship_speed, att[b, j, 0],
                                 att[b, j, 1], gamma[b, j], speed, ft[b, j, 0], ft[b, j, 1])
     for row in range(rows):
-        b, i = row // m_count, agents[row % m_count]
+        b, i = row_b[row], row_i[row]
         others_min = np.inf
         others_sep = 0.0
         for j in range(n):
@@ -192,7 +192,7 @@ def _payoffs(model: int, coop: bool, w1: float, w2: float, speed: float, ship_sp
 
 @_jit
 def _update(u: Any, played: Any, regret: Any, count: Any, aset: Any, track: Any,
-            spread: Any, on_aset: bool, t: int, rho_kind: int, rho: float, adaptive: bool,
+            spread: Any, on_aset: bool, t: Any, rho_kind: int, rho: float, adaptive: bool,
             phi: float, decay_others: bool, plus: bool) -> Any:
     """Eq. (3)–(4) of :func:`agents.decoy.learn`: the instant regrets, the counts, ρ and the
     new average regrets ``(R, K)``."""
@@ -212,7 +212,7 @@ def _update(u: Any, played: Any, regret: Any, count: Any, aset: Any, track: Any,
             if rho_kind == _RHO_CONSTANT:
                 rho_mk[k] = rho
             elif rho_kind == _RHO_GLOBAL:
-                rho_mk[k] = 1.0 / t
+                rho_mk[k] = 1.0 / t[m]
             else:
                 rho_mk[k] = 1.0 / _maximum(count_new[m, k], 1.0)
         if adaptive:
@@ -237,15 +237,14 @@ def _update(u: Any, played: Any, regret: Any, count: Any, aset: Any, track: Any,
 
 
 @_jit
-def _ahead(ft: Any, att: Any, agents: Any, steps: Any) -> Any:
-    """The agents' FTs moved by every heading and their lines of sight from the attackers
+def _ahead(ft: Any, att: Any, row_b: Any, row_i: Any, steps: Any) -> Any:
+    """The rows' FTs moved by every heading and their lines of sight from the attackers
     (:func:`world.dynamics.propagate`, before its arc tangent) ``(R, K, 2)``."""
-    m_count, k_count = agents.size, steps.shape[1]
-    rows = ft.shape[0] * m_count
+    rows, k_count = row_b.size, steps.shape[1]
     ft_new = np.empty((rows, k_count, 2))
     rel = np.empty((rows, k_count, 2))
     for row in range(rows):
-        b, i = row // m_count, agents[row % m_count]
+        b, i = row_b[row], row_i[row]
         for k in range(k_count):
             for c in range(2):
                 ft_new[row, k, c] = ft[b, i, c] + steps[i, k, c]
@@ -272,14 +271,13 @@ def _fov_terms(ship: Any, att: Any, gamma: Any, ft: Any, velocity: bool) -> Any:
 
 
 @_jit
-def _policy(ship: Any, ship_step: float, att: Any, gamma: Any, los: Any, agents: Any,
+def _policy(ship: Any, ship_step: float, att: Any, gamma: Any, los: Any, row_b: Any, row_i: Any,
             ft_new: Any, los_new: Any, fov: Any, regret: Any, count: Any, instant: Any,
             has_instant: bool, nav: float, reach: float, windows: Any, heading: Any,
             one_sided: bool, gate_m: float, on_aset: bool, instant_test: bool) -> Any:
     """:func:`agents.decoy._next_policy` after the arc tangents, ``(R, K)``: the attackers
     one step ahead, the range gate, the action set, the fallback and the weights."""
     rows, k_count = los_new.shape
-    m_count = agents.size
     att_new = np.empty((rows, k_count, 2))
     gamma_new = np.empty((rows, k_count))
     gate = np.empty((rows, k_count))
@@ -289,7 +287,7 @@ def _policy(ship: Any, ship_step: float, att: Any, gamma: Any, los: Any, agents:
     fell_back = np.empty(rows, dtype=np.bool_)
     turn = np.empty(k_count, dtype=np.bool_)
     for row in range(rows):
-        b, i = row // m_count, agents[row % m_count]
+        b, i = row_b[row], row_i[row]
         sx, sy = ship[b, 0] + 0.0, ship[b, 1] + ship_step
         some = False
         for k in range(k_count):
@@ -300,7 +298,7 @@ def _policy(ship: Any, ship_step: float, att: Any, gamma: Any, los: Any, agents:
             gate[row, k] = (math.hypot(ax - ft_new[row, k, 0], ay - ft_new[row, k, 1])
                             - math.hypot(ax - sx, ay - sy))
             diff = (k - heading[b, i]) % k_count
-            turn[k] = min(diff, k_count - diff) <= windows[row % m_count]
+            turn[k] = min(diff, k_count - diff) <= windows[i]
             d = gate[row, k] if one_sided else abs(gate[row, k])
             aset[row, k] = turn[k] and (d <= gate_m or not fov[row])
             some |= aset[row, k]
@@ -405,42 +403,110 @@ def _settings(learner: LearnerParams, params: WorldParams) -> _Settings:
         windows=np.ascontiguousarray(windows, dtype=np.int64))
 
 
-def _rows(a: np.ndarray) -> np.ndarray:
-    """``(B, M, ...)`` as ``(B·M, ...)``: one row per agent of each episode."""
+@dataclass(frozen=True, slots=True)
+class _Rows:
+    """Which agent of which episode each row of the kernels is: ``b`` and ``i`` ``(R,)``,
+    episode-major."""
+
+    b: I64
+    i: I64
+
+    @classmethod
+    def grid(cls, batch: int, agents: I64) -> _Rows:
+        """Agents ``agents`` of each of ``batch`` episodes: a memory's rows."""
+        return cls(np.repeat(np.arange(batch), agents.size), np.tile(agents, batch))
+
+    @classmethod
+    def each(cls, memories: Sequence[DecoyMemory]) -> _Rows:
+        """The agents of each memory of one episode, memory j being episode j."""
+        return cls(np.concatenate([np.full(m.agents.size, j) for j, m in enumerate(memories)]),
+                   np.concatenate([m.agents for m in memories]))
+
+
+def _flat(a: np.ndarray) -> np.ndarray:
+    """``(B, M, ...)`` as rows ``(B·M, ...)``."""
     return np.ascontiguousarray(a).reshape(-1, *a.shape[2:])
 
 
-def _next_policy(s: _Settings, state: dyn.WorldState, agents: I64, regret: F64, count: F64,
-                 instant: F64 | None) -> tuple[dyn.Propagation, F64, Any, F64, F64, F64, Any]:
-    """:func:`agents.decoy._next_policy`: arrays ``(B, M, K, ...)`` from rows
-    ``(B·M, K)``."""
-    shape = (state.batch, agents.size, s.steps.shape[1])
-    ft, att = state.ft, state.attacker
-    ft_new, rel = _ahead(ft, att, agents, s.steps)
+def _stacked(arrays: Sequence[np.ndarray]) -> np.ndarray:
+    """Rows ``(R, ...)`` of several memories' ``(1, M, ...)`` arrays."""
+    return np.concatenate([_flat(a) for a in arrays]) if len(arrays) > 1 else _flat(arrays[0])
+
+
+def _policy_rows(s: _Settings, state: dyn.WorldState, rows: _Rows, regret: F64, count: F64,
+                 instant: F64 | None) -> dict[str, np.ndarray]:
+    """:func:`agents.decoy._next_policy` of each row: the look-ahead (``ft``, ``attacker``,
+    ``gamma``, ``los``), ``gate``, ``action_set``, ``weights``, ``regret``, ``count`` and
+    ``fallback``."""
+    ft_new, rel = _ahead(state.ft, state.attacker, rows.b, rows.i, s.steps)
     los_new = np.arctan2(rel[..., 1], rel[..., 0])
-    cross, dot = _fov_terms(state.ship, att, state.gamma, ft, s.velocity_boresight)
-    fov = (np.abs(np.arctan2(cross, dot)) <= s.half_angle)[:, agents].reshape(-1)
-    att_new, gamma_new, gate, aset, weights, regret, count, fell_back = _policy(
-        state.ship, s.ship_step, att, state.gamma, state.los, agents, ft_new, los_new, fov,
-        regret, count, instant if instant is not None else regret, instant is not None,
-        s.nav, s.reach, s.windows[agents], state.ft_heading, s.one_sided, s.gate_m,
-        s.on_aset, s.instant_test)
-    look = dyn.Propagation(ft=ft_new.reshape(*shape, 2), attacker=att_new.reshape(*shape, 2),
-                           gamma=gamma_new.reshape(shape), los=los_new.reshape(shape))
-    return (look, gate.reshape(shape), aset.reshape(shape), weights.reshape(shape),
-            regret.reshape(shape), count.reshape(shape), fell_back.reshape(shape[:2]))
+    cross, dot = _fov_terms(state.ship, state.attacker, state.gamma, state.ft,
+                            s.velocity_boresight)
+    fov = (np.abs(np.arctan2(cross, dot)) <= s.half_angle)[rows.b, rows.i]
+    out = _policy(state.ship, s.ship_step, state.attacker, state.gamma, state.los, rows.b,
+                  rows.i, ft_new, los_new, fov, regret, count,
+                  instant if instant is not None else regret, instant is not None, s.nav,
+                  s.reach, s.windows, state.ft_heading, s.one_sided, s.gate_m, s.on_aset,
+                  s.instant_test)
+    names = ("attacker", "gamma", "gate", "action_set", "weights", "regret", "count",
+             "fallback")
+    return {"ft": ft_new, "los": los_new, **dict(zip(names, out, strict=True))}
+
+
+def _learn_rows(s: _Settings, state: dyn.WorldState, rows: _Rows, memories: Sequence[DecoyMemory],
+                played: I64) -> dict[str, np.ndarray]:
+    """:func:`agents.decoy.learn` of each row: what :func:`_policy_rows` gives, with the new
+    ``track``, ``spread`` and the report (``reward``, ``max_avg_regret``)."""
+    look = [m.lookahead for m in memories]
+    u = _payoffs(s.model, s.coop, s.w1, s.w2, s.speed, s.ship_speed, state.ship,
+                 state.honeypot, state.ft, state.attacker, state.gamma, rows.b, rows.i,
+                 _stacked([x.ft for x in look]), _stacked([x.attacker for x in look]),
+                 _stacked([x.gamma for x in look]))
+    t = np.concatenate([np.full(m.agents.size * m.regret.shape[0], m.t + 1) for m in memories])
+    regret, count, aset, track, spread = (_stacked([getattr(m, f) for m in memories])
+                                          for f in ("regret", "count", "action_set", "track",
+                                                    "spread"))
+    r, count, regret, track, spread = _update(
+        u, played, regret, count, aset, track, spread, s.on_aset, t, s.rho_kind, s.rho,
+        s.adaptive, s.phi, s.decay_others, s.plus)
+    out = _policy_rows(s, state, rows, regret, count, r)
+    masked = np.where(out["action_set"], out["regret"], -np.inf)
+    return {**out, "track": track, "spread": spread, "reward": u[np.arange(u.shape[0]), played],
+            "max_avg_regret": masked.max(axis=-1)}
+
+
+def _memory(out: dict[str, np.ndarray], agents: I64, t: int, shape: tuple[int, ...],
+            rows: slice = slice(None)) -> DecoyMemory:
+    """A memory of ``shape`` ``(B, M, K)`` from its rows of ``out``."""
+    def arr(name: str) -> np.ndarray:
+        a = out[name][rows]
+        return a.reshape(*shape, *a.shape[2:] if a.ndim > 2 else ())
+
+    look = dyn.Propagation(ft=arr("ft"), attacker=arr("attacker"), gamma=arr("gamma"),
+                           los=arr("los"))
+    zeros = np.zeros(shape)
+    return DecoyMemory(
+        agents=agents, regret=arr("regret"), count=arr("count"), t=t,
+        action_set=arr("action_set"), weights=arr("weights"), gate=arr("gate"),
+        lookahead=look, track=arr("track") if "track" in out else zeros,
+        spread=arr("spread") if "spread" in out else zeros)
+
+
+def _report(out: dict[str, np.ndarray], shape: tuple[int, ...],
+            rows: slice = slice(None)) -> StepReport:
+    return StepReport(*(out[f][rows].reshape(shape) for f in ("reward", "max_avg_regret",
+                                                               "fallback")))
 
 
 def resume(learner: LearnerParams, params: WorldParams, state: dyn.WorldState, agents: I64,
            regret: F64, count: F64, t: int) -> DecoyMemory:
     """:func:`agents.decoy.resume`."""
     agents = np.asarray(agents, dtype=np.int64)
-    look, gate, aset, weights, regret, count, _ = _next_policy(
-        _settings(learner, params), state, agents, _rows(np.asarray(regret, dtype=float)),
-        _rows(np.asarray(count, dtype=float)), None)
-    zeros = np.zeros_like(regret)
-    return DecoyMemory(agents=agents, regret=regret, count=count, t=t, action_set=aset,
-                       weights=weights, gate=gate, lookahead=look, track=zeros, spread=zeros)
+    shape = (state.batch, agents.size, params.n_headings)
+    out = _policy_rows(_settings(learner, params), state, _Rows.grid(state.batch, agents),
+                       _flat(np.asarray(regret, dtype=float)),
+                       _flat(np.asarray(count, dtype=float)), None)
+    return _memory(out, agents, t, shape)
 
 
 def start(learner: LearnerParams, params: WorldParams, state: dyn.WorldState, agents: I64,
@@ -459,32 +525,36 @@ def start(learner: LearnerParams, params: WorldParams, state: dyn.WorldState, ag
 def learn(learner: LearnerParams, params: WorldParams, memory: DecoyMemory, played: I64,
           state_next: dyn.WorldState) -> tuple[DecoyMemory, StepReport]:
     """:func:`agents.decoy.learn`."""
-    s = _settings(learner, params)
-    look, agents, state = memory.lookahead, memory.agents, state_next
-    u = _payoffs(s.model, s.coop, s.w1, s.w2, s.speed, s.ship_speed, state.ship,
-                 state.honeypot, state.ft, state.attacker, state.gamma, agents, _rows(look.ft),
-                 _rows(look.attacker), _rows(look.gamma))
-    played_rows = _rows(np.asarray(played, dtype=np.int64))
-    r, count, regret, track, spread = _update(
-        u, played_rows, _rows(memory.regret), _rows(memory.count), _rows(memory.action_set),
-        _rows(memory.track), _rows(memory.spread), s.on_aset, memory.t + 1, s.rho_kind,
-        s.rho, s.adaptive, s.phi, s.decay_others, s.plus)
-    look, gate, aset, weights, regret_b, count_b, fell_back = _next_policy(
-        s, state, agents, regret, count, r)
-    masked = np.where(aset, regret_b, -np.inf)
-    reward = u[np.arange(u.shape[0]), played_rows].reshape(fell_back.shape)
-    report = StepReport(reward=reward, max_avg_regret=masked.max(axis=-1), fallback=fell_back)
-    new = replace(memory, regret=regret_b, count=count_b, t=memory.t + 1, action_set=aset,
-                  weights=weights, gate=gate, lookahead=look,
-                  track=track.reshape(aset.shape), spread=spread.reshape(aset.shape))
-    return new, report
+    rows = _Rows.grid(state_next.batch, memory.agents)
+    out = _learn_rows(_settings(learner, params), state_next, rows, [memory],
+                      _flat(np.asarray(played, dtype=np.int64)))
+    return (_memory(out, memory.agents, memory.t + 1, memory.regret.shape),
+            _report(out, memory.regret.shape[:2]))
+
+
+def learn_each(learner: LearnerParams, params: WorldParams, memories: Sequence[DecoyMemory],
+               played: Sequence[I64], states: Sequence[dyn.WorldState]
+               ) -> list[tuple[DecoyMemory, StepReport]]:
+    """:func:`learn` for several memories of one episode each, each on its own state (the
+    decoys of one process, each on the team as it knows it), in one call of each kernel."""
+    state = dyn.WorldState(tick=states[0].tick, **{
+        f: np.concatenate([getattr(x, f) for x in states])
+        for f in ("ship", "honeypot", "ft", "ft_heading", "attacker", "gamma", "los")})
+    out = _learn_rows(_settings(learner, params), state, _Rows.each(memories), memories,
+                      np.concatenate([_flat(np.asarray(p, dtype=np.int64)) for p in played]))
+    results, first = [], 0
+    for m in memories:
+        rows = slice(first, first + m.agents.size)
+        first = rows.stop
+        results.append((_memory(out, m.agents, m.t + 1, m.regret.shape, rows),
+                        _report(out, m.regret.shape[:2], rows)))
+    return results
 
 
 def choose(memory: DecoyMemory, u: F64) -> I64:
     """:func:`agents.decoy.choose`."""
-    weights = memory.weights
-    rows = _sample(_rows(weights), _rows(np.asarray(u, dtype=float)))
-    result: I64 = rows.reshape(weights.shape[:2])
+    rows = _sample(_flat(memory.weights), _flat(np.asarray(u, dtype=float)))
+    result: I64 = rows.reshape(memory.weights.shape[:2])
     return result
 
 

@@ -67,6 +67,43 @@ def _episode(world: WorldParams, learner: LearnerParams, seeds: list[int],
     return tick
 
 
+def _episode_each(world: WorldParams, learner: LearnerParams, seeds: list[int]) -> None:
+    """A batch of episodes with the NumPy learner, one decoy per call; beside it every decoy
+    of every episode as its own memory of one episode, all learning in one call of
+    :func:`compiled.learn_each` (the decoys of a process, each on the state it knows)."""
+    n, k = world.n_agents, world.n_headings
+    draws = [[agent_draws(s, k, world.max_ticks) for s in run_seeds(seed, n).agents]
+             for seed in seeds]
+    state = dyn.initial(world, batch=len(seeds))
+    ref = [decoy.start(learner, world, state, np.array([i]),
+                       np.array([[d[i].initial_noise] for d in draws])) for i in range(n)]
+    one = dyn.initial(world, batch=1)
+    mine = {(b, i): compiled.start(learner, world, one, np.array([i]),
+                                   np.array([[draws[b][i].initial_noise]]))
+            for b in range(len(seeds)) for i in range(n)}
+    for tick in range(world.max_ticks):
+        headings = np.concatenate(
+            [decoy.choose(ref[i], np.array([[d[i].uniforms[tick]] for d in draws]))
+             for i in range(n)], axis=1)
+        state = dyn.step(world, state, headings)
+        ref = [decoy.learn(learner, world, ref[i], headings[:, [i]], state)[0]
+               for i in range(n)]
+        keys = list(mine)
+        views = [dyn.WorldState(tick=state.tick, **{
+            f: getattr(state, f)[b:b + 1] for f in ("ship", "honeypot", "ft", "ft_heading",
+                                                    "attacker", "gamma", "los")})
+            for b, _ in keys]
+        learned = compiled.learn_each(learner, world, [mine[key] for key in keys],
+                                      [headings[b:b + 1, [i]] for b, i in keys], views)
+        for (b, i), (memory, _) in zip(keys, learned, strict=True):
+            for name in MEMORY:
+                assert _identical(getattr(ref[i], name)[b:b + 1], getattr(memory, name)), (
+                    tick, b, i, name)
+            mine[b, i] = memory
+        if dyn.attackers_passed(world, state).all():
+            break
+
+
 SWITCHES: list[tuple[dict[str, Any], dict[str, Any]]] = [
     ({}, {}), ({"scenario": "front"}, {}), ({"scenario": "curved"}, {}),
     ({}, {"rho": 0.95}), ({}, {"reward": "non_cooperative"}),
@@ -93,3 +130,4 @@ def test_compiled_learner_equals_the_numpy_learner(world_fields: dict[str, Any],
     ticks = _episode(world, learner, [3], [(i,) for i in range(n)])
     assert ticks > 100 or world.max_ticks < 300
     _episode(world, learner, [4, 5, 6], [tuple(range(n))])
+    _episode_each(world, learner, [7, 8])
