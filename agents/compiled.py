@@ -414,7 +414,7 @@ class _Rows:
     @classmethod
     def grid(cls, batch: int, agents: I64) -> _Rows:
         """Agents ``agents`` of each of ``batch`` episodes: a memory's rows."""
-        return cls(np.repeat(np.arange(batch), agents.size), np.tile(agents, batch))
+        return _grid(batch, tuple(agents.tolist()))
 
     @classmethod
     def each(cls, memories: Sequence[DecoyMemory]) -> _Rows:
@@ -423,9 +423,15 @@ class _Rows:
                    np.concatenate([m.agents for m in memories]))
 
 
+@functools.lru_cache(maxsize=256)
+def _grid(batch: int, agents: tuple[int, ...]) -> _Rows:
+    ids = np.array(agents, dtype=np.int64)
+    return _Rows(np.repeat(np.arange(batch), ids.size), np.tile(ids, batch))
+
+
 def _flat(a: np.ndarray) -> np.ndarray:
     """``(B, M, ...)`` as rows ``(B·M, ...)``."""
-    return np.ascontiguousarray(a).reshape(-1, *a.shape[2:])
+    return a.reshape(-1, *a.shape[2:])
 
 
 def _stacked(arrays: Sequence[np.ndarray]) -> np.ndarray:
@@ -453,43 +459,56 @@ def _policy_rows(s: _Settings, state: dyn.WorldState, rows: _Rows, regret: F64, 
     return {"ft": ft_new, "los": los_new, **dict(zip(names, out, strict=True))}
 
 
-def _learn_rows(s: _Settings, state: dyn.WorldState, rows: _Rows, memories: Sequence[DecoyMemory],
-                played: I64) -> dict[str, np.ndarray]:
-    """:func:`agents.decoy.learn` of each row: what :func:`_policy_rows` gives, with the new
+def _learn_rows(s: _Settings, state: dyn.WorldState, rows: _Rows, look: dyn.Propagation,
+                played: I64, memory: DecoyMemory, t: I64) -> dict[str, np.ndarray]:
+    """:func:`agents.decoy.learn` of each row (``look`` and ``memory`` hold rows ``(R, K,
+    ...)``, ``t`` each row's update count): what :func:`_policy_rows` gives, with the new
     ``track``, ``spread`` and the report (``reward``, ``max_avg_regret``)."""
-    look = [m.lookahead for m in memories]
     u = _payoffs(s.model, s.coop, s.w1, s.w2, s.speed, s.ship_speed, state.ship,
                  state.honeypot, state.ft, state.attacker, state.gamma, rows.b, rows.i,
-                 _stacked([x.ft for x in look]), _stacked([x.attacker for x in look]),
-                 _stacked([x.gamma for x in look]))
-    t = np.concatenate([np.full(m.agents.size * m.regret.shape[0], m.t + 1) for m in memories])
-    regret, count, aset, track, spread = (_stacked([getattr(m, f) for m in memories])
-                                          for f in ("regret", "count", "action_set", "track",
-                                                    "spread"))
+                 look.ft, look.attacker, look.gamma)
     r, count, regret, track, spread = _update(
-        u, played, regret, count, aset, track, spread, s.on_aset, t, s.rho_kind, s.rho,
-        s.adaptive, s.phi, s.decay_others, s.plus)
+        u, played, memory.regret, memory.count, memory.action_set, memory.track,
+        memory.spread, s.on_aset, t, s.rho_kind, s.rho, s.adaptive, s.phi, s.decay_others,
+        s.plus)
     out = _policy_rows(s, state, rows, regret, count, r)
-    masked = np.where(out["action_set"], out["regret"], -np.inf)
-    return {**out, "track": track, "spread": spread, "reward": u[np.arange(u.shape[0]), played],
-            "max_avg_regret": masked.max(axis=-1)}
+    out["track"], out["spread"] = track, spread
+    out["reward"] = u[np.arange(u.shape[0]), played]
+    out["max_avg_regret"] = np.where(out["action_set"], out["regret"], -np.inf).max(axis=-1)
+    return out
+
+
+def _as_rows(memories: Sequence[DecoyMemory]) -> tuple[dyn.Propagation, DecoyMemory, I64]:
+    """The look-ahead, the memory and the update counts of several memories as rows."""
+    look = dyn.Propagation(*(_stacked([getattr(m.lookahead, f) for m in memories])
+                             for f in ("ft", "attacker", "gamma", "los")))
+    def rows(name: str) -> np.ndarray:
+        return _stacked([getattr(m, name) for m in memories])
+
+    stacked = replace(memories[0], regret=rows("regret"), count=rows("count"),
+                      action_set=rows("action_set"), track=rows("track"),
+                      spread=rows("spread"))
+    t = np.concatenate([np.full(m.regret.shape[0] * m.regret.shape[1], m.t + 1)
+                        for m in memories])
+    return look, stacked, t
 
 
 def _memory(out: dict[str, np.ndarray], agents: I64, t: int, shape: tuple[int, ...],
             rows: slice = slice(None)) -> DecoyMemory:
     """A memory of ``shape`` ``(B, M, K)`` from its rows of ``out``."""
-    def arr(name: str) -> np.ndarray:
-        a = out[name][rows]
-        return a.reshape(*shape, *a.shape[2:] if a.ndim > 2 else ())
-
-    look = dyn.Propagation(ft=arr("ft"), attacker=arr("attacker"), gamma=arr("gamma"),
-                           los=arr("los"))
+    vector = (*shape, 2)
+    look = dyn.Propagation(ft=out["ft"][rows].reshape(vector),
+                           attacker=out["attacker"][rows].reshape(vector),
+                           gamma=out["gamma"][rows].reshape(shape),
+                           los=out["los"][rows].reshape(shape))
     zeros = np.zeros(shape)
     return DecoyMemory(
-        agents=agents, regret=arr("regret"), count=arr("count"), t=t,
-        action_set=arr("action_set"), weights=arr("weights"), gate=arr("gate"),
-        lookahead=look, track=arr("track") if "track" in out else zeros,
-        spread=arr("spread") if "spread" in out else zeros)
+        agents=agents, regret=out["regret"][rows].reshape(shape),
+        count=out["count"][rows].reshape(shape), t=t,
+        action_set=out["action_set"][rows].reshape(shape),
+        weights=out["weights"][rows].reshape(shape), gate=out["gate"][rows].reshape(shape),
+        lookahead=look, track=out["track"][rows].reshape(shape) if "track" in out else zeros,
+        spread=out["spread"][rows].reshape(shape) if "spread" in out else zeros)
 
 
 def _report(out: dict[str, np.ndarray], shape: tuple[int, ...],
@@ -525,11 +544,12 @@ def start(learner: LearnerParams, params: WorldParams, state: dyn.WorldState, ag
 def learn(learner: LearnerParams, params: WorldParams, memory: DecoyMemory, played: I64,
           state_next: dyn.WorldState) -> tuple[DecoyMemory, StepReport]:
     """:func:`agents.decoy.learn`."""
-    rows = _Rows.grid(state_next.batch, memory.agents)
-    out = _learn_rows(_settings(learner, params), state_next, rows, [memory],
-                      _flat(np.asarray(played, dtype=np.int64)))
-    return (_memory(out, memory.agents, memory.t + 1, memory.regret.shape),
-            _report(out, memory.regret.shape[:2]))
+    shape = memory.regret.shape
+    look, rows_memory, t = _as_rows([memory])
+    out = _learn_rows(_settings(learner, params), state_next,
+                      _Rows.grid(state_next.batch, memory.agents), look,
+                      _flat(np.asarray(played, dtype=np.int64)), rows_memory, t)
+    return _memory(out, memory.agents, memory.t + 1, shape), _report(out, shape[:2])
 
 
 def learn_each(learner: LearnerParams, params: WorldParams, memories: Sequence[DecoyMemory],
@@ -537,11 +557,15 @@ def learn_each(learner: LearnerParams, params: WorldParams, memories: Sequence[D
                ) -> list[tuple[DecoyMemory, StepReport]]:
     """:func:`learn` for several memories of one episode each, each on its own state (the
     decoys of one process, each on the team as it knows it), in one call of each kernel."""
+    if len(memories) == 1:
+        return [learn(learner, params, memories[0], played[0], states[0])]
     state = dyn.WorldState(tick=states[0].tick, **{
         f: np.concatenate([getattr(x, f) for x in states])
         for f in ("ship", "honeypot", "ft", "ft_heading", "attacker", "gamma", "los")})
-    out = _learn_rows(_settings(learner, params), state, _Rows.each(memories), memories,
-                      np.concatenate([_flat(np.asarray(p, dtype=np.int64)) for p in played]))
+    look, rows_memory, t = _as_rows(memories)
+    out = _learn_rows(_settings(learner, params), state, _Rows.each(memories), look,
+                      np.concatenate([_flat(np.asarray(p, dtype=np.int64)) for p in played]),
+                      rows_memory, t)
     results, first = [], 0
     for m in memories:
         rows = slice(first, first + m.agents.size)

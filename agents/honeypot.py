@@ -12,13 +12,13 @@ as its look-ahead computed (bit for bit).
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 
 from agents import compiled, decoy
 from agents.params import LearnerParams
-from agents.protocol import Decision, Heard
+from agents.protocol import Call, Decision, Heard
 from agents.seeding import agent_draws
 from comms.payload import Payload
 from world import dynamics as dyn
@@ -55,28 +55,57 @@ class HoneypotDecoy:
 
     def act(self, tick: int, obs: Payload, peers: Mapping[int, Heard]) -> Decision:
         """Learn from the last step (Algorithm 1 steps 4–7), then sample a heading."""
-        state = self._team_state(tick, obs, peers)
+        return self.act_together([self], [Call(tick, obs, peers)])[0]
+
+    @classmethod
+    def act_together(cls, decoys: Sequence[HoneypotDecoy], calls: Sequence[Call]
+                     ) -> list[Decision]:
+        """The acts of several decoys of one run (those of one process), their learning
+        steps in one call of the compiled learner; each acts as it would alone."""
+        states = [d._team_state(*call) for d, call in zip(decoys, calls, strict=True)]
+        steps = [d._from(call.tick, state) for d, call, state in zip(decoys, calls, states,
+                                                                      strict=True)]
+        memories = [memory for memory, _ in steps]
+        learning = [k for k, (_, learns) in enumerate(steps) if learns]
+        reports: list[Payload] = [{} for _ in decoys]
+        if learning:
+            first = decoys[learning[0]]
+            learned = compiled.learn_each(
+                first.learner, first.world, [memories[k] for k in learning],
+                [states[k].ft_heading[:, decoys[k]._me] for k in learning],
+                [states[k] for k in learning])
+            for k, (memory, info) in zip(learning, learned, strict=True):
+                memories[k] = memory
+                reports[k] = {"reward": float(info.reward[0, 0]),
+                              "max_avg_regret": float(info.max_avg_regret[0, 0]),
+                              "fallback": bool(info.fallback[0, 0])}
+        return [d._decide(call.tick, memory, report)
+                for d, call, memory, report in zip(decoys, calls, memories, reports,
+                                                   strict=True)]
+
+    def _from(self, tick: int, state: dyn.WorldState) -> tuple[decoy.DecoyMemory, bool]:
+        """The memory this tick starts from, and whether it has the last step to learn
+        (not at the episode's first tick, a join mid-episode or after skipped ticks, where
+        it begins anew or resumes)."""
         gap = tick != self._last_tick + 1
         self._last_tick = tick
         lp, w, me = self.learner, self.world, self._me
-        report: Payload = {}
         if tick == 0:
-            self._memory = compiled.start(lp, w, state, me, self._noise[None, None, :])
-        elif self._memory is None:  # joining mid-episode: from a checkpoint, or anew
-            self._memory = self._resume(state) or compiled.start(
-                lp, w, state, me, self._noise[None, None, :])
-        elif gap:  # ticks were skipped: keep the regrets, look ahead from here
+            return compiled.start(lp, w, state, me, self._noise[None, None, :]), False
+        if self._memory is None:  # joining mid-episode: from a checkpoint, or anew
+            return self._resume(state) or compiled.start(
+                lp, w, state, me, self._noise[None, None, :]), False
+        if gap:  # ticks were skipped: keep the regrets, look ahead from here
             m = self._memory
-            self._memory = compiled.resume(lp, w, state, me, m.regret, m.count, m.t)
-        else:
-            played = state.ft_heading[:, me]
-            self._memory, info = compiled.learn(lp, w, self._memory, played, state)
-            report = {"reward": float(info.reward[0, 0]),
-                      "max_avg_regret": float(info.max_avg_regret[0, 0]),
-                      "fallback": bool(info.fallback[0, 0])}
+            return compiled.resume(lp, w, state, me, m.regret, m.count, m.t), False
+        return self._memory, True
+
+    def _decide(self, tick: int, memory: decoy.DecoyMemory, report: Payload) -> Decision:
+        """Keep ``memory`` and sample the heading from its policy (Algorithm 1 step 3)."""
+        self._memory = memory
         u = self._uniforms[min(tick, self._uniforms.size - 1)]
-        heading = int(compiled.choose(self._memory, np.array([[u]]))[0, 0])
-        return Decision({"heading": heading}, report, self._forecast(self._memory, heading))
+        heading = int(compiled.choose(memory, np.array([[u]]))[0, 0])
+        return Decision({"heading": heading}, report, self._forecast(memory, heading))
 
     def save(self) -> Payload:
         """The regrets, their counts and the update count (empty before the first act)."""

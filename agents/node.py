@@ -34,7 +34,7 @@ from typing import Any, BinaryIO
 import numpy as np
 
 from agents.inbox import Inbox
-from agents.protocol import Agent, Decision
+from agents.protocol import Agent, Call, Decision, act_together
 from agents.seeding import run_seeds
 from comms.codec import decode, encode, pack
 from comms.errors import DecoynetError, MalformedMessage
@@ -96,6 +96,7 @@ class AgentStats:
     rejected: Counter[str] = field(default_factory=Counter)
     stale_peer_ticks: int = 0
     episodes: int = 0
+    acts_together: Counter[int] = field(default_factory=Counter)  # calls by agents acting
 
 
 @dataclass
@@ -151,6 +152,7 @@ class AgentProcess:
         self._cpu_mark = process_cpu_s()
         self._present: set[int] = set()
         self._info_ready = asyncio.Event()
+        self._acting: list[tuple[Agent, Call, asyncio.Future[Decision]]] = []
         self._obs: dict[int, asyncio.Queue[Observation]] = {i: asyncio.Queue() for i in self.ids}
         self._done = asyncio.Event()
         self._tokens: list[Token] = []
@@ -536,7 +538,7 @@ class AgentProcess:
         waits = info.n_agents > 1 and (not fresh or obs.tick == 0)
         missing = await self._wait_peers(box, obs.tick) if waits else 0
         self.stats.stale_peer_ticks += missing > 0
-        decision = me.agent.act(obs.tick, obs.data, box.heard(obs.tick))
+        decision = await self._act(me, Call(obs.tick, obs.data, box.heard(obs.tick)))
         await self._send(me, obs, decision, box, missing)
         # Saved after the action is sent: a checkpoint never holds an act the world's
         # record lacks.
@@ -544,6 +546,35 @@ class AgentProcess:
             self._save(me, obs)
         if obs.tick % 64 == 0:
             box.forget(obs.tick - 64)
+
+    async def _act(self, me: _Hosted, call: Call) -> Decision:
+        """``me``'s act; with several agents hosted here, those ready at the same moment
+        act together (:func:`agents.protocol.act_together`), each as it would alone."""
+        if len(self._hosted) == 1:
+            return me.agent.act(*call)
+        done: asyncio.Future[Decision] = asyncio.get_running_loop().create_future()
+        self._acting.append((me.agent, call, done))
+        if len(self._acting) == 1:
+            asyncio.get_running_loop().call_soon(self._act_ready, 1)
+        return await done
+
+    def _act_ready(self, seen: int) -> None:
+        """Act for the agents waiting, once a turn of the event loop brought no more (the
+        others already woken come here within a few turns)."""
+        if seen < len(self._acting) < len(self._hosted):
+            asyncio.get_running_loop().call_soon(self._act_ready, len(self._acting))
+            return
+        ready, self._acting = self._acting, []
+        try:
+            decisions = act_together([a for a, _, _ in ready], [c for _, c, _ in ready])
+        except Exception as exc:  # each waiting agent's task fails with it
+            for _, _, done in ready:
+                done.set_exception(exc)
+            return
+        self.stats.acts_together[len(ready)] += 1
+        for (_, _, done), decision in zip(ready, decisions, strict=True):
+            if not done.cancelled():
+                done.set_result(decision)
 
     def _begin_episode(self, me: _Hosted, obs: Observation) -> None:
         """A new episode for ``me``: its randomness, and its checkpoint when it joins the

@@ -9,7 +9,7 @@ faults; it never looks inside a payload.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, NamedTuple, Protocol
 
@@ -25,6 +25,14 @@ class Heard(NamedTuple):
     data: Payload
     tick: int
     age: int
+
+
+class Call(NamedTuple):
+    """One agent's :meth:`Agent.act` call: the tick, its observation, its peers as heard."""
+
+    tick: int
+    obs: Payload
+    peers: Mapping[int, Heard]
 
 
 @dataclass(frozen=True, slots=True)
@@ -76,6 +84,21 @@ class Agent(Protocol):
     def load(self, saved: Payload) -> None:
         """Resume from a checkpoint's :meth:`save`, at the next :meth:`act`."""
         ...
+
+
+def act_together(agents: Sequence[Agent], calls: Sequence[Call]) -> list[Decision]:
+    """The acts of several agents of one process at one moment.
+
+    Agents of one class that defines ``act_together(agents, calls)`` (a classmethod
+    returning one decision per call, each what :meth:`Agent.act` would have returned) act
+    in one call of it, a learner's step batched over them; any others act one by one.
+    """
+    kinds = {type(a) for a in agents}
+    together = getattr(kinds.pop(), "act_together", None) if len(kinds) == 1 else None
+    if together is None or len(agents) == 1:
+        return [a.act(*call) for a, call in zip(agents, calls, strict=True)]
+    decisions: list[Decision] = together(agents, calls)
+    return decisions
 
 
 class AgentBase:

@@ -169,32 +169,40 @@ async def tick_floor(n_agents: int = 4, ticks: int = 2000, warmup: int = 200) ->
 def work_per_tick(n_agents: int = 4, seed: int = 0) -> dict[str, Any]:
     """The work of one lock-step tick, without any runtime: a paper episode with the world
     and the decoys called directly, each decoy's ``act`` on its peers' shares of the tick;
-    CPU microseconds per decoy and tick, and for the world's step, observations and
-    record."""
-    from agents.protocol import Heard
+    CPU microseconds per decoy and tick, alone and with the ``n_agents`` decoys acting
+    together as in one process (:func:`agents.protocol.act_together`), and for the world's
+    step, observations and record."""
+    from agents.protocol import Call, Heard, act_together
     from agents.seeding import run_seeds
     from experiments.scenarios import resolve
 
     cfg = ExperimentConfig()
     plugin = resolve(cfg.scenario)
     world = plugin.world(cfg.world)
-    decoys = [plugin.agent(cfg.world, cfg.learner, i) for i in range(n_agents)]
-    for i, d in enumerate(decoys):
-        d.start(run_seeds(seed, n_agents).agents[i])
+    teams = [[plugin.agent(cfg.world, cfg.learner, i) for i in range(n_agents)]
+             for _ in range(2)]  # acting alone, acting together: the same decisions
+    for team in teams:
+        for i, d in enumerate(team):
+            d.start(run_seeds(seed, n_agents).agents[i])
     world.reset(seed)
-    act_s = world_s = 0.0
+    alone_s = together_s = world_s = 0.0
     ticks = 0
     while True:
         c0 = time.thread_time()
         obs = [world.observe(i) for i in range(n_agents)]
         world_s += time.thread_time() - c0
-        shares = [d.share(world.tick, o) for d, o in zip(decoys, obs, strict=True)]
-        actions = []
-        for i, d in enumerate(decoys):
-            peers = {j: Heard(s, world.tick, 0) for j, s in enumerate(shares) if j != i}
-            c0 = time.thread_time()
-            actions.append(d.act(world.tick, obs[i], peers).action)
-            act_s += time.thread_time() - c0
+        shares = [d.share(world.tick, o) for d, o in zip(teams[0], obs, strict=True)]
+        calls = [Call(world.tick, obs[i], {j: Heard(s, world.tick, 0)
+                                           for j, s in enumerate(shares) if j != i})
+                 for i in range(n_agents)]
+        c0 = time.thread_time()
+        actions = [d.act(*call).action for d, call in zip(teams[0], calls, strict=True)]
+        c1 = time.thread_time()
+        together = act_together(teams[1], calls)
+        c2 = time.thread_time()
+        alone_s, together_s = alone_s + c1 - c0, together_s + c2 - c1
+        if [d.action for d in together] != actions:
+            raise RuntimeError(f"decoys acting together decided otherwise at tick {world.tick}")
         c0 = time.thread_time()
         world.step(actions)
         world.record()
@@ -203,10 +211,9 @@ def work_per_tick(n_agents: int = 4, seed: int = 0) -> dict[str, Any]:
         ticks += 1
         if over:
             break
-    per_decoy = 1e6 * act_s / (ticks * n_agents)
-    # A process's decoys are taken through the learner one by one: with 4 in one
-    # process, each costs what it costs alone.
-    return {"ticks": ticks, "decoy_us_per_tick": {"alone": per_decoy, "hosted_4": per_decoy},
+    per_decoy = 1e6 / (ticks * n_agents)
+    return {"ticks": ticks, "decoy_us_per_tick": {"alone": alone_s * per_decoy,
+                                                  f"hosted_{n_agents}": together_s * per_decoy},
             "world_us_per_tick": 1e6 * world_s / ticks}
 
 

@@ -211,7 +211,7 @@ async def agent_process(run: str, ids: Sequence[int], session: SessionConfig,
     async with ZenohTransport.open(session) as transport:
         stats = await AgentProcess(transport, run, ids, make_agent, checkpoint_dir).serve()
     return {"rejected": dict(stats.rejected), "stale_peer_ticks": stats.stale_peer_ticks,
-            "episodes": stats.episodes}
+            "episodes": stats.episodes, "acts_together": dict(stats.acts_together)}
 
 
 @dataclass
