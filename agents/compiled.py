@@ -459,18 +459,19 @@ def _policy_rows(s: _Settings, state: dyn.WorldState, rows: _Rows, regret: F64, 
     return {"ft": ft_new, "los": los_new, **dict(zip(names, out, strict=True))}
 
 
-def _learn_rows(s: _Settings, state: dyn.WorldState, rows: _Rows, look: dyn.Propagation,
-                played: I64, memory: DecoyMemory, t: I64) -> dict[str, np.ndarray]:
-    """:func:`agents.decoy.learn` of each row (``look`` and ``memory`` hold rows ``(R, K,
-    ...)``, ``t`` each row's update count): what :func:`_policy_rows` gives, with the new
-    ``track``, ``spread`` and the report (``reward``, ``max_avg_regret``)."""
+def _learn_rows(s: _Settings, state: dyn.WorldState, rows: _Rows, played: I64, t: I64,
+                *memory: np.ndarray) -> dict[str, np.ndarray]:
+    """:func:`agents.decoy.learn` of each row: ``memory`` holds the rows ``(R, K, ...)`` of
+    the look-ahead's FT, attacker and heading, then of :data:`_LEARNT`; ``t`` each row's
+    update count. What :func:`_policy_rows` gives, with the new ``track``, ``spread`` and
+    the report (``reward``, ``max_avg_regret``)."""
+    ft, attacker, gamma, regret, count, aset, track, spread = memory
     u = _payoffs(s.model, s.coop, s.w1, s.w2, s.speed, s.ship_speed, state.ship,
-                 state.honeypot, state.ft, state.attacker, state.gamma, rows.b, rows.i,
-                 look.ft, look.attacker, look.gamma)
+                 state.honeypot, state.ft, state.attacker, state.gamma, rows.b, rows.i, ft,
+                 attacker, gamma)
     r, count, regret, track, spread = _update(
-        u, played, memory.regret, memory.count, memory.action_set, memory.track,
-        memory.spread, s.on_aset, t, s.rho_kind, s.rho, s.adaptive, s.phi, s.decay_others,
-        s.plus)
+        u, played, regret, count, aset, track, spread, s.on_aset, t, s.rho_kind, s.rho,
+        s.adaptive, s.phi, s.decay_others, s.plus)
     out = _policy_rows(s, state, rows, regret, count, r)
     out["track"], out["spread"] = track, spread
     out["reward"] = u[np.arange(u.shape[0]), played]
@@ -478,19 +479,15 @@ def _learn_rows(s: _Settings, state: dyn.WorldState, rows: _Rows, look: dyn.Prop
     return out
 
 
-def _as_rows(memories: Sequence[DecoyMemory]) -> tuple[dyn.Propagation, DecoyMemory, I64]:
-    """The look-ahead, the memory and the update counts of several memories as rows."""
-    look = dyn.Propagation(*(_stacked([getattr(m.lookahead, f) for m in memories])
-                             for f in ("ft", "attacker", "gamma", "los")))
-    def rows(name: str) -> np.ndarray:
-        return _stacked([getattr(m, name) for m in memories])
+#: What a learning step reads of a memory besides its look-ahead, in :func:`_learn_rows`'s
+#: order.
+_LEARNT = ("regret", "count", "action_set", "track", "spread")
 
-    stacked = replace(memories[0], regret=rows("regret"), count=rows("count"),
-                      action_set=rows("action_set"), track=rows("track"),
-                      spread=rows("spread"))
-    t = np.concatenate([np.full(m.regret.shape[0] * m.regret.shape[1], m.t + 1)
-                        for m in memories])
-    return look, stacked, t
+
+def _read(memory: DecoyMemory) -> list[np.ndarray]:
+    """The arrays of ``memory`` a learning step reads, in :func:`_learn_rows`'s order."""
+    look = memory.lookahead
+    return [look.ft, look.attacker, look.gamma, *(getattr(memory, f) for f in _LEARNT)]
 
 
 def _memory(out: dict[str, np.ndarray], agents: I64, t: int, shape: tuple[int, ...],
@@ -545,10 +542,11 @@ def learn(learner: LearnerParams, params: WorldParams, memory: DecoyMemory, play
           state_next: dyn.WorldState) -> tuple[DecoyMemory, StepReport]:
     """:func:`agents.decoy.learn`."""
     shape = memory.regret.shape
-    look, rows_memory, t = _as_rows([memory])
+    t = np.full(shape[0] * shape[1], memory.t + 1)
     out = _learn_rows(_settings(learner, params), state_next,
-                      _Rows.grid(state_next.batch, memory.agents), look,
-                      _flat(np.asarray(played, dtype=np.int64)), rows_memory, t)
+                      _Rows.grid(state_next.batch, memory.agents),
+                      _flat(np.asarray(played, dtype=np.int64)), t,
+                      *(_flat(a) for a in _read(memory)))
     return _memory(out, memory.agents, memory.t + 1, shape), _report(out, shape[:2])
 
 
@@ -562,10 +560,11 @@ def learn_each(learner: LearnerParams, params: WorldParams, memories: Sequence[D
     state = dyn.WorldState(tick=states[0].tick, **{
         f: np.concatenate([getattr(x, f) for x in states])
         for f in ("ship", "honeypot", "ft", "ft_heading", "attacker", "gamma", "los")})
-    look, rows_memory, t = _as_rows(memories)
-    out = _learn_rows(_settings(learner, params), state, _Rows.each(memories), look,
+    t = np.concatenate([np.full(m.agents.size, m.t + 1) for m in memories])
+    out = _learn_rows(_settings(learner, params), state, _Rows.each(memories),
                       np.concatenate([_flat(np.asarray(p, dtype=np.int64)) for p in played]),
-                      rows_memory, t)
+                      t, *(_stacked(arrays) for arrays in zip(*map(_read, memories),
+                                                              strict=True)))
     results, first = [], 0
     for m in memories:
         rows = slice(first, first + m.agents.size)
