@@ -16,7 +16,7 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
-from agents import compiled, decoy
+from agents import decoy
 from agents.params import LearnerParams
 from agents.protocol import Call, Decision, Heard
 from agents.seeding import agent_draws
@@ -27,7 +27,11 @@ from world.params import WorldParams
 
 
 class HoneypotDecoy:
-    """Decoy ``agent`` of a team of ``n_agents``."""
+    """Decoy ``agent`` of a team of ``n_agents``.
+
+    Its learner is :mod:`agents.compiled`, imported when a decoy is made: a process that
+    never learns (the world, the launcher) does not load numba (0.4 s, 60 MiB).
+    """
 
     def __init__(self, world: WorldParams, learner: LearnerParams, agent: int) -> None:
         self.world, self.learner = world, learner
@@ -39,6 +43,8 @@ class HoneypotDecoy:
         self._uniforms = np.zeros(1)
         self._noise = np.zeros(world.n_headings)
         self._last_tick = -1
+        from agents import compiled  # numba: see the class's docstring
+
         compiled.warm_up(learner, world)
 
     def start(self, seed: np.random.SeedSequence) -> None:
@@ -62,6 +68,7 @@ class HoneypotDecoy:
                      ) -> list[Decision]:
         """The acts of several decoys of one run (those of one process), their learning
         steps in one call of the compiled learner; each acts as it would alone."""
+        from agents import compiled
         states = [d._team_state(*call) for d, call in zip(decoys, calls, strict=True)]
         steps = [d._from(call.tick, state) for d, call, state in zip(decoys, calls, states,
                                                                       strict=True)]
@@ -87,6 +94,7 @@ class HoneypotDecoy:
         """The memory this tick starts from, and whether it has the last step to learn
         (not at the episode's first tick, a join mid-episode or after skipped ticks, where
         it begins anew or resumes)."""
+        from agents import compiled
         gap = tick != self._last_tick + 1
         self._last_tick = tick
         lp, w, me = self.learner, self.world, self._me
@@ -102,6 +110,7 @@ class HoneypotDecoy:
 
     def _decide(self, tick: int, memory: decoy.DecoyMemory, report: Payload) -> Decision:
         """Keep ``memory`` and sample the heading from its policy (Algorithm 1 step 3)."""
+        from agents import compiled
         self._memory = memory
         u = self._uniforms[min(tick, self._uniforms.size - 1)]
         heading = int(compiled.choose(memory, np.array([[u]]))[0, 0])
@@ -117,6 +126,8 @@ class HoneypotDecoy:
         self._saved = saved
 
     def _resume(self, state: dyn.WorldState) -> decoy.DecoyMemory | None:
+        from agents import compiled
+
         saved, self._saved = self._saved, None
         if not saved:
             return None

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from agents import compiled, decoy
+from agents import decoy
 from agents.params import LearnerParams
 from agents.seeding import agent_draws, run_seeds
 from world import dynamics as dyn
@@ -115,6 +115,8 @@ class _Team:
 
     def __init__(self, learner: LearnerParams, world: WorldParams, state: dyn.WorldState,
                  initial_noise: F64, noise: F64 | None) -> None:
+        from agents import compiled  # numba: loaded by the processes that learn only
+
         self.learner, self.world, self.noise = learner, world, noise
         n = world.n_agents
         self.groups = ([np.arange(n, dtype=np.int64)] if noise is None
@@ -130,15 +132,19 @@ class _Team:
 
     def choose(self, uniforms: F64) -> NDArray[np.int64]:
         """Every decoy's heading ``(B, N)`` from this tick's uniforms ``(B, N)``."""
+        from agents import compiled
+
         return np.concatenate([compiled.choose(m, uniforms[:, g])
                                for m, g in zip(self.memories, self.groups, strict=True)], axis=1)
 
     def learn(self, headings: NDArray[np.int64], state: dyn.WorldState) -> decoy.StepReport:
         """Algorithm 1 steps 4–7 for every decoy, after the world stepped to ``state``."""
+        from agents import compiled
+
         reports = []
         for k, (view, g) in enumerate(zip(self._views(state), self.groups, strict=True)):
             self.memories[k], report = compiled.learn(self.learner, self.world, self.memories[k],
-                                                   headings[:, g], view)
+                                                      headings[:, g], view)
             reports.append(report)
         if len(reports) == 1:
             return reports[0]
