@@ -429,9 +429,21 @@ def _grid(batch: int, agents: tuple[int, ...]) -> _Rows:
     return _Rows(np.repeat(np.arange(batch), ids.size), np.tile(ids, batch))
 
 
+_STATE = ("ship", "honeypot", "ft", "ft_heading", "attacker", "gamma", "los")
+
+
+def _contiguous(state: dyn.WorldState) -> dyn.WorldState:
+    """``state`` with C-contiguous arrays, the layout the kernels are compiled for (another
+    layout would compile them again, in the middle of a run)."""
+    if all(getattr(state, f).flags.c_contiguous for f in _STATE):
+        return state
+    return dyn.WorldState(tick=state.tick, **{
+        f: np.ascontiguousarray(getattr(state, f)) for f in _STATE})
+
+
 def _flat(a: np.ndarray) -> np.ndarray:
-    """``(B, M, ...)`` as rows ``(B·M, ...)``."""
-    return a.reshape(-1, *a.shape[2:])
+    """``(B, M, ...)`` as rows ``(B·M, ...)``, C-contiguous (see :func:`_contiguous`)."""
+    return np.ascontiguousarray(a.reshape(-1, *a.shape[2:]))
 
 
 def _stacked(arrays: Sequence[np.ndarray]) -> np.ndarray:
@@ -444,6 +456,7 @@ def _policy_rows(s: _Settings, state: dyn.WorldState, rows: _Rows, regret: F64, 
     """:func:`agents.decoy._next_policy` of each row: the look-ahead (``ft``, ``attacker``,
     ``gamma``, ``los``), ``gate``, ``action_set``, ``weights``, ``regret``, ``count`` and
     ``fallback``."""
+    state = _contiguous(state)
     ft_new, rel = _ahead(state.ft, state.attacker, rows.b, rows.i, s.steps)
     los_new = np.arctan2(rel[..., 1], rel[..., 0])
     cross, dot = _fov_terms(state.ship, state.attacker, state.gamma, state.ft,
@@ -466,6 +479,7 @@ def _learn_rows(s: _Settings, state: dyn.WorldState, rows: _Rows, played: I64, t
     update count. What :func:`_policy_rows` gives, with the new ``track``, ``spread`` and
     the report (``reward``, ``max_avg_regret``)."""
     ft, attacker, gamma, regret, count, aset, track, spread = memory
+    state = _contiguous(state)
     u = _payoffs(s.model, s.coop, s.w1, s.w2, s.speed, s.ship_speed, state.ship,
                  state.honeypot, state.ft, state.attacker, state.gamma, rows.b, rows.i, ft,
                  attacker, gamma)
@@ -520,8 +534,8 @@ def resume(learner: LearnerParams, params: WorldParams, state: dyn.WorldState, a
     agents = np.asarray(agents, dtype=np.int64)
     shape = (state.batch, agents.size, params.n_headings)
     out = _policy_rows(_settings(learner, params), state, _Rows.grid(state.batch, agents),
-                       _flat(np.asarray(regret, dtype=float)),
-                       _flat(np.asarray(count, dtype=float)), None)
+                       _flat(np.array(regret, dtype=float)),  # a copy: a checkpoint's
+                       _flat(np.array(count, dtype=float)), None)  # arrays may be read-only
     return _memory(out, agents, t, shape)
 
 
@@ -558,8 +572,7 @@ def learn_each(learner: LearnerParams, params: WorldParams, memories: Sequence[D
     if len(memories) == 1:
         return [learn(learner, params, memories[0], played[0], states[0])]
     state = dyn.WorldState(tick=states[0].tick, **{
-        f: np.concatenate([getattr(x, f) for x in states])
-        for f in ("ship", "honeypot", "ft", "ft_heading", "attacker", "gamma", "los")})
+        f: np.concatenate([getattr(x, f) for x in states]) for f in _STATE})
     t = np.concatenate([np.full(m.agents.size, m.t + 1) for m in memories])
     out = _learn_rows(_settings(learner, params), state, _Rows.each(memories),
                       np.concatenate([_flat(np.asarray(p, dtype=np.int64)) for p in played]),

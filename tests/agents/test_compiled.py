@@ -131,3 +131,29 @@ def test_compiled_learner_equals_the_numpy_learner(world_fields: dict[str, Any],
     assert ticks > 100 or world.max_ticks < 300
     _episode(world, learner, [4, 5, 6], [tuple(range(n))])
     _episode_each(world, learner, [7, 8])
+
+
+def test_every_path_runs_on_the_kernels_warm_up_loaded() -> None:
+    """Strided states (noisy sensing's views), read-only checkpoints, strided uniforms and
+    decoys learning together call the kernels with the types the warm-up compiled: nothing
+    compiles in the middle of a run."""
+    from experiments.inprocess import run_inprocess
+
+    world, learner = WorldParams(), LearnerParams()
+    compiled.warm_up(learner, world)
+    kernels: list[Any] = [compiled._payoffs, compiled._update, compiled._ahead,
+                          compiled._fov_terms, compiled._policy, compiled._sample]
+    before = [len(k.signatures) for k in kernels]
+    noisy = WorldParams(sensing_sigma_m=5.0, sensing_sigma_deg=0.1, max_time_s=3.0)
+    run_inprocess(noisy, learner, [1, 2])
+    state = dyn.initial(world, batch=1)
+    memory = compiled.start(learner, world, state, np.array([2]))
+    regret, count = memory.regret.copy(), memory.count.copy()
+    regret.setflags(write=False)
+    count.setflags(write=False)
+    resumed = compiled.resume(learner, world, state, np.array([2]), regret, count, 5)
+    uniforms = np.random.default_rng(0).random((1, 4, 3))
+    played = compiled.choose(resumed, uniforms[:, 2:3, 1])
+    step = dyn.step(world, state, np.zeros((1, 4), dtype=np.int64))
+    compiled.learn_each(learner, world, [resumed, memory], [played, played], [step, step])
+    assert [len(k.signatures) for k in kernels] == before
