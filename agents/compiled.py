@@ -23,13 +23,13 @@ from __future__ import annotations
 import functools
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from typing import Any, get_args
 
 import numba
 import numpy as np
 
-from agents.decoy import I64, DecoyMemory, StepReport
+from agents.decoy import I64, DecoyMemory, StepReport, initial_policy
 from agents.params import LearnerParams
 from agents.regret import F64
 from world import dynamics as dyn
@@ -333,14 +333,14 @@ def _sample(weights: Any, u: Any) -> Any:
     cdf = np.empty(k_count)
     for m in range(m_count):
         total = 0.0
-        last_positive = k_count - 1
-        found = False
         for k in range(k_count):
             total += weights[m, k]
             cdf[k] = total
+        last_positive = k_count - 1
         for k in range(k_count - 1, -1, -1):
-            if weights[m, k] > 0.0 and not found:
-                last_positive, found = k, True
+            if weights[m, k] > 0.0:
+                last_positive = k
+                break
         threshold = u[m] * cdf[k_count - 1]
         below = 0
         for k in range(k_count):
@@ -385,8 +385,6 @@ def _settings(learner: LearnerParams, params: WorldParams) -> _Settings:
     else:
         rho_kind = _RHO_GLOBAL if learner.rho_clock == "global" else _RHO_PER_HEADING
         rho = 0.0
-    windows = (params.turn_windows if params.turn_limits_deg is not None
-               else np.full(params.n_agents, params.turn_window, dtype=np.int64))
     return _Settings(
         model=_MISS_MODELS.index(learner.miss_model), coop=learner.reward == "cooperative",
         w1=learner.w1, w2=learner.w2, speed=params.attacker_speed_mps,
@@ -400,7 +398,7 @@ def _settings(learner: LearnerParams, params: WorldParams) -> _Settings:
         velocity_boresight=params.boresight == "velocity",
         half_angle=math.radians(params.fov_half_angle_deg),
         steps=np.ascontiguousarray(dyn.ft_steps(params)),
-        windows=np.ascontiguousarray(windows, dtype=np.int64))
+        windows=np.ascontiguousarray(params.turn_windows, dtype=np.int64))
 
 
 @dataclass(frozen=True, slots=True)
@@ -453,10 +451,9 @@ def _stacked(arrays: Sequence[np.ndarray]) -> np.ndarray:
 
 def _policy_rows(s: _Settings, state: dyn.WorldState, rows: _Rows, regret: F64, count: F64,
                  instant: F64 | None) -> dict[str, np.ndarray]:
-    """:func:`agents.decoy._next_policy` of each row: the look-ahead (``ft``, ``attacker``,
-    ``gamma``, ``los``), ``gate``, ``action_set``, ``weights``, ``regret``, ``count`` and
-    ``fallback``."""
-    state = _contiguous(state)
+    """:func:`agents.decoy._next_policy` of each row (``state`` C-contiguous): the
+    look-ahead (``ft``, ``attacker``, ``gamma``, ``los``), ``gate``, ``action_set``,
+    ``weights``, ``regret``, ``count`` and ``fallback``."""
     ft_new, rel = _ahead(state.ft, state.attacker, rows.b, rows.i, s.steps)
     los_new = np.arctan2(rel[..., 1], rel[..., 0])
     cross, dot = _fov_terms(state.ship, state.attacker, state.gamma, state.ft,
@@ -479,7 +476,6 @@ def _learn_rows(s: _Settings, state: dyn.WorldState, rows: _Rows, played: I64, t
     update count. What :func:`_policy_rows` gives, with the new ``track``, ``spread`` and
     the report (``reward``, ``max_avg_regret``)."""
     ft, attacker, gamma, regret, count, aset, track, spread = memory
-    state = _contiguous(state)
     u = _payoffs(s.model, s.coop, s.w1, s.w2, s.speed, s.ship_speed, state.ship,
                  state.honeypot, state.ft, state.attacker, state.gamma, rows.b, rows.i, ft,
                  attacker, gamma)
@@ -533,7 +529,8 @@ def resume(learner: LearnerParams, params: WorldParams, state: dyn.WorldState, a
     """:func:`agents.decoy.resume`."""
     agents = np.asarray(agents, dtype=np.int64)
     shape = (state.batch, agents.size, params.n_headings)
-    out = _policy_rows(_settings(learner, params), state, _Rows.grid(state.batch, agents),
+    out = _policy_rows(_settings(learner, params), _contiguous(state),
+                       _Rows.grid(state.batch, agents),
                        _flat(np.array(regret, dtype=float)),  # a copy: a checkpoint's
                        _flat(np.array(count, dtype=float)), None)  # arrays may be read-only
     return _memory(out, agents, t, shape)
@@ -545,11 +542,7 @@ def start(learner: LearnerParams, params: WorldParams, state: dyn.WorldState, ag
     agents = np.asarray(agents, dtype=np.int64)
     zeros = np.zeros((state.batch, agents.size, params.n_headings))
     memory = resume(learner, params, state, agents, zeros, zeros, 0)
-    if learner.initial_policy == "dirichlet" and initial_noise is not None:
-        weights = np.where(memory.action_set, initial_noise, 0.0)
-    else:
-        weights = memory.action_set.astype(np.float64)
-    return replace(memory, weights=weights)
+    return initial_policy(learner, memory, initial_noise)
 
 
 def learn(learner: LearnerParams, params: WorldParams, memory: DecoyMemory, played: I64,
@@ -557,7 +550,7 @@ def learn(learner: LearnerParams, params: WorldParams, memory: DecoyMemory, play
     """:func:`agents.decoy.learn`."""
     shape = memory.regret.shape
     t = np.full(shape[0] * shape[1], memory.t + 1)
-    out = _learn_rows(_settings(learner, params), state_next,
+    out = _learn_rows(_settings(learner, params), _contiguous(state_next),
                       _Rows.grid(state_next.batch, memory.agents),
                       _flat(np.asarray(played, dtype=np.int64)), t,
                       *(_flat(a) for a in _read(memory)))

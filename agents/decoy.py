@@ -292,6 +292,13 @@ def start(
     agents = np.asarray(agents, dtype=np.int64)
     zeros = np.zeros((state.batch, agents.size, params.n_headings))
     memory = resume(learner, params, state, agents, zeros, zeros, 0)
+    return initial_policy(learner, memory, initial_noise)
+
+
+def initial_policy(learner: LearnerParams, memory: DecoyMemory,
+                   initial_noise: F64 | None) -> DecoyMemory:
+    """``memory`` at t = 0 with the initial policy over its action set: uniform, or the
+    Dirichlet ``initial_noise`` there (``initial_policy = "dirichlet"``)."""
     if learner.initial_policy == "dirichlet" and initial_noise is not None:
         weights = np.where(memory.action_set, initial_noise, 0.0)
     else:

@@ -569,7 +569,8 @@ class AgentProcess:
             decisions = act_together([a for a, _, _ in ready], [c for _, c, _ in ready])
         except Exception as exc:  # each waiting agent's task fails with it
             for _, _, done in ready:
-                done.set_exception(exc)
+                if not done.cancelled():
+                    done.set_exception(exc)
             return
         self.stats.acts_together[len(ready)] += 1
         for (_, _, done), decision in zip(ready, decisions, strict=True):
