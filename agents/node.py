@@ -58,6 +58,8 @@ from comms.params import NetworkParams
 from comms.payload import Payload, Schema, check, same
 from comms.topology import Adjacency, adjacency
 from comms.transport import (
+    WAKE,
+    Delivery,
     Subscription,
     Token,
     Transport,
@@ -327,24 +329,37 @@ class AgentProcess:
                 if box is not None and i != msg.agent:
                     delivered |= box.route(msg, delay_ticks)
             if delivered:
-                await self._notify()
+                self._wake_waiters()
 
-    async def _notify(self) -> None:
-        if self._waiting:  # nobody waits: nothing to wake
-            async with self._changed:
-                self._changed.notify_all()
+    def _wake_waiters(self) -> None:
+        """A share reached an inbox without the network (handed over in this process, or
+        held back by the links in real time): the agents waiting for shares look again."""
+        if self._waiting and self._peers is not None:
+            self._peers.wake()
 
-    async def _wait_until(self, predicate: Callable[[], bool]) -> None:
-        """Return once ``predicate()`` holds; it is looked at again at each notification."""
+    async def _wait_for_shares(self, done: Callable[[], bool]) -> None:
+        """Take the peers' messages in as they come until ``done()`` holds."""
+        assert self._peers is not None
         self._waiting += 1
         try:
-            async with self._changed:
-                await self._changed.wait_for(predicate)
+            while not done():
+                await self._peers.wait()
+                self._take_peers()
         finally:
             self._waiting -= 1
 
+    async def _notify(self) -> None:
+        async with self._changed:
+            self._changed.notify_all()
+
+    async def _wait_until(self, predicate: Callable[[], bool]) -> None:
+        """Return once ``predicate()`` holds; it is looked at again at each notification."""
+        async with self._changed:
+            await self._changed.wait_for(predicate)
+
     def _report_links(self, episode: int) -> None:
         """At an episode's end: each agent's link counts, and what this process refused."""
+        self._take_peers()  # what came since the last tick counts
         rejected = self.stats.rejected - self._reported
         self._reported = self.stats.rejected.copy()
         received = self._peers.received if self._peers is not None else 0
@@ -365,23 +380,42 @@ class AgentProcess:
             rejected, sent, sent_bytes, heard, cpu_s, rss = Counter(), 0, 0, 0, 0.0, 0.0
 
     async def _read_peers(self) -> None:
+        """In real time, take the peers' messages in as they come: the links' delays run
+        on the wall clock from each one's arrival. In lock-step they wait in the
+        subscription until an agent's tick needs them (:meth:`_take_peers`): a tick's
+        shares then cost the process one wake-up, not one each."""
         await self._info_ready.wait()
+        if not self._run_info().realtime:
+            return
         assert self._peers is not None
-        async for d in self._peers:
-            msg = self._decode(d.payload, d.key)
-            if isinstance(msg, Action):
-                msg = msg.forecast_share()
-                if msg is None:
-                    continue
-            elif not isinstance(msg, Share):
-                if msg is not None:
-                    self.stats.rejected["wrong_kind"] += 1
-                continue
-            reason = self._refusal(msg, d.key)
-            if reason is not None:
-                self.stats.rejected[reason] += 1
-            elif self._arrive(msg):
-                await self._notify()
+        while True:
+            await self._peers.wait()
+            self._take_peers()
+
+    def _take_peers(self) -> None:
+        """Take in every message of the peers waiting in the subscription."""
+        if self._peers is not None:
+            for d in self._peers.take():
+                if d is not WAKE:
+                    self._from_peer(d)
+
+    def _from_peer(self, d: Delivery) -> None:
+        """One message of a peer: its share (an action carries its forecast) to the
+        inboxes, or counted and dropped."""
+        msg = self._decode(d.payload, d.key)
+        if isinstance(msg, Action):
+            msg = msg.forecast_share()
+            if msg is None:
+                return
+        elif not isinstance(msg, Share):
+            if msg is not None:
+                self.stats.rejected["wrong_kind"] += 1
+            return
+        reason = self._refusal(msg, d.key)
+        if reason is not None:
+            self.stats.rejected[reason] += 1
+        else:
+            self._arrive(msg)
 
     def _arrive(self, msg: Share) -> bool:
         """A share from agent ``msg.agent`` reaches the agents this process hosts; whether
@@ -397,8 +431,8 @@ class AgentProcess:
             delivered |= box.arrive(msg)
         return delivered
 
-    async def _share(self, me: _Hosted, obs: Observation, tick: int, data: Payload,
-                     relayed: tuple[Relayed, ...]) -> None:
+    def _share(self, me: _Hosted, obs: Observation, tick: int, data: Payload,
+               relayed: tuple[Relayed, ...]) -> None:
         """Send a hosted agent's share for ``tick`` to the others: over the network to
         other processes, directly to the agents hosted here (the same links and faults
         apply to both). A forecast travels with the action instead (:meth:`_send`)."""
@@ -406,17 +440,17 @@ class AgentProcess:
         self.t.publish(self.keys.state(me.id), pack(Share, **_tag(me, obs), tick=tick,
                                                     data=data, relayed=relayed),
                        remote_only=True)
-        await self._share_here(me, obs, tick, data, relayed, forecast=False)
+        self._share_here(me, obs, tick, data, relayed, forecast=False)
 
-    async def _share_here(self, me: _Hosted, obs: Observation, tick: int, data: Payload,
-                          relayed: tuple[Relayed, ...], forecast: bool) -> None:
+    def _share_here(self, me: _Hosted, obs: Observation, tick: int, data: Payload,
+                    relayed: tuple[Relayed, ...], forecast: bool) -> None:
         """Hand a hosted agent's share for ``tick`` (said ahead: ``forecast``) to the
         other agents hosted here."""
         if len(self.ids) > 1:
             share = Share.model_construct(**_tag(me, obs), tick=tick, data=data,
                                           relayed=relayed, said_ahead=forecast)
             if self._arrive(share):
-                await self._notify()
+                self._wake_waiters()
 
     async def _watch_world(self, sub: Subscription) -> None:
         seen = False
@@ -488,7 +522,7 @@ class AgentProcess:
             wait_s = min(wait_s, 0.5 * info.dt_s / info.speed)
         try:
             async with asyncio.timeout(wait_s):
-                await self._wait_until(lambda: box.missing(tick, expected) == 0)
+                await self._wait_for_shares(lambda: box.missing(tick, expected) == 0)
         except TimeoutError:
             pass
         return box.missing(tick, expected)
@@ -524,6 +558,7 @@ class AgentProcess:
     async def _tick(self, me: _Hosted, obs: Observation) -> None:
         """One tick of one agent: share, wait for the peers, act, send."""
         info = self._run_info()
+        self._take_peers()  # lock-step: the shares that came since this agent's last tick
         fresh = me.episode == -1
         if obs.episode != me.episode:
             self._begin_episode(me, obs)
@@ -532,14 +567,14 @@ class AgentProcess:
             del me.said[old]
         box = self._inbox(me.id, obs.episode)
         box.advance(obs.tick)
-        await self._share_sensed(me, obs, box)
+        self._share_sensed(me, obs, box)
         # Just (re)joined mid-episode: what the others sent before now never reached this
         # agent. At an episode's first tick they all share after this agent subscribed.
         waits = info.n_agents > 1 and (not fresh or obs.tick == 0)
         missing = await self._wait_peers(box, obs.tick) if waits else 0
         self.stats.stale_peer_ticks += missing > 0
         decision = await self._act(me, Call(obs.tick, obs.data, box.heard(obs.tick)))
-        await self._send(me, obs, decision, box, missing)
+        self._send(me, obs, decision, box, missing)
         # Saved after the action is sent: a checkpoint never holds an act the world's
         # record lacks.
         if self.checkpoint_dir is not None and obs.tick % info.checkpoint_every == 0:
@@ -593,16 +628,16 @@ class AgentProcess:
                 me.checkpoint_tick, state = saved
                 me.agent.load(state)
 
-    async def _share_sensed(self, me: _Hosted, obs: Observation, box: Inbox) -> None:
+    def _share_sensed(self, me: _Hosted, obs: Observation, box: Inbox) -> None:
         """Share what ``me`` senses at this tick, unless its forecast already said it."""
         data = me.agent.share(obs.tick, obs.data)
         box.own_position = data.get("position")
         told = me.forecast
         if told is None or told[0] != obs.tick or not same(told[1], data):
-            await self._share(me, obs, obs.tick, data, box.relayable(obs.tick))
+            self._share(me, obs, obs.tick, data, box.relayable(obs.tick))
 
-    async def _send(self, me: _Hosted, obs: Observation, decision: Decision, box: Inbox,
-                    missing: int) -> None:
+    def _send(self, me: _Hosted, obs: Observation, decision: Decision, box: Inbox,
+              missing: int) -> None:
         """The action to the world, with the forecast for the peers (they have it while the
         world steps); the agents hosted here get the forecast directly."""
         relayed = box.relayable(obs.tick) if decision.forecast is not None else ()
@@ -617,8 +652,8 @@ class AgentProcess:
         if decision.forecast is not None:
             me.forecast = (obs.tick + 1, decision.forecast)
             me.said[obs.tick + 1] = (decision.forecast, relayed, True)
-            await self._share_here(me, obs, obs.tick + 1, decision.forecast, relayed,
-                                   forecast=True)
+            self._share_here(me, obs, obs.tick + 1, decision.forecast, relayed,
+                             forecast=True)
 
     def _checkpoint_path(self, i: int) -> Path:
         if self.checkpoint_dir is None:

@@ -11,6 +11,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import os
+from collections import deque
 from collections.abc import AsyncIterator
 from dataclasses import dataclass
 from typing import Protocol
@@ -35,55 +36,97 @@ WAKE = Delivery(key="")
 class Subscription:
     """A bounded queue of deliveries, fed from any thread.
 
-    The feeding side (a Zenoh callback thread) only schedules the hand-off on the event
-    loop and returns; a full queue drops the delivery and counts it.
+    The feeding side (a Zenoh callback thread) appends and returns; it wakes the event
+    loop only when a reader waits (:meth:`get`, :meth:`wait`). Deliveries that come while
+    their reader is busy cost no wake-up: a reader that takes them when it needs them
+    (:meth:`take`) reads a tick's worth of messages on one. A full queue drops the delivery
+    and counts it.
     """
 
     def __init__(self, loop: asyncio.AbstractEventLoop, maxsize: int = DEFAULT_QUEUE) -> None:
         self._loop = loop
-        self._queue: asyncio.Queue[Delivery] = asyncio.Queue(maxsize)
+        self._items: deque[Delivery] = deque()
+        self._maxsize = maxsize
+        self._arrived = asyncio.Event()
+        self._armed = False  # a reader waits: the next delivery sets _arrived
+        self._taken = 0  # deliveries taken by the reader
+        self._wakes = 0  # wakes waiting
         self.dropped = 0
-        self.received = 0
-        self._closers: list[object] = []
         self.closed = False
 
+    @property
+    def received(self) -> int:
+        """Deliveries accepted so far (taken or waiting)."""
+        return self._taken + len(self._items) - self._wakes
+
     def push_threadsafe(self, item: Delivery) -> None:
-        """Hand ``item`` to the event loop from any thread (a no-op once closed)."""
-        if self.closed:
-            return
-        with contextlib.suppress(RuntimeError):  # the loop is closing
-            self._loop.call_soon_threadsafe(self.push, item)
+        """Hand ``item`` over from any thread (a no-op once closed)."""
+        if self._append(item) and self._armed:
+            self._armed = False
+            with contextlib.suppress(RuntimeError):  # the loop is closing
+                self._loop.call_soon_threadsafe(self._arrived.set)
 
     def push(self, item: Delivery) -> None:
-        """Enqueue from the event loop's thread, or count a drop."""
+        """Hand ``item`` over from the event loop's thread."""
+        if self._append(item) and self._armed:
+            self._armed = False
+            self._arrived.set()
+
+    def _append(self, item: Delivery) -> bool:
         if self.closed:
-            return
-        try:
-            self._queue.put_nowait(item)
-            self.received += 1
-        except asyncio.QueueFull:
+            return False
+        if len(self._items) >= self._maxsize:
             self.dropped += 1
+            return False
+        self._items.append(item)
+        return True
 
     def wake(self) -> None:
         """Wake the reader: its next :meth:`get` returns :data:`WAKE` (not counted)."""
         if not self.closed:
-            with contextlib.suppress(asyncio.QueueFull):  # a full queue wakes it anyway
-                self._queue.put_nowait(WAKE)
+            self._items.append(WAKE)  # past the bound: a wake is never dropped
+            self._wakes += 1
+            self._armed = False
+            self._arrived.set()
+
+    async def wait(self) -> None:
+        """Return once a delivery is waiting."""
+        while not self._items:
+            self._arrived.clear()
+            self._armed = True  # armed before looking again: a delivery in between is seen
+            if self._items:
+                break
+            await self._arrived.wait()
+        self._armed = False
 
     async def get(self) -> Delivery:
         """The next delivery (or :data:`WAKE`)."""
-        return await self._queue.get()
+        if not self._items:
+            await self.wait()
+        return self._take_one()
 
     def get_nowait(self) -> Delivery | None:
         """The next delivery if one is waiting."""
-        try:
-            return self._queue.get_nowait()
-        except asyncio.QueueEmpty:
-            return None
+        return self._take_one() if self._items else None
+
+    def take(self) -> list[Delivery]:
+        """Every delivery waiting, in order of arrival."""
+        out = []
+        while self._items:
+            out.append(self._take_one())
+        return out
+
+    def _take_one(self) -> Delivery:
+        item = self._items.popleft()
+        if item is WAKE:
+            self._wakes -= 1
+        else:
+            self._taken += 1
+        return item
 
     def pending(self) -> int:
         """Deliveries waiting."""
-        return self._queue.qsize()
+        return len(self._items)
 
     def __aiter__(self) -> AsyncIterator[Delivery]:
         return self._iterate()

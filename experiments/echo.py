@@ -22,7 +22,7 @@ import msgpack
 
 from comms import loop as event_loop
 from comms.session import SessionConfig
-from comms.transport import Subscription, process_cpu_s
+from comms.transport import process_cpu_s
 from comms.zenoh_transport import ZenohTransport
 
 
@@ -39,20 +39,12 @@ async def echo(endpoint: str, prefix: str) -> None:
 
 
 async def tick_agent(endpoint: str, prefix: str, i: int, n: int, message_bytes: int) -> None:
-    """Decoy ``i`` of the no-work lock-step tick."""
+    """Decoy ``i`` of the no-work lock-step tick: it takes in the others' messages at each
+    of its ticks, as a decoy process does."""
     session = SessionConfig(mode="client", connect=(endpoint,))
     async with ZenohTransport.open(session) as t:
         obs = t.subscribe(f"{prefix}/obs/{i}")
-        peers = [t.subscribe(*(f"{prefix}/action/{j}" for j in range(n) if j != i))]
-        heard = 0
-
-        async def listen(sub: Subscription) -> None:
-            nonlocal heard
-            while True:
-                await sub.get()
-                heard += 1
-
-        readers = [asyncio.create_task(listen(s)) for s in peers]
+        peers = t.subscribe(*(f"{prefix}/action/{j}" for j in range(n) if j != i))
         token = t.declare_token(f"{prefix}/ready/{i}")
         message = b"a" * message_bytes
         cpu0, ticks = 0.0, 0
@@ -62,16 +54,16 @@ async def tick_agent(endpoint: str, prefix: str, i: int, n: int, message_bytes: 
             if not d.payload:
                 break
             ticks += 1
+            peers.take()
             t.publish(f"{prefix}/action/{i}", message, remote_only=True)
         cpu = process_cpu_s() - cpu0
         # The others' last states may still be on their way: wait for them (a little).
         for _ in range(200):
-            if heard >= (n - 1) * ticks:
+            peers.take()
+            if peers.received >= (n - 1) * ticks:
                 break
             await asyncio.sleep(0.01)
-        for r in readers:
-            r.cancel()
-        t.publish(f"{prefix}/done/{i}", msgpack.packb({"cpu_s": cpu, "heard": heard}))
+        t.publish(f"{prefix}/done/{i}", msgpack.packb({"cpu_s": cpu, "heard": peers.received}))
         token.close()
         await asyncio.sleep(0.2)  # let the report leave before the session closes
 
