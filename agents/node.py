@@ -31,6 +31,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, BinaryIO
 
+import msgpack
 import numpy as np
 
 from agents.inbox import Inbox
@@ -55,7 +56,7 @@ from comms.messages import (
     Start,
 )
 from comms.params import NetworkParams
-from comms.payload import Payload, Schema, check, same
+from comms.payload import Payload, Schema, check, from_wire, same, to_wire
 from comms.topology import Adjacency, adjacency
 from comms.transport import (
     WAKE,
@@ -140,6 +141,7 @@ class AgentProcess:
         self.make_agent = make_agent
         self.stats = AgentStats()
         self.checkpoint_dir = checkpoint_dir
+        self._checkpoint_dir_made = False
         self.info: Info | None = None
         self.schema: Schema | None = None
         self.network = NetworkParams()
@@ -658,7 +660,7 @@ class AgentProcess:
     def _checkpoint_path(self, i: int) -> Path:
         if self.checkpoint_dir is None:
             raise RuntimeError("this process keeps no checkpoints")
-        return self.checkpoint_dir / f"agent-{i}.npz"
+        return self.checkpoint_dir / f"agent-{i}.ckpt"
 
     def _save(self, me: _Hosted, obs: Observation) -> None:
         """Save ``me``'s learning state (atomically: a crash never leaves half a file)."""
@@ -666,8 +668,10 @@ class AgentProcess:
         if not state:
             return
         path = self._checkpoint_path(me.id)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_suffix(".tmp.npz")
+        if not self._checkpoint_dir_made:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            self._checkpoint_dir_made = True
+        tmp = path.with_suffix(".tmp")
         write_checkpoint(tmp, state, self.keys.run, obs.episode, obs.tick)
         os.replace(tmp, path)
 
@@ -688,26 +692,36 @@ class AgentProcess:
 
 def write_checkpoint(file: Path | BinaryIO, state: Payload, run: str, episode: int,
                      tick: int) -> None:
-    """An agent's :meth:`~agents.protocol.Agent.save` of ``tick`` as an ``.npz``."""
-    np.savez(file, **{f"state_{k}": v for k, v in state.items()}, run=run, episode=episode,
-             tick=tick)
+    """An agent's :meth:`~agents.protocol.Agent.save` of ``tick``: one msgpack map of the
+    run, episode, tick and the state as a payload on the wire (:mod:`comms.payload`)."""
+    data = msgpack.packb({"run": run, "episode": episode, "tick": tick,
+                          "state": to_wire(state)}, use_bin_type=True)
+    if isinstance(file, Path):
+        file.write_bytes(data)
+    else:
+        file.write(data)
 
 
 def read_checkpoint(file: Path | BinaryIO) -> tuple[str, int, int, Payload]:
     """``(run, episode, tick, state)`` of a :func:`write_checkpoint`, the state as it was
-    given (0-d arrays back to Python scalars)."""
-    with np.load(file) as saved:
-        state = {k[len("state_"):]: _scalar_or_array(saved[k]) for k in saved.files
-                 if k.startswith("state_")}
-        return str(saved["run"]), int(saved["episode"]), int(saved["tick"]), state
+    given (its arrays read-only).
+
+    Raises:
+        OSError: the file cannot be read.
+        ValueError: it is not a checkpoint.
+    """
+    data = file.read_bytes() if isinstance(file, Path) else file.read()
+    try:
+        saved = msgpack.unpackb(data, raw=False, strict_map_key=True)
+        run, episode, tick = saved["run"], saved["episode"], saved["tick"]
+        if type(run) is not str or type(episode) is not int or type(tick) is not int:
+            raise TypeError("run, episode or tick of the wrong type")
+        return run, episode, tick, from_wire(saved["state"])
+    except (msgpack.UnpackException, ValueError, TypeError, KeyError) as exc:
+        raise ValueError(f"not a checkpoint: {exc}") from exc
 
 
 def _tag(me: _Hosted, obs: Observation) -> dict[str, Any]:
     """The fields every message of ``me`` about ``obs``'s episode carries."""
     return {"schema_name": obs.schema_name, "schema_version": obs.schema_version,
             "episode": obs.episode, "agent": me.id}
-
-
-def _scalar_or_array(value: np.ndarray) -> object:
-    """A saved value as it was given: 0-d arrays back to Python scalars."""
-    return value.item() if value.ndim == 0 else value
