@@ -70,12 +70,14 @@ class Inbox:
             c = self.counts[src] = LinkCount()
         return c
 
-    def arrive(self, msg: Share) -> bool:
-        """A message from the network; True if it was delivered now.
+    def arrive(self, msg: Share, waited_ms: float = 0.0) -> bool:
+        """A message from the network, received ``waited_ms`` ago; True if it was delivered
+        now.
 
         A message is counted (and its link events logged) once this decoy reaches its
         tick: a state sent ahead for a tick the episode never has is not counted, so the
-        counts never depend on how late in an episode's last tick a message arrived.
+        counts never depend on how late in an episode's last tick a message arrived. In
+        real time a latency runs from the message's receipt, however late it is taken in.
         """
         src = msg.agent
         before = self.seen.get((src, msg.tick))
@@ -96,8 +98,8 @@ class Inbox:
         delay = verdict.delay_ticks
         if verdict.duplicate:
             self.pending.append((msg.tick + delay + 1, msg))
-        if self.hold is not None and verdict.delay_ms > 0.0:
-            self.hold(verdict.delay_ms, msg, delay)  # real time: held on the wall clock
+        if self.hold is not None and verdict.delay_ms > waited_ms:
+            self.hold(verdict.delay_ms - waited_ms, msg, delay)  # on the wall clock
             return False
         return self.route(msg, delay)
 

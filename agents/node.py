@@ -15,7 +15,8 @@ links); once every other agent's ``alive`` token is seen, declare ``ready/agent/
 Each agent publishes one message per tick, its action, which carries its share for the
 next tick (:attr:`~comms.messages.Action.forecast`): the world and the peers subscribe to
 it. A share of its own (``agent/<i>/state``) is sent only when what it senses differs
-from what it forecast.
+from what it forecast. The peers' messages wait in their subscription until a hosted
+agent's tick needs them: they do not wake the process one by one.
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ import contextlib
 import gc
 import logging
 import os
+import time
 from collections import Counter
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -191,7 +193,6 @@ class AgentProcess:
                 tasks = [
                     *(tg.create_task(self._read_world(sub), name=f"agent-world-reader-{k}")
                       for k, sub in enumerate(world_subs)),
-                    tg.create_task(self._read_peers(), name="agent-peer-reader"),
                     tg.create_task(self._release_held(), name="agent-held-states"),
                     tg.create_task(self._watch_world(world_token), name="agent-world-watch"),
                     tg.create_task(self._watch_peers(alive), name="agent-peers"),
@@ -381,21 +382,11 @@ class AgentProcess:
                 peak_rss_mib=peak_rss_mib(), rss_mib=rss, cpu_s=cpu_s)))
             rejected, sent, sent_bytes, heard, cpu_s, rss = Counter(), 0, 0, 0, 0.0, 0.0
 
-    async def _read_peers(self) -> None:
-        """In real time, take the peers' messages in as they come: the links' delays run
-        on the wall clock from each one's arrival. In lock-step they wait in the
-        subscription until an agent's tick needs them (:meth:`_take_peers`): a tick's
-        shares then cost the process one wake-up, not one each."""
-        await self._info_ready.wait()
-        if not self._run_info().realtime:
-            return
-        assert self._peers is not None
-        while True:
-            await self._peers.wait()
-            self._take_peers()
-
     def _take_peers(self) -> None:
-        """Take in every message of the peers waiting in the subscription."""
+        """Take in every message of the peers waiting in the subscription. They wait there
+        until an agent's tick (or its wait for them) needs them: a tick's shares cost the
+        process one wake-up, not one each; in real time the links' latencies run from each
+        one's receipt all the same."""
         if self._peers is not None:
             for d in self._peers.take():
                 if d is not WAKE:
@@ -417,11 +408,11 @@ class AgentProcess:
         if reason is not None:
             self.stats.rejected[reason] += 1
         else:
-            self._arrive(msg)
+            self._arrive(msg, 1e3 * (time.monotonic() - d.at))
 
-    def _arrive(self, msg: Share) -> bool:
-        """A share from agent ``msg.agent`` reaches the agents this process hosts; whether
-        any of them got it now."""
+    def _arrive(self, msg: Share, waited_ms: float = 0.0) -> bool:
+        """A share from agent ``msg.agent``, received ``waited_ms`` ago, reaches the agents
+        this process hosts; whether any of them got it now."""
         delivered = False
         for i in self.ids:
             if i == msg.agent:
@@ -430,7 +421,7 @@ class AgentProcess:
             if msg.tick > box.tick + 2:  # no agent is more than a tick ahead
                 self.stats.rejected["future_tick"] += 1
                 continue
-            delivered |= box.arrive(msg)
+            delivered |= box.arrive(msg, waited_ms)
         return delivered
 
     def _share(self, me: _Hosted, obs: Observation, tick: int, data: Payload,

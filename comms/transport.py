@@ -11,9 +11,10 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import os
+import time
 from collections import deque
 from collections.abc import AsyncIterator
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Protocol
 
 DEFAULT_QUEUE = 4096
@@ -21,11 +22,13 @@ DEFAULT_QUEUE = 4096
 
 @dataclass(frozen=True, slots=True)
 class Delivery:
-    """One received sample: its key, its payload, and for token watches whether alive."""
+    """One received sample: its key, its payload, for token watches whether alive, and
+    when it was received (``time.monotonic()``, the event loop's clock)."""
 
     key: str
     payload: bytes = b""
     alive: bool = True
+    at: float = field(default_factory=time.monotonic)
 
 
 #: What :meth:`Subscription.get` returns after :meth:`Subscription.wake`: no sample, a cue
@@ -40,7 +43,8 @@ class Subscription:
     loop only when a reader waits (:meth:`get`, :meth:`wait`). Deliveries that come while
     their reader is busy cost no wake-up: a reader that takes them when it needs them
     (:meth:`take`) reads a tick's worth of messages on one. A full queue drops the delivery
-    and counts it.
+    and counts it (``dropped``, counted on the feeding thread: Zenoh's runtime runs on one,
+    see :mod:`comms.zenoh_transport`).
     """
 
     def __init__(self, loop: asyncio.AbstractEventLoop, maxsize: int = DEFAULT_QUEUE) -> None:

@@ -68,3 +68,18 @@ def test_a_faulty_link_counts_a_drop_at_the_messages_tick() -> None:
     assert box.take_events() == ((0, 1, "dropped", 0),)
     box.advance(1)
     assert (box.counts[1].sent, box.counts[1].dropped) == (2, 2)
+
+
+def test_in_real_time_a_latency_runs_from_the_receipt() -> None:
+    """A share taken in late is held only for what is left of its latency, and delivered at
+    once when that has passed."""
+    faults = FaultParams.model_validate({"default": {"latency_ms": 30.0}})
+    held: list[tuple[float, int]] = []
+    box = Inbox(me=0, n=2, network=NetworkParams(), impairment=UnreliableLinks(
+        faults, ~np.eye(2, dtype=bool), None, seed=7, dt_s=0.1),
+        hold=lambda ms, msg, _ticks: held.append((ms, msg.tick)))
+    box.advance(3)
+    assert not box.arrive(_state(1, 3), waited_ms=12.0)
+    assert held == [(18.0, 3)]
+    assert box.arrive(_state(1, 2), waited_ms=31.0)  # its latency is over: delivered now
+    assert held == [(18.0, 3)] and box.latest(1, 3) is not None
