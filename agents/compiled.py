@@ -378,8 +378,23 @@ class _Settings:
     windows: I64
 
 
-@functools.cache
+_SETTINGS: dict[tuple[int, int], tuple[LearnerParams, WorldParams, _Settings]] = {}
+
+
 def _settings(learner: LearnerParams, params: WorldParams) -> _Settings:
+    """The kernels' settings for ``learner`` and ``params``, made once per pair of objects
+    (found by identity: hashing two pydantic models on every call costs more than a
+    kernel's call)."""
+    hit = _SETTINGS.get((id(learner), id(params)))
+    if hit is not None and hit[0] is learner and hit[1] is params:
+        return hit[2]
+    made = _make_settings(learner, params)
+    if len(_SETTINGS) < 256:  # each entry keeps its objects alive: their ids stay theirs
+        _SETTINGS[(id(learner), id(params))] = (learner, params, made)
+    return made
+
+
+def _make_settings(learner: LearnerParams, params: WorldParams) -> _Settings:
     if learner.rho is not None:
         rho_kind, rho = _RHO_CONSTANT, learner.rho
     else:

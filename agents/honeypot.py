@@ -13,6 +13,8 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
+from types import ModuleType
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -24,6 +26,21 @@ from comms.payload import Payload
 from world import dynamics as dyn
 from world.honeypot import decoy_position, schema
 from world.params import WorldParams
+
+if TYPE_CHECKING:
+    from agents import compiled
+else:
+    compiled = None  # the compiled learner, loaded with the first decoy
+
+
+def _load_compiled() -> ModuleType:
+    """:mod:`agents.compiled`, imported on the first call (it loads numba)."""
+    global compiled
+    if compiled is None:
+        from agents import compiled as learner
+
+        compiled = learner
+    return compiled
 
 
 class HoneypotDecoy:
@@ -43,9 +60,7 @@ class HoneypotDecoy:
         self._uniforms = np.zeros(1)
         self._noise = np.zeros(world.n_headings)
         self._last_tick = -1
-        from agents import compiled  # numba: see the class's docstring
-
-        compiled.warm_up(learner, world)
+        _load_compiled().warm_up(learner, world)
 
     def start(self, seed: np.random.SeedSequence) -> None:
         """Draw the episode's initial-policy noise and per-tick uniforms; forget regrets."""
@@ -68,7 +83,6 @@ class HoneypotDecoy:
                      ) -> list[Decision]:
         """The acts of several decoys of one run (those of one process), their learning
         steps in one call of the compiled learner; each acts as it would alone."""
-        from agents import compiled
         states = [d._team_state(*call) for d, call in zip(decoys, calls, strict=True)]
         steps = [d._from(call.tick, state) for d, call, state in zip(decoys, calls, states,
                                                                       strict=True)]
@@ -94,7 +108,6 @@ class HoneypotDecoy:
         """The memory this tick starts from, and whether it has the last step to learn
         (not at the episode's first tick, a join mid-episode or after skipped ticks, where
         it begins anew or resumes)."""
-        from agents import compiled
         gap = tick != self._last_tick + 1
         self._last_tick = tick
         lp, w, me = self.learner, self.world, self._me
@@ -110,7 +123,6 @@ class HoneypotDecoy:
 
     def _decide(self, tick: int, memory: decoy.DecoyMemory, report: Payload) -> Decision:
         """Keep ``memory`` and sample the heading from its policy (Algorithm 1 step 3)."""
-        from agents import compiled
         self._memory = memory
         u = self._uniforms[min(tick, self._uniforms.size - 1)]
         heading = int(compiled.choose(memory, np.array([[u]]))[0, 0])
@@ -126,8 +138,6 @@ class HoneypotDecoy:
         self._saved = saved
 
     def _resume(self, state: dyn.WorldState) -> decoy.DecoyMemory | None:
-        from agents import compiled
-
         saved, self._saved = self._saved, None
         if not saved:
             return None
