@@ -52,7 +52,8 @@ class Subscription:
         self._items: deque[Delivery] = deque()
         self._maxsize = maxsize
         self._arrived = asyncio.Event()
-        self._armed = False  # a reader waits: the next delivery sets _arrived
+        self._armed = False  # a reader waits: the delivery that makes _want sets _arrived
+        self._want = 1
         self._taken = 0  # deliveries taken by the reader
         self._wakes = 0  # wakes waiting
         self.dropped = 0
@@ -65,14 +66,14 @@ class Subscription:
 
     def push_threadsafe(self, item: Delivery) -> None:
         """Hand ``item`` over from any thread (a no-op once closed)."""
-        if self._append(item) and self._armed:
+        if self._append(item) and self._armed and len(self._items) >= self._want:
             self._armed = False
             with contextlib.suppress(RuntimeError):  # the loop is closing
                 self._loop.call_soon_threadsafe(self._arrived.set)
 
     def push(self, item: Delivery) -> None:
         """Hand ``item`` over from the event loop's thread."""
-        if self._append(item) and self._armed:
+        if self._append(item) and self._armed and len(self._items) >= self._want:
             self._armed = False
             self._arrived.set()
 
@@ -93,12 +94,14 @@ class Subscription:
             self._armed = False
             self._arrived.set()
 
-    async def wait(self) -> None:
-        """Return once a delivery is waiting."""
-        while not self._items:
+    async def wait(self, at_least: int = 1) -> None:
+        """Return once ``at_least`` deliveries are waiting, or a :meth:`wake`: a reader that
+        needs several (a lock-step tick's actions) is woken once for all of them."""
+        while len(self._items) < at_least and not self._wakes:
             self._arrived.clear()
+            self._want = at_least
             self._armed = True  # armed before looking again: a delivery in between is seen
-            if self._items:
+            if len(self._items) >= at_least:
                 break
             await self._arrived.wait()
         self._armed = False

@@ -147,8 +147,8 @@ async def tick_floor(n_agents: int = 4, ticks: int = 2000, warmup: int = 200) ->
                         t0, cpu0 = time.perf_counter(), process_cpu_s()
                     for i in range(n_agents):
                         t.publish(f"{prefix}/obs/{i}", obs)
-                    for _ in range(n_agents):
-                        await actions.get()
+                    await actions.wait(n_agents)  # woken once, as the world is
+                    actions.take()
                 wall, cpu = time.perf_counter() - t0, process_cpu_s() - cpu0
                 for i in range(n_agents):
                     t.publish(f"{prefix}/obs/{i}", b"")

@@ -379,23 +379,33 @@ class WorldNode:
                       until_deadline: bool) -> bool:
         """Add the actions that arrive by ``until`` to ``got``; whether every present
         agent's is in (lock-step)."""
-        assert self._actions is not None
+        actions = self._actions
+        assert actions is not None
         everyone = set(range(self.n_agents))
         try:
             async with asyncio.timeout(max(0.0, until - clock())):
-                # Lock-step waits for the decoys that are present, not for those gone.
+                # Lock-step waits for the decoys that are present, not for those gone, and
+                # is woken once their actions are all in (if none went astray).
                 while until_deadline or not (self._present & everyone) <= got.keys():
-                    d = await self._actions.get()
-                    if d is WAKE:  # an agent left: look again at who is present
-                        continue
-                    msg = self._accept(d.payload, d.key, episode, tick)
-                    if msg is not None:
-                        got[msg.agent] = msg
-                        if self.report.outages:
-                            self._close_outage(msg.agent)
+                    await actions.wait(1 if until_deadline else
+                                       len((self._present & everyone) - got.keys()))
+                    self._take_actions(got, episode, tick)
                 return True
         except TimeoutError:
+            self._take_actions(got, episode, tick)  # those in, short of all
             return False
+
+    def _take_actions(self, got: dict[int, Action], episode: int, tick: int) -> None:
+        """Add the actions for ``tick`` waiting in the subscription to ``got``."""
+        assert self._actions is not None
+        for d in self._actions.take():
+            if d is WAKE:  # an agent left: the caller looks again at who is here
+                continue
+            msg = self._accept(d.payload, d.key, episode, tick)
+            if msg is not None:
+                got[msg.agent] = msg
+                if self.report.outages:
+                    self._close_outage(msg.agent)
 
     def _close_outage(self, agent: int) -> None:
         """A decoy that had left acts again: its outage ends at this tick."""
