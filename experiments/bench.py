@@ -217,6 +217,46 @@ def work_per_tick(n_agents: int = 4, seed: int = 0) -> dict[str, Any]:
             "world_us_per_tick": 1e6 * world_s / ticks}
 
 
+def idle_penalty(gaps_s: tuple[float, ...] = (0.0, 0.01, 0.1), pieces: int = 30
+                 ) -> dict[str, Any]:
+    """The same piece of a tick's work (the world's observations encoded and decoded, its
+    step, record and end test) back to back and after each of ``gaps_s`` of sleep: the
+    thread's CPU per piece. What a real-time tick pays for beginning on cold caches, with
+    no runtime in the way."""
+    from comms.codec import decode, pack
+    from comms.messages import Observation
+    from experiments.scenarios import resolve
+
+    cfg = ExperimentConfig()
+    world = resolve(cfg.scenario).world(cfg.world)
+    tag = {"schema_name": world.schema.name, "schema_version": world.schema.version,
+           "episode": 0}
+    heading = {"heading": cfg.world.n_headings // 4}
+
+    def piece() -> None:
+        for i in range(cfg.world.n_agents):
+            decode(pack(Observation, **tag, tick=world.tick, agent=i, data=world.observe(i)))
+        world.step([heading] * cfg.world.n_agents)
+        world.record()
+        if world.done():
+            world.reset(0)
+
+    world.reset(0)
+    us: dict[str, float] = {}
+    for gap in gaps_s:
+        for _ in range(5):
+            piece()
+        cpu = 0.0
+        for _ in range(pieces):
+            time.sleep(gap)
+            c0 = time.thread_time()
+            piece()
+            cpu += time.thread_time() - c0
+        us[f"gap_{round(1e3 * gap)}ms"] = 1e6 * cpu / pieces
+    first = us[f"gap_{round(1e3 * gaps_s[0])}ms"]
+    return {"us_per_piece": us, "ratio_to_back_to_back": {k: v / first for k, v in us.items()}}
+
+
 def links_cost(ticks: int = 600, repeats: int = 3) -> dict[str, Any]:
     """What the links cost a decoy per tick under Gilbert–Elliott loss and 2 ± 2 ticks of
     latency, with three peers: its inbox's work (arrivals, what is due, what it heard),
@@ -498,6 +538,7 @@ def run_bench(seeds: int = 100, scale: bool = True,
             for s in (1.0, 10.0)]
     result["realtime"] = runs[0]
     result["realtime_runs"] = runs
+    result["idle_penalty"] = idle_penalty()
     on_progress("a 40-cell in-process sweep, local executor and 2 Dask workers")
     result["dask_sweep"] = dask_sweep()
     if scale:
@@ -570,6 +611,10 @@ def _format_new(result: dict[str, Any]) -> list[str]:
         lines.append("deliveries per tick, one decoy per process: peers (directed edges), world")
         lines += [f"  {name:<18} {d['peer']:>7.1f} ({d['edges']:>3})   {d['world']:>5.1f}"
                   for name, d in deliveries.items()]
+    if (idle := result.get("idle_penalty")) is not None:
+        lines.append("the same piece of a tick's work after a sleep of "
+                     + ", ".join(f"{k[4:]}: {v:.0f} us" for k, v in idle["us_per_piece"].items())
+                     + " (cold caches)")
     if (soaked := result.get("soak")) is not None:
         growth = max(r["growth"] for r in soaked["rss_mib"].values())
         lines.append(f"soak: {soaked['completed']} of {soaked['episodes']} episodes completed, "

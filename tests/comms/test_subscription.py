@@ -97,3 +97,21 @@ async def test_a_full_queue_drops_but_a_wake_always_gets_through() -> None:
     sub.wake()
     assert await asyncio.wait_for(sub.get(), 1.0) is WAKE
     assert sub.received == 2  # wakes are not deliveries
+
+
+async def test_a_reader_waiting_for_several_is_woken_once_they_are_all_in() -> None:
+    counting = _CountingLoop(asyncio.get_running_loop())
+    sub = Subscription(counting, maxsize=100)  # type: ignore[arg-type]
+    waiter = asyncio.ensure_future(sub.wait(4))
+    await asyncio.sleep(0)
+    _feed(sub, 3)
+    await asyncio.sleep(0.05)
+    assert not waiter.done() and counting.scheduled == 0
+    _feed(sub, 1)
+    await asyncio.wait_for(waiter, 5.0)
+    assert counting.scheduled == 1 and len(sub.take()) == 4
+    waiter = asyncio.ensure_future(sub.wait(4))  # a wake ends the wait short of four
+    await asyncio.sleep(0)
+    sub.wake()
+    await asyncio.wait_for(waiter, 5.0)
+    assert sub.take() == [WAKE]

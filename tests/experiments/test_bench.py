@@ -34,6 +34,7 @@ def test_the_report_names_every_target() -> None:
     assert {"tick_100", "tick_600"} <= set(doc["links_cost"]["us_per_decoy_tick"])
     assert {"peer", "world", "edges"} <= set(doc["deliveries_per_tick"]["ring_16"])
     assert doc["soak"]["episodes"] == 200 and doc["soak"]["rss_mib"]
+    assert {"gap_0ms", "gap_100ms"} <= set(doc["idle_penalty"]["us_per_piece"])
     for row in doc["scaling"]:
         assert {"n_agents", "mode", "tick_ms", "msgs_per_tick", "bytes_per_tick",
                 "peak_rss_mib"} <= set(row)
@@ -48,3 +49,13 @@ def test_the_links_cost_the_same_late_in_an_episode() -> None:
 
     cost = links_cost(ticks=120, repeats=1)["us_per_decoy_tick"]
     assert cost["tick_100"] > 0 and cost["tick_120"] > 0
+
+
+def test_the_idle_penalty_measures_each_gap() -> None:
+    """The measurement runs and reports every gap beside the back-to-back figure."""
+    from experiments.bench import idle_penalty
+
+    idle = idle_penalty(gaps_s=(0.0, 0.002), pieces=3)
+    assert set(idle["us_per_piece"]) == {"gap_0ms", "gap_2ms"}
+    assert all(v > 0 for v in idle["us_per_piece"].values())
+    assert idle["ratio_to_back_to_back"]["gap_0ms"] == 1.0
