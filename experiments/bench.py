@@ -525,7 +525,7 @@ def run_bench(seeds: int = 100, scale: bool = True,
     result["floor"] = floors[-1]
     result["floor_by_n"] = floors
     on_progress("the work of a tick; the links; deliveries per topology; a soak")
-    result["work"] = work_per_tick()
+    result["work"] = _median_work([work_per_tick() for _ in range(3)])
     result["work_in_memory"] = event_loop.run(work_in_memory(4))
     result["links_cost"] = links_cost()
     result["deliveries_per_tick"] = deliveries_per_tick()
@@ -545,6 +545,15 @@ def run_bench(seeds: int = 100, scale: bool = True,
         on_progress("scaling: N = 4, 8, 16, 32, 64")
         result["scaling"] = scaling()
     return result
+
+
+def _median_work(runs: list[dict[str, Any]]) -> dict[str, Any]:
+    """Each figure of :func:`work_per_tick`'s runs as its median, every run's beside it."""
+    decoy = {k: float(np.median([r["decoy_us_per_tick"][k] for r in runs]))
+             for k in runs[0]["decoy_us_per_tick"]}
+    return {"ticks": runs[0]["ticks"], "decoy_us_per_tick": decoy,
+            "world_us_per_tick": float(np.median([r["world_us_per_tick"] for r in runs])),
+            "runs": runs}
 
 
 def _median_run(runs: list[dict[str, Any]]) -> dict[str, Any]:
