@@ -143,7 +143,6 @@ class AgentProcess:
         self.make_agent = make_agent
         self.stats = AgentStats()
         self.checkpoint_dir = checkpoint_dir
-        self._checkpoint_dir_made = False
         self.info: Info | None = None
         self.schema: Schema | None = None
         self.network = NetworkParams()
@@ -175,6 +174,8 @@ class AgentProcess:
 
     async def serve(self) -> AgentStats:
         """Join the run, play every episode, leave on the world's shutdown."""
+        if self.checkpoint_dir is not None:
+            self.checkpoint_dir.mkdir(parents=True, exist_ok=True)
         # Only this process's own observations: never every agent's.
         world_subs = [self.t.subscribe(self.keys.info), self.t.subscribe(self.keys.control),
                       *(self.t.subscribe(self.keys.obs(i)) for i in self.ids)]
@@ -659,9 +660,6 @@ class AgentProcess:
         if not state:
             return
         path = self._checkpoint_path(me.id)
-        if not self._checkpoint_dir_made:
-            path.parent.mkdir(parents=True, exist_ok=True)
-            self._checkpoint_dir_made = True
         tmp = path.with_suffix(".tmp")
         write_checkpoint(tmp, state, self.keys.run, obs.episode, obs.tick)
         os.replace(tmp, path)

@@ -66,25 +66,27 @@ class Subscription:
 
     def push_threadsafe(self, item: Delivery) -> None:
         """Hand ``item`` over from any thread (a no-op once closed)."""
-        if self._append(item) and self._armed and len(self._items) >= self._want:
-            self._armed = False
+        if self._append(item):
             with contextlib.suppress(RuntimeError):  # the loop is closing
                 self._loop.call_soon_threadsafe(self._arrived.set)
 
     def push(self, item: Delivery) -> None:
         """Hand ``item`` over from the event loop's thread."""
-        if self._append(item) and self._armed and len(self._items) >= self._want:
-            self._armed = False
+        if self._append(item):
             self._arrived.set()
 
     def _append(self, item: Delivery) -> bool:
+        """Queue ``item`` (or count a drop); whether the waiting reader is to be woken."""
         if self.closed:
             return False
         if len(self._items) >= self._maxsize:
             self.dropped += 1
             return False
         self._items.append(item)
-        return True
+        if self._armed and len(self._items) >= self._want:
+            self._armed = False
+            return True
+        return False
 
     def wake(self) -> None:
         """Wake the reader: its next :meth:`get` returns :data:`WAKE` (not counted)."""

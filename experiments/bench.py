@@ -253,7 +253,7 @@ def idle_penalty(gaps_s: tuple[float, ...] = (0.0, 0.01, 0.1), pieces: int = 30
             piece()
             cpu += time.thread_time() - c0
         us[f"gap_{round(1e3 * gap)}ms"] = 1e6 * cpu / pieces
-    first = us[f"gap_{round(1e3 * gaps_s[0])}ms"]
+    first = next(iter(us.values()))  # the first gap's
     return {"us_per_piece": us, "ratio_to_back_to_back": {k: v / first for k, v in us.items()}}
 
 

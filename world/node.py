@@ -379,16 +379,15 @@ class WorldNode:
                       until_deadline: bool) -> bool:
         """Add the actions that arrive by ``until`` to ``got``; whether every present
         agent's is in (lock-step)."""
-        actions = self._actions
-        assert actions is not None
+        assert self._actions is not None
         everyone = set(range(self.n_agents))
         try:
             async with asyncio.timeout(max(0.0, until - clock())):
                 # Lock-step waits for the decoys that are present, not for those gone, and
                 # is woken once their actions are all in (if none went astray).
                 while until_deadline or not (self._present & everyone) <= got.keys():
-                    await actions.wait(1 if until_deadline else
-                                       len((self._present & everyone) - got.keys()))
+                    await self._actions.wait(1 if until_deadline else
+                                             len((self._present & everyone) - got.keys()))
                     self._take_actions(got, episode, tick)
                 return True
         except TimeoutError:
