@@ -573,26 +573,80 @@ def learn(learner: LearnerParams, params: WorldParams, memory: DecoyMemory, play
 
 
 def learn_each(learner: LearnerParams, params: WorldParams, memories: Sequence[DecoyMemory],
-               played: Sequence[I64], states: Sequence[dyn.WorldState]
+               played: Sequence[I64], states: dyn.WorldState
                ) -> list[tuple[DecoyMemory, StepReport]]:
-    """:func:`learn` for several memories of one episode each, each on its own state (the
-    decoys of one process, each on the team as it knows it), in one call of each kernel."""
+    """:func:`learn` for several memories of one episode each, memory j on episode j of
+    ``states`` (the decoys of one process, each on the team as it knows it), in one call
+    of each kernel. The memories it returns stay rows of one block: learning on them next
+    reads the block as it is."""
     if len(memories) == 1:
-        return [learn(learner, params, memories[0], played[0], states[0])]
-    state = dyn.WorldState(tick=states[0].tick, **{
-        f: np.concatenate([getattr(x, f) for x in states]) for f in _STATE})
+        return [learn(learner, params, memories[0], played[0], states)]
     t = np.concatenate([np.full(m.agents.size, m.t + 1) for m in memories])
-    out = _learn_rows(_settings(learner, params), state, _Rows.each(memories),
+    out = _learn_rows(_settings(learner, params), _contiguous(states), _Rows.each(memories),
                       np.concatenate([_flat(np.asarray(p, dtype=np.int64)) for p in played]),
-                      t, *(_stacked(arrays) for arrays in zip(*map(_read, memories),
-                                                              strict=True)))
+                      t, *_block_rows(memories))
     results, first = [], 0
     for m in memories:
         rows = slice(first, first + m.agents.size)
         first = rows.stop
         results.append((_memory(out, m.agents, m.t + 1, m.regret.shape, rows),
                         _report(out, m.regret.shape[:2], rows)))
+    _keep_block(tuple(memory for memory, _ in results), out)
     return results
+
+
+@dataclass(frozen=True, slots=True)
+class _Block:
+    """The rows a :func:`learn_each` call made, with the memories it cut them into."""
+
+    memories: tuple[DecoyMemory, ...]
+    rows: tuple[np.ndarray, ...]  # what a learning step reads, in _read's order
+    weights: F64
+
+
+_BLOCKS: dict[int, _Block] = {}  # by the id of the first memory (kept alive here)
+
+
+def _keep_block(memories: tuple[DecoyMemory, ...], out: dict[str, np.ndarray]) -> None:
+    if len(_BLOCKS) >= 64:  # blocks nobody learned on again (a decoy that started anew)
+        _BLOCKS.clear()
+    rows = tuple(out[f] for f in ("ft", "attacker", "gamma", *_LEARNT))
+    _BLOCKS[id(memories[0])] = _Block(memories, rows, out["weights"])
+
+
+def _block(memories: Sequence[DecoyMemory]) -> _Block | None:
+    """The block ``memories`` are the rows of, in order, if they are."""
+    block = _BLOCKS.get(id(memories[0]))
+    if block is None or len(block.memories) != len(memories) or not all(
+            a is b for a, b in zip(block.memories, memories, strict=True)):
+        return None
+    return block
+
+
+def _block_rows(memories: Sequence[DecoyMemory]) -> tuple[np.ndarray, ...]:
+    """The rows of ``memories`` for a learning step: their block's, or stacked anew."""
+    block = _block(memories)
+    if block is not None:
+        del _BLOCKS[id(memories[0])]
+        return block.rows
+    return tuple(_stacked(arrays) for arrays in zip(*map(_read, memories), strict=True))
+
+
+def choose_each(memories: Sequence[DecoyMemory], u: Sequence[F64]) -> list[I64]:
+    """:func:`choose` for each memory with its uniforms ``(B, M)``, in one call when the
+    memories are the rows of one block."""
+    block = _block(memories) if len(memories) > 1 else None
+    if block is None:
+        return [choose(m, x) for m, x in zip(memories, u, strict=True)]
+    rows = _sample(block.weights, np.concatenate([_flat(np.asarray(x, dtype=float))
+                                                  for x in u]))
+    out, first = [], 0
+    for m in memories:
+        shape = m.weights.shape[:2]
+        size = shape[0] * shape[1]
+        out.append(rows[first:first + size].reshape(shape))
+        first += size
+    return out
 
 
 def choose(memory: DecoyMemory, u: F64) -> I64:

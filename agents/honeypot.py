@@ -83,49 +83,52 @@ class HoneypotDecoy:
                      ) -> list[Decision]:
         """The acts of several decoys of one run (those of one process), their learning
         steps in one call of the compiled learner; each acts as it would alone."""
-        states = [d._team_state(*call) for d, call in zip(decoys, calls, strict=True)]
-        steps = [d._from(call.tick, state) for d, call, state in zip(decoys, calls, states,
-                                                                      strict=True)]
+        team = _team_states(decoys, calls)
+        steps = [d._from(call.tick, team, k)
+                 for k, (d, call) in enumerate(zip(decoys, calls, strict=True))]
         memories = [memory for memory, _ in steps]
         learning = [k for k, (_, learns) in enumerate(steps) if learns]
         reports: list[Payload] = [{} for _ in decoys]
         if learning:
             first = decoys[learning[0]]
+            known = team if len(learning) == len(decoys) else _rows(team, learning)
             learned = compiled.learn_each(
                 first.learner, first.world, [memories[k] for k in learning],
-                [states[k].ft_heading[:, decoys[k]._me] for k in learning],
-                [states[k] for k in learning])
+                [known.ft_heading[row:row + 1, decoys[k]._me]
+                 for row, k in enumerate(learning)], known)
             for k, (memory, info) in zip(learning, learned, strict=True):
                 memories[k] = memory
                 reports[k] = {"reward": float(info.reward[0, 0]),
                               "max_avg_regret": float(info.max_avg_regret[0, 0]),
                               "fallback": bool(info.fallback[0, 0])}
-        return [d._decide(call.tick, memory, report)
-                for d, call, memory, report in zip(decoys, calls, memories, reports,
-                                                   strict=True)]
+        uniforms = [d._uniforms[min(call.tick, d._uniforms.size - 1)]
+                    for d, call in zip(decoys, calls, strict=True)]
+        headings = compiled.choose_each(memories, [np.array([[u]]) for u in uniforms])
+        return [d._decide(memory, int(heading[0, 0]), report)
+                for d, memory, heading, report in zip(decoys, memories, headings, reports,
+                                                      strict=True)]
 
-    def _from(self, tick: int, state: dyn.WorldState) -> tuple[decoy.DecoyMemory, bool]:
+    def _from(self, tick: int, team: dyn.WorldState, row: int
+              ) -> tuple[decoy.DecoyMemory, bool]:
         """The memory this tick starts from, and whether it has the last step to learn
         (not at the episode's first tick, a join mid-episode or after skipped ticks, where
-        it begins anew or resumes)."""
+        it begins anew or resumes from the team as it knows it, ``team``'s ``row``)."""
         gap = tick != self._last_tick + 1
         self._last_tick = tick
-        lp, w, me = self.learner, self.world, self._me
+        if tick > 0 and self._memory is not None and not gap:
+            return self._memory, True
+        lp, w, me, state = self.learner, self.world, self._me, _rows(team, [row])
         if tick == 0:
             return compiled.start(lp, w, state, me, self._noise[None, None, :]), False
         if self._memory is None:  # joining mid-episode: from a checkpoint, or anew
             return self._resume(state) or compiled.start(
                 lp, w, state, me, self._noise[None, None, :]), False
-        if gap:  # ticks were skipped: keep the regrets, look ahead from here
-            m = self._memory
-            return compiled.resume(lp, w, state, me, m.regret, m.count, m.t), False
-        return self._memory, True
+        m = self._memory  # ticks were skipped: keep the regrets, look ahead from here
+        return compiled.resume(lp, w, state, me, m.regret, m.count, m.t), False
 
-    def _decide(self, tick: int, memory: decoy.DecoyMemory, report: Payload) -> Decision:
-        """Keep ``memory`` and sample the heading from its policy (Algorithm 1 step 3)."""
+    def _decide(self, memory: decoy.DecoyMemory, heading: int, report: Payload) -> Decision:
+        """Keep ``memory``; ``heading`` was sampled from its policy (Algorithm 1 step 3)."""
         self._memory = memory
-        u = self._uniforms[min(tick, self._uniforms.size - 1)]
-        heading = int(compiled.choose(memory, np.array([[u]]))[0, 0])
         return Decision({"heading": heading}, report, self._forecast(memory, heading))
 
     def save(self) -> Payload:
@@ -144,24 +147,20 @@ class HoneypotDecoy:
         return compiled.resume(self.learner, self.world, state, self._me, saved["regret"],
                             saved["count"], int(saved["t"]))
 
-    def _team_state(self, tick: int, obs: Payload, peers: Mapping[int, Heard]
-                    ) -> dyn.WorldState:
-        """The team as this decoy knows it: itself as sensed, each peer as last heard (or
-        dead-reckoned), a peer never heard at its initial state."""
-        init = self._initial
-        ft, att = init.ft.copy(), init.attacker.copy()
-        heading, gamma, los = init.ft_heading.copy(), init.gamma.copy(), init.los.copy()
+    def _know(self, row: int, team: dyn.WorldState, obs: Payload,
+              peers: Mapping[int, Heard]) -> None:
+        """Write the team as this decoy knows it into ``team``'s ``row``: itself as sensed,
+        each peer as last heard (or dead-reckoned); a peer never heard stays at its
+        initial state."""
+        ft, att, heading = team.ft[row], team.attacker[row], team.ft_heading[row]
+        gamma, los = team.gamma[row], team.los[row]
         for j, heard in peers.items():
-            ft[0, j], att[0, j] = self._estimate(j, heard)
+            ft[j], att[j] = self._estimate(j, heard)
             d = heard.data
-            heading[0, j], gamma[0, j], los[0, j] = d["heading"], d["gamma"], d["los"]
+            heading[j], gamma[j], los[j] = d["heading"], d["gamma"], d["los"]
         i = int(self._me[0])
-        ft[0, i], att[0, i] = obs["ft"], obs["attacker"]
-        heading[0, i], gamma[0, i], los[0, i] = obs["heading"], obs["gamma"], obs["los"]
-        return dyn.WorldState(
-            tick=tick, ship=obs["ship"][None].copy(), honeypot=obs["honeypot"][None].copy(),
-            ft=ft, ft_heading=heading, attacker=att, gamma=gamma, los=los,
-        )
+        ft[i], att[i] = obs["ft"], obs["attacker"]
+        heading[i], gamma[i], los[i] = obs["heading"], obs["gamma"], obs["los"]
 
     def _estimate(self, j: int, heard: Heard) -> tuple[np.ndarray, np.ndarray]:
         """A peer's FT and attacker now: as heard, or extrapolated ``age`` ticks along its
@@ -185,3 +184,26 @@ class HoneypotDecoy:
                 "gamma": float(look.gamma[0, 0, heading]),
                 "los": float(look.los[0, 0, heading]),
                 "position": decoy_position(ft, att, self.world.decoy_offset_m)}
+
+
+def _team_states(decoys: Sequence[HoneypotDecoy], calls: Sequence[Call]) -> dyn.WorldState:
+    """The team as each decoy knows it, decoy k's in row k of one batch (the rows the
+    compiled learner takes at once)."""
+    n, init = len(decoys), decoys[0]._initial
+    team = dyn.WorldState(
+        tick=calls[0].tick, ship=np.stack([call.obs["ship"] for call in calls]),
+        honeypot=np.stack([call.obs["honeypot"] for call in calls]),
+        ft=np.repeat(init.ft, n, axis=0), ft_heading=np.repeat(init.ft_heading, n, axis=0),
+        attacker=np.repeat(init.attacker, n, axis=0), gamma=np.repeat(init.gamma, n, axis=0),
+        los=np.repeat(init.los, n, axis=0))
+    for row, (d, call) in enumerate(zip(decoys, calls, strict=True)):
+        d._know(row, team, call.obs, call.peers)
+    return team
+
+
+def _rows(team: dyn.WorldState, rows: Sequence[int]) -> dyn.WorldState:
+    """The batch of ``team``'s ``rows``."""
+    return dyn.WorldState(tick=team.tick, ship=team.ship[rows], honeypot=team.honeypot[rows],
+                          ft=team.ft[rows], ft_heading=team.ft_heading[rows],
+                          attacker=team.attacker[rows], gamma=team.gamma[rows],
+                          los=team.los[rows])

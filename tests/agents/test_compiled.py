@@ -89,12 +89,12 @@ def _episode_each(world: WorldParams, learner: LearnerParams, seeds: list[int]) 
         ref = [decoy.learn(learner, world, ref[i], headings[:, [i]], state)[0]
                for i in range(n)]
         keys = list(mine)
-        views = [dyn.WorldState(tick=state.tick, **{
-            f: getattr(state, f)[b:b + 1] for f in ("ship", "honeypot", "ft", "ft_heading",
-                                                    "attacker", "gamma", "los")})
-            for b, _ in keys]
+        rows = [b for b, _ in keys]  # memory j learns on episode j of this batch
+        known = dyn.WorldState(tick=state.tick, **{
+            f: getattr(state, f)[rows] for f in ("ship", "honeypot", "ft", "ft_heading",
+                                                 "attacker", "gamma", "los")})
         learned = compiled.learn_each(learner, world, [mine[key] for key in keys],
-                                      [headings[b:b + 1, [i]] for b, i in keys], views)
+                                      [headings[b:b + 1, [i]] for b, i in keys], known)
         for (b, i), (memory, _) in zip(keys, learned, strict=True):
             for name in MEMORY:
                 assert _identical(getattr(ref[i], name)[b:b + 1], getattr(memory, name)), (
@@ -155,5 +155,9 @@ def test_every_path_runs_on_the_kernels_warm_up_loaded() -> None:
     uniforms = np.random.default_rng(0).random((1, 4, 3))
     played = compiled.choose(resumed, uniforms[:, 2:3, 1])
     step = dyn.step(world, state, np.zeros((1, 4), dtype=np.int64))
-    compiled.learn_each(learner, world, [resumed, memory], [played, played], [step, step])
+    both = dyn.WorldState(tick=step.tick, **{
+        f: np.concatenate([getattr(step, f)] * 2) for f in ("ship", "honeypot", "ft",
+                                                            "ft_heading", "attacker", "gamma",
+                                                            "los")})
+    compiled.learn_each(learner, world, [resumed, memory], [played, played], both)
     assert [len(k.signatures) for k in kernels] == before
