@@ -109,11 +109,17 @@ def _message_sizes(n_agents: int) -> tuple[int, int]:
                 forecast={**share, "position": obs["ft"]}))))
 
 
-async def tick_floor(n_agents: int = 4, ticks: int = 2000, warmup: int = 200) -> dict[str, Any]:
+async def tick_floor(n_agents: int = 4, ticks: int = 2000, warmup: int = 200,
+                     bare: bool = False, period_s: float = 0.0) -> dict[str, Any]:
     """The messaging floor of a lock-step tick: world + ``n_agents`` decoy processes with the
     same sessions (the world a router, the decoys its clients), bridge, keys, fan-out and
     message sizes as a run, and no work at all (no decoding, learning, stepping or
-    recording). No run of this machine can tick faster."""
+    recording). No run of this machine can tick faster.
+
+    ``bare``: the paper's tick bare instead, the same messaging with the science of a run
+    and none of its runtime (:class:`experiments.echo.BareWorld`, :class:`~experiments.
+    echo.BareDecoy`): what a run's runtime adds is what a run costs beyond it. ``period_s``:
+    a tick begins at most every ``period_s`` (real time's pace at speed-up 1 is 0.1 s)."""
     import secrets
     import subprocess
     import sys
@@ -123,21 +129,24 @@ async def tick_floor(n_agents: int = 4, ticks: int = 2000, warmup: int = 200) ->
     from comms.session import SessionConfig
     from comms.transport import process_cpu_s
     from comms.zenoh_transport import ZenohTransport
+    from experiments.echo import BareWorld
     from experiments.processes import free_port
 
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     prefix = "decoynet-bench/" + secrets.token_hex(4)
     obs_b, action_b = _message_sizes(n_agents)
-    obs = b"o" * obs_b
+    world = BareWorld(n_agents) if bare else None
+    obs = [b"o" * obs_b] * n_agents
     async with ZenohTransport.open(SessionConfig(mode="router", listen=(endpoint,))) as t:
         actions = t.subscribe(f"{prefix}/action/*")
         ready = t.watch_tokens(f"{prefix}/ready/*")
         done = t.subscribe(f"{prefix}/done/*")
         kids = [subprocess.Popen([sys.executable, "-m", "experiments.echo", "tick", endpoint,
-                                  prefix, str(i), str(n_agents), str(action_b)])
+                                  prefix, str(i), str(n_agents), str(action_b),
+                                  *(["bare"] if bare else [])])
                 for i in range(n_agents)]
         try:
-            async with asyncio.timeout(120):
+            async with asyncio.timeout(120 + (warmup + ticks) * period_s):
                 up: set[str] = set()
                 while len(up) < n_agents:
                     up.add((await ready.get()).key)
@@ -145,10 +154,16 @@ async def tick_floor(n_agents: int = 4, ticks: int = 2000, warmup: int = 200) ->
                 for k in range(warmup + ticks):
                     if k == warmup:
                         t0, cpu0 = time.perf_counter(), process_cpu_s()
+                    if k >= warmup and period_s > 0.0:
+                        await asyncio.sleep(t0 + (k - warmup) * period_s - time.perf_counter())
+                    if world is not None:
+                        obs = world.observations()
                     for i in range(n_agents):
-                        t.publish(f"{prefix}/obs/{i}", obs)
+                        t.publish(f"{prefix}/obs/{i}", obs[i])
                     await actions.wait(n_agents)  # woken once, as the world is
-                    actions.take()
+                    taken = actions.take()
+                    if world is not None:
+                        world.step([d.payload for d in taken])
                 wall, cpu = time.perf_counter() - t0, process_cpu_s() - cpu0
                 for i in range(n_agents):
                     t.publish(f"{prefix}/obs/{i}", b"")
@@ -510,20 +525,25 @@ def run_bench(seeds: int = 100, scale: bool = True,
     on_progress("Zenoh round trip; lock-step episodes; the no-work tick")
     rtt = event_loop.run(zenoh_rtt())
     result["zenoh_rtt_us"] = rtt
-    # The paper episode and the no-work tick, interleaved 3 times: medians.
-    episodes, floors4 = [], []
+    # The paper episode, the no-work tick and the bare tick, interleaved 3 times: medians.
+    episodes, floors4, bares = [], [], []
     for _ in range(3):
         episodes.append(event_loop.run(lockstep(4), loop=LAUNCHER_LOOP))
         floors4.append(event_loop.run(tick_floor(4)))
+        bares.append(event_loop.run(tick_floor(4, bare=True)))
     ls = _median_run(episodes)
     ls["tick_over_rtt"] = (1e6 / ls["ticks_per_s"]) / rtt["median"]
     floors = [event_loop.run(tick_floor(n)) for n in (1, 2)] + [_median_run(floors4)]
     for floor in floors:
         floor["tick_over_rtt"] = 1e3 * floor["tick_ms"] / rtt["median"]
+    bare = _median_run(bares)
+    bare["ratio_to_floor"] = bare["ticks_per_s"] / floors[-1]["ticks_per_s"]
     ls["ratio_to_floor"] = ls["ticks_per_s"] / floors[-1]["ticks_per_s"]
+    ls["ratio_to_bare"] = ls["ticks_per_s"] / bare["ticks_per_s"]
     result["lockstep"] = ls
     result["floor"] = floors[-1]
     result["floor_by_n"] = floors
+    result["bare"] = bare
     on_progress("the work of a tick; the links; deliveries per topology; a soak")
     result["work"] = _median_work([work_per_tick() for _ in range(3)])
     result["work_in_memory"] = event_loop.run(work_in_memory(4))
@@ -539,12 +559,29 @@ def run_bench(seeds: int = 100, scale: bool = True,
     result["realtime"] = runs[0]
     result["realtime_runs"] = runs
     result["idle_penalty"] = idle_penalty()
+    result["realtime_reference"] = realtime_reference(result["floor"], bare)
     on_progress("a 40-cell in-process sweep, local executor and 2 Dask workers")
     result["dask_sweep"] = dask_sweep()
     if scale:
         on_progress("scaling: N = 4, 8, 16, 32, 64")
         result["scaling"] = scaling()
     return result
+
+
+def realtime_reference(floor: dict[str, Any], bare: dict[str, Any], ticks: int = 200
+                       ) -> dict[str, Any]:
+    """The no-work tick and the bare tick at real time's pace (a tick every 0.1 s, speed-up
+    1): their CPU per tick, and its ratio to their own in lock-step (``floor``, ``bare``).
+    What ticking at a human pace costs a tick on this machine with no runtime in the way."""
+    out: dict[str, Any] = {"period_s": 0.1, "ticks": ticks}
+    for name, lock in (("floor", floor), ("bare", bare)):
+        paced = event_loop.run(tick_floor(4, ticks=ticks, warmup=20, bare=name == "bare",
+                                          period_s=0.1))
+        out[name] = {"cpu_ms_per_tick": paced["cpu_ms_per_tick"],
+                     "world_cpu_ms_per_tick": paced["world_cpu_ms_per_tick"],
+                     "agent_cpu_ms_per_tick": paced["agent_cpu_ms_per_tick"],
+                     "ratio_to_lockstep": paced["cpu_ms_per_tick"] / lock["cpu_ms_per_tick"]}
+    return out
 
 
 def _median_work(runs: list[dict[str, Any]]) -> dict[str, Any]:
@@ -624,6 +661,11 @@ def _format_new(result: dict[str, Any]) -> list[str]:
         lines.append("the same piece of a tick's work after a sleep of "
                      + ", ".join(f"{k[4:]}: {v:.0f} us" for k, v in idle["us_per_piece"].items())
                      + " (cold caches)")
+    if (ref := result.get("realtime_reference")) is not None:
+        lines.append("CPU per tick at real time's pace (a tick every 0.1 s), no runtime: "
+                     + ", ".join(f"{label} {ref[k]['cpu_ms_per_tick']:.2f} ms "
+                                 f"({ref[k]['ratio_to_lockstep']:.2f} x its lock-step)"
+                                 for k, label in (("floor", "no work"), ("bare", "bare"))))
     if (soaked := result.get("soak")) is not None:
         growth = max(r["growth"] for r in soaked["rss_mib"].values())
         lines.append(f"soak: {soaked['completed']} of {soaked['episodes']} episodes completed, "
@@ -654,11 +696,16 @@ def format_bench(result: dict[str, Any]) -> str:
         *([f"  {'messages only (no work)':<28} {result['floor']['ticks_per_s']:>8.0f} "
            f"ticks/s   tick = {result['floor']['tick_over_rtt']:.1f} round trips"]
           if "floor" in result else []),
+        *([f"  {'bare (science, no runtime)':<28} {result['bare']['ticks_per_s']:>8.0f} "
+           f"ticks/s   {result['bare']['ratio_to_floor']:.2f} of the no-work tick; a run "
+           f"keeps {result['lockstep']['ratio_to_bare']:.2f} of it"]
+          if "bare" in result else []),
         "CPU per lock-step tick (all threads; ms)        world   per decoy   total   cores",
         *(f"  {label:<44} {d['world_cpu_ms_per_tick']:>5.2f}   {d['agent_cpu_ms_per_tick']:>9.2f}"
           f"   {d['cpu_ms_per_tick']:>5.2f}   {d['cpu_ms_per_tick'] / d['tick_ms']:>5.2f}"
           for label, d in (("one process per decoy", result["lockstep"]),
-                           ("messages only (no work)", result.get("floor")))
+                           ("messages only (no work)", result.get("floor")),
+                           ("bare (science, no runtime)", result.get("bare")))
           if d is not None and "cpu_ms_per_tick" in d),
         *(["the no-work tick against the number of decoy processes (2 CPUs here)",
             f"  {'decoys':>6} {'processes':>9} {'ticks/s':>8} {'round trips':>11} "

@@ -10,20 +10,93 @@ at ENDPOINT, it answers each payload on ``PREFIX/obs/I`` with one message of
 ``MESSAGE_BYTES`` (its action and its share, as a decoy sends) on ``PREFIX/action/I``, to
 which the world and every other decoy subscribe. On an empty observation it reports, on
 ``PREFIX/done/I``, the CPU seconds it used and the messages of the others it heard, then
-exits.
+exits. With ``bare`` after ``MESSAGE_BYTES`` it does a decoy's work instead
+(:class:`BareDecoy`): the paper's tick bare, the science of a run with none of its runtime.
 """
 
 from __future__ import annotations
 
 import asyncio
 import sys
+from typing import Any
 
 import msgpack
 
+from agents.honeypot import HoneypotDecoy
+from agents.params import LearnerParams
+from agents.protocol import Heard
+from agents.seeding import run_seeds
 from comms import loop as event_loop
+from comms.payload import Payload, from_wire, to_wire
 from comms.session import SessionConfig
 from comms.transport import process_cpu_s
 from comms.zenoh_transport import ZenohTransport
+from world.honeypot import HoneypotWorld
+from world.params import WorldParams
+
+
+class BareWorld:
+    """The paper world of a bare lock-step tick: what :class:`world.node.WorldNode` does
+    with it, less the runtime. Observations go out as plain msgpack maps; the decoys'
+    headings are read without validation; each tick's record is made and dropped (a run
+    writes it to disk); the next episode begins when one ends."""
+
+    def __init__(self, n_agents: int) -> None:
+        self.world = HoneypotWorld(WorldParams(n_agents=n_agents))
+        self.episode = 0
+        self.world.reset(self.episode)
+
+    def observations(self) -> list[bytes]:
+        """Each decoy's observation of this tick."""
+        w = self.world
+        return [msgpack.packb({"episode": self.episode, "tick": w.tick,
+                               "data": to_wire(w.observe(i))}) for i in range(w.n_agents)]
+
+    def step(self, actions: list[bytes]) -> None:
+        """Step on the decoys' actions, record, and start the next episode at the end."""
+        headings: list[Payload | None] = [None] * self.world.n_agents
+        for payload in actions:
+            action = msgpack.unpackb(payload)
+            headings[action["agent"]] = action["data"]
+        self.world.step(headings)
+        self.world.record()
+        if self.world.done():
+            self.episode += 1
+            self.world.reset(self.episode)
+
+
+class BareDecoy:
+    """Decoy ``i`` of a bare lock-step tick: its learner's act on each observation and its
+    peers' forecasts (said with their last actions), its action and forecast sent back as
+    one plain msgpack map. No validation, inbox, links or checkpoints."""
+
+    def __init__(self, i: int, n_agents: int) -> None:
+        self.i, self.n_agents = i, n_agents
+        self.decoy = HoneypotDecoy(WorldParams(n_agents=n_agents), LearnerParams(), i)
+        self.episode = -1
+        self.forecasts: dict[int, tuple[int, int, Any]] = {}  # peer → episode, tick, share
+
+    def hear(self, payload: bytes) -> None:
+        """A peer's action: keep its forecast."""
+        action = msgpack.unpackb(payload)
+        if action["forecast"] is not None:
+            self.forecasts[action["agent"]] = (action["episode"], action["tick"] + 1,
+                                               action["forecast"])
+
+    def act(self, payload: bytes) -> bytes:
+        """The action for one observation."""
+        obs = msgpack.unpackb(payload)
+        episode, tick = obs["episode"], obs["tick"]
+        if episode != self.episode:
+            self.episode = episode
+            self.decoy.start(run_seeds(episode, self.n_agents).agents[self.i])
+        peers = {j: Heard(from_wire(share), tick, 0)
+                 for j, (e, t, share) in self.forecasts.items() if (e, t) == (episode, tick)}
+        decision = self.decoy.act(tick, from_wire(obs["data"]), peers)
+        forecast = None if decision.forecast is None else to_wire(decision.forecast)
+        return msgpack.packb({"agent": self.i, "episode": episode, "tick": tick,
+                              "data": decision.action, "report": decision.report,
+                              "forecast": forecast})
 
 
 async def echo(endpoint: str, prefix: str) -> None:
@@ -38,10 +111,12 @@ async def echo(endpoint: str, prefix: str) -> None:
         token.close()
 
 
-async def tick_agent(endpoint: str, prefix: str, i: int, n: int, message_bytes: int) -> None:
-    """Decoy ``i`` of the no-work lock-step tick: it takes in the others' messages at each
-    of its ticks, as a decoy process does."""
+async def tick_agent(endpoint: str, prefix: str, i: int, n: int, message_bytes: int,
+                     bare: bool = False) -> None:
+    """Decoy ``i`` of the no-work lock-step tick (or, ``bare``, of the bare tick): it takes
+    in the others' messages at each of its ticks, as a decoy process does."""
     session = SessionConfig(mode="client", connect=(endpoint,))
+    decoy = BareDecoy(i, n) if bare else None
     async with ZenohTransport.open(session) as t:
         obs = t.subscribe(f"{prefix}/obs/{i}")
         peers = t.subscribe(*(f"{prefix}/action/{j}" for j in range(n) if j != i))
@@ -54,7 +129,11 @@ async def tick_agent(endpoint: str, prefix: str, i: int, n: int, message_bytes: 
             if not d.payload:
                 break
             ticks += 1
-            peers.take()
+            heard = peers.take()
+            if decoy is not None:
+                for p in heard:
+                    decoy.hear(p.payload)
+                message = decoy.act(d.payload)
             t.publish(f"{prefix}/action/{i}", message, remote_only=True)
         cpu = process_cpu_s() - cpu0
         # The others' last states may still be on their way: wait for them (a little).
@@ -72,4 +151,6 @@ if __name__ == "__main__":
     if sys.argv[1] == "rtt":
         event_loop.run(echo(sys.argv[2], sys.argv[3]))
     else:
-        event_loop.run(tick_agent(sys.argv[2], sys.argv[3], *map(int, sys.argv[4:7])))
+        i, n, size = map(int, sys.argv[4:7])
+        event_loop.run(tick_agent(sys.argv[2], sys.argv[3], i, n, size,
+                                  bare=sys.argv[7:] == ["bare"]))

@@ -4,7 +4,11 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
+import msgpack
+
+from agents.protocol import Heard
 from experiments.bench import format_bench, tick_floor, zenoh_rtt
 
 
@@ -23,6 +27,43 @@ async def test_the_no_work_tick_moves_every_message_of_a_tick() -> None:
     assert floor["bytes"]["obs"] > 0 and floor["bytes"]["action"] > 0
 
 
+async def test_the_bare_tick_runs_the_science_and_keeps_its_pace() -> None:
+    bare = await tick_floor(n_agents=2, ticks=20, warmup=5, bare=True)
+    assert bare["states_heard"] == 2 * 1 * 25 and bare["cpu_ms_per_tick"] > 0
+    paced = await tick_floor(n_agents=1, ticks=5, warmup=1, period_s=0.02)
+    assert paced["tick_ms"] >= 0.8 * 20.0  # 4 periods at least, over 5 ticks
+
+
+def test_the_bare_tick_decides_as_the_decoys_of_a_run() -> None:
+    """A bare decoy's action is its learner's, on the forecasts its peers said."""
+    from agents.honeypot import HoneypotDecoy
+    from agents.params import LearnerParams
+    from agents.seeding import run_seeds
+    from experiments.echo import BareDecoy, BareWorld
+    from world.params import WorldParams
+
+    world, bare = BareWorld(2), [BareDecoy(i, 2) for i in range(2)]
+    alone = [HoneypotDecoy(WorldParams(n_agents=2), LearnerParams(), i) for i in range(2)]
+    for i, d in enumerate(alone):
+        d.start(run_seeds(0, 2).agents[i])
+    said: list[dict[str, Any] | None] = [None, None]
+    for tick in range(5):
+        observations = world.observations()
+        actions = [b.act(o) for b, o in zip(bare, observations, strict=True)]
+        for i, b in enumerate(bare):
+            b.hear(actions[1 - i])
+        mine = [d.act(tick, world.world.observe(i), _heard(1 - i, said[1 - i], tick))
+                for i, d in enumerate(alone)]
+        assert [msgpack.unpackb(a)["data"] for a in actions] == [m.action for m in mine]
+        said = [m.forecast for m in mine]
+        world.step(actions)
+    assert world.world.tick == 5
+
+
+def _heard(peer: int, share: dict[str, Any] | None, tick: int) -> dict[int, Heard]:
+    return {} if share is None else {peer: Heard(share, tick, 0)}
+
+
 def test_the_report_names_every_target() -> None:
     doc = json.loads((Path(__file__).parents[2] / "docs" / "bench.json").read_text())
     assert {"inprocess", "zenoh_rtt_us", "lockstep", "scaling", "realtime"} <= set(doc)
@@ -35,6 +76,9 @@ def test_the_report_names_every_target() -> None:
     assert {"peer", "world", "edges"} <= set(doc["deliveries_per_tick"]["ring_16"])
     assert doc["soak"]["episodes"] == 200 and doc["soak"]["rss_mib"]
     assert {"gap_0ms", "gap_100ms"} <= set(doc["idle_penalty"]["us_per_piece"])
+    assert {"ratio_to_floor", "cpu_ms_per_tick"} <= set(doc["bare"])
+    assert "ratio_to_bare" in doc["lockstep"]
+    assert {"ratio_to_lockstep"} <= set(doc["realtime_reference"]["bare"])
     for row in doc["scaling"]:
         assert {"n_agents", "mode", "tick_ms", "msgs_per_tick", "bytes_per_tick",
                 "peak_rss_mib"} <= set(row)
