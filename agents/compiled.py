@@ -562,14 +562,17 @@ def start(learner: LearnerParams, params: WorldParams, state: dyn.WorldState, ag
 
 def learn(learner: LearnerParams, params: WorldParams, memory: DecoyMemory, played: I64,
           state_next: dyn.WorldState) -> tuple[DecoyMemory, StepReport]:
-    """:func:`agents.decoy.learn`."""
+    """:func:`agents.decoy.learn`. The memory of one episode it returns is kept as its rows:
+    learning on it next reads them as they are."""
     shape = memory.regret.shape
     t = np.full(shape[0] * shape[1], memory.t + 1)
     out = _learn_rows(_settings(learner, params), _contiguous(state_next),
                       _Rows.grid(state_next.batch, memory.agents),
-                      _flat(np.asarray(played, dtype=np.int64)), t,
-                      *(_flat(a) for a in _read(memory)))
-    return _memory(out, memory.agents, memory.t + 1, shape), _report(out, shape[:2])
+                      _flat(np.asarray(played, dtype=np.int64)), t, *_block_rows([memory]))
+    learned = _memory(out, memory.agents, memory.t + 1, shape)
+    if state_next.batch == 1:  # a decoy's (a batch of episodes pays its calls once)
+        _keep_block((learned,), out)
+    return learned, _report(out, shape[:2])
 
 
 def learn_each(learner: LearnerParams, params: WorldParams, memories: Sequence[DecoyMemory],

@@ -191,11 +191,11 @@ def _team_states(decoys: Sequence[HoneypotDecoy], calls: Sequence[Call]) -> dyn.
     compiled learner takes at once)."""
     n, init = len(decoys), decoys[0]._initial
     team = dyn.WorldState(
-        tick=calls[0].tick, ship=np.stack([call.obs["ship"] for call in calls]),
-        honeypot=np.stack([call.obs["honeypot"] for call in calls]),
-        ft=np.repeat(init.ft, n, axis=0), ft_heading=np.repeat(init.ft_heading, n, axis=0),
-        attacker=np.repeat(init.attacker, n, axis=0), gamma=np.repeat(init.gamma, n, axis=0),
-        los=np.repeat(init.los, n, axis=0))
+        tick=calls[0].tick, ship=np.array([call.obs["ship"] for call in calls]),
+        honeypot=np.array([call.obs["honeypot"] for call in calls]),
+        ft=init.ft.repeat(n, axis=0), ft_heading=init.ft_heading.repeat(n, axis=0),
+        attacker=init.attacker.repeat(n, axis=0), gamma=init.gamma.repeat(n, axis=0),
+        los=init.los.repeat(n, axis=0))
     for row, (d, call) in enumerate(zip(decoys, calls, strict=True)):
         d._know(row, team, call.obs, call.peers)
     return team
