@@ -356,9 +356,11 @@ def build_parser() -> argparse.ArgumentParser:
                        description="Measure, in one run on this machine: the in-process engine "
                        "(agent-steps per second, wall time of Table 1), the Zenoh round trip "
                        "through the asyncio bridge, lock-step ticks per second for the world "
-                       "and 4 decoy processes beside the same tick with no work in it, CPU per "
-                       "tick per process, the work of a tick, the links' cost, deliveries per "
-                       "topology, a 200-episode soak, real-time tick jitter, and scaling to 64 "
+                       "and 4 decoy processes beside the same tick with no work in it and bare "
+                       "(its science without the runtime), CPU per tick per process, the work "
+                       "of a tick, the links' cost, deliveries per "
+                       "topology, a 200-episode soak, real-time tick jitter and CPU (with the "
+                       "no-work and bare ticks at the same pace), and scaling to 64 "
                        "decoys. Prints a table with each target met or missed; takes about 7 "
                        "minutes.")
     p.add_argument("--seeds", type=_positive, default=100, help="seeds for the table timing")
