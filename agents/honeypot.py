@@ -91,7 +91,7 @@ class HoneypotDecoy:
         reports: list[Payload] = [{} for _ in decoys]
         if learning:
             first = decoys[learning[0]]
-            known = team if len(learning) == len(decoys) else _rows(team, learning)
+            known = team if len(learning) == len(decoys) else team.rows(learning)
             learned = compiled.learn_each(
                 first.learner, first.world, [memories[k] for k in learning],
                 [known.ft_heading[row:row + 1, decoys[k]._me]
@@ -117,7 +117,7 @@ class HoneypotDecoy:
         self._last_tick = tick
         if tick > 0 and self._memory is not None and not gap:
             return self._memory, True
-        lp, w, me, state = self.learner, self.world, self._me, _rows(team, [row])
+        lp, w, me, state = self.learner, self.world, self._me, team.rows([row])
         if tick == 0:
             return compiled.start(lp, w, state, me, self._noise[None, None, :]), False
         if self._memory is None:  # joining mid-episode: from a checkpoint, or anew
@@ -188,7 +188,8 @@ class HoneypotDecoy:
 
 def _team_states(decoys: Sequence[HoneypotDecoy], calls: Sequence[Call]) -> dyn.WorldState:
     """The team as each decoy knows it, decoy k's in row k of one batch (the rows the
-    compiled learner takes at once)."""
+    compiled learner takes at once); its arrays are written here, before anyone reads
+    them."""
     n, init = len(decoys), decoys[0]._initial
     team = dyn.WorldState(
         tick=calls[0].tick, ship=np.array([call.obs["ship"] for call in calls]),
@@ -200,10 +201,3 @@ def _team_states(decoys: Sequence[HoneypotDecoy], calls: Sequence[Call]) -> dyn.
         d._know(row, team, call.obs, call.peers)
     return team
 
-
-def _rows(team: dyn.WorldState, rows: Sequence[int]) -> dyn.WorldState:
-    """The batch of ``team``'s ``rows``."""
-    return dyn.WorldState(tick=team.tick, ship=team.ship[rows], honeypot=team.honeypot[rows],
-                          ft=team.ft[rows], ft_heading=team.ft_heading[rows],
-                          attacker=team.attacker[rows], gamma=team.gamma[rows],
-                          los=team.los[rows])

@@ -570,13 +570,15 @@ def run_bench(seeds: int = 100, scale: bool = True,
 
 def realtime_reference(floor: dict[str, Any], bare: dict[str, Any], ticks: int = 200
                        ) -> dict[str, Any]:
-    """The no-work tick and the bare tick at real time's pace (a tick every 0.1 s, speed-up
-    1): their CPU per tick, and its ratio to their own in lock-step (``floor``, ``bare``).
-    What ticking at a human pace costs a tick on this machine with no runtime in the way."""
-    out: dict[str, Any] = {"period_s": 0.1, "ticks": ticks}
+    """The no-work tick and the bare tick at real time's pace (a tick every ``dt_s`` of the
+    paper's world, speed-up 1): their CPU per tick, and its ratio to their own in lock-step
+    (``floor``, ``bare``). What ticking at a human pace costs a tick on this machine with no
+    runtime in the way."""
+    period_s = ExperimentConfig().world.dt_s
+    out: dict[str, Any] = {"period_s": period_s, "ticks": ticks}
     for name, lock in (("floor", floor), ("bare", bare)):
         paced = event_loop.run(tick_floor(4, ticks=ticks, warmup=20, bare=name == "bare",
-                                          period_s=0.1))
+                                          period_s=period_s))
         out[name] = {"cpu_ms_per_tick": paced["cpu_ms_per_tick"],
                      "world_cpu_ms_per_tick": paced["world_cpu_ms_per_tick"],
                      "agent_cpu_ms_per_tick": paced["agent_cpu_ms_per_tick"],
@@ -662,7 +664,8 @@ def _format_new(result: dict[str, Any]) -> list[str]:
                      + ", ".join(f"{k[4:]}: {v:.0f} us" for k, v in idle["us_per_piece"].items())
                      + " (cold caches)")
     if (ref := result.get("realtime_reference")) is not None:
-        lines.append("CPU per tick at real time's pace (a tick every 0.1 s), no runtime: "
+        lines.append(f"CPU per tick at real time's pace (a tick every {ref['period_s']:g} s), "
+                     "no runtime: "
                      + ", ".join(f"{label} {ref[k]['cpu_ms_per_tick']:.2f} ms "
                                  f"({ref[k]['ratio_to_lockstep']:.2f} x its lock-step)"
                                  for k, label in (("floor", "no work"), ("bare", "bare"))))

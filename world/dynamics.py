@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import functools
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -72,6 +73,14 @@ class WorldState:
     def n_agents(self) -> int:
         """Number of triples ``N``."""
         return int(self.ft.shape[1])
+
+    def rows(self, episodes: Sequence[int]) -> WorldState:
+        """The batch of ``episodes`` (a copy; one may be taken more than once)."""
+        return WorldState(tick=self.tick, ship=self.ship[episodes],
+                          honeypot=self.honeypot[episodes], ft=self.ft[episodes],
+                          ft_heading=self.ft_heading[episodes],
+                          attacker=self.attacker[episodes], gamma=self.gamma[episodes],
+                          los=self.los[episodes])
 
 
 @dataclass(frozen=True, slots=True)

@@ -90,9 +90,7 @@ def _episode_each(world: WorldParams, learner: LearnerParams, seeds: list[int]) 
                for i in range(n)]
         keys = list(mine)
         rows = [b for b, _ in keys]  # memory j learns on episode j of this batch
-        known = dyn.WorldState(tick=state.tick, **{
-            f: getattr(state, f)[rows] for f in ("ship", "honeypot", "ft", "ft_heading",
-                                                 "attacker", "gamma", "los")})
+        known = state.rows(rows)
         learned = compiled.learn_each(learner, world, [mine[key] for key in keys],
                                       [headings[b:b + 1, [i]] for b, i in keys], known)
         for (b, i), (memory, _) in zip(keys, learned, strict=True):
@@ -155,9 +153,6 @@ def test_every_path_runs_on_the_kernels_warm_up_loaded() -> None:
     uniforms = np.random.default_rng(0).random((1, 4, 3))
     played = compiled.choose(resumed, uniforms[:, 2:3, 1])
     step = dyn.step(world, state, np.zeros((1, 4), dtype=np.int64))
-    both = dyn.WorldState(tick=step.tick, **{
-        f: np.concatenate([getattr(step, f)] * 2) for f in ("ship", "honeypot", "ft",
-                                                            "ft_heading", "attacker", "gamma",
-                                                            "los")})
-    compiled.learn_each(learner, world, [resumed, memory], [played, played], both)
+    compiled.learn_each(learner, world, [resumed, memory], [played, played],
+                        step.rows([0, 0]))
     assert [len(k.signatures) for k in kernels] == before
