@@ -361,33 +361,31 @@ class WorldNode:
         return None
 
     async def _collect(self, episode: int, tick: int, deadline: float,
-                       until_deadline: bool) -> dict[int, Action]:
-        """The actions for ``tick`` that arrive by ``deadline`` (in lock-step, until every
-        present agent's is in, asking again every ``resend_after_s``)."""
+                       resend: bool) -> dict[int, Action]:
+        """The actions for ``tick`` of every present agent, or those in by ``deadline``
+        (with ``resend``, as lock-step does, asking again every ``resend_after_s``)."""
         got: dict[int, Action] = {}
         while True:
-            ask_at = deadline if until_deadline else min(
-                deadline, clock() + self.runtime.resend_after_s)
-            if await self._gather(got, episode, tick, ask_at, until_deadline):
+            ask_at = min(deadline, clock() + self.runtime.resend_after_s) if resend else deadline
+            if await self._gather(got, episode, tick, ask_at):
                 return got
             missing = sorted((self._present & set(range(self.n_agents))) - got.keys())
             if ask_at >= deadline or not missing:
                 return got
             self._ask_again(episode, tick, missing)
 
-    async def _gather(self, got: dict[int, Action], episode: int, tick: int, until: float,
-                      until_deadline: bool) -> bool:
+    async def _gather(self, got: dict[int, Action], episode: int, tick: int, until: float
+                      ) -> bool:
         """Add the actions that arrive by ``until`` to ``got``; whether every present
-        agent's is in (lock-step)."""
+        agent's is in."""
         assert self._actions is not None
         everyone = set(range(self.n_agents))
         try:
             async with asyncio.timeout(max(0.0, until - clock())):
-                # Lock-step waits for the decoys that are present, not for those gone, and
-                # is woken once their actions are all in (if none went astray).
-                while until_deadline or not (self._present & everyone) <= got.keys():
-                    await self._actions.wait(1 if until_deadline else
-                                             len((self._present & everyone) - got.keys()))
+                # Wait for the decoys that are present, not for those gone, woken once
+                # their actions are all in (if none went astray).
+                while not (self._present & everyone) <= got.keys():
+                    await self._actions.wait(len((self._present & everyone) - got.keys()))
                     self._take_actions(got, episode, tick)
                 return True
         except TimeoutError:
@@ -472,6 +470,8 @@ class WorldNode:
             w.step([got[i].data if i in got else None for i in range(n)])
             if self.runtime.realtime:
                 await _until(t0 + (tick + 1) * period)
+        if self.runtime.realtime:
+            await _until(t0 + rep.ticks * period)  # the last tick lasts its period too
         rep.wall_s = clock() - t0
         rep.cpu_s = process_cpu_s() - cpu0
         rep.rss_mib = rss_mib()
@@ -483,15 +483,16 @@ class WorldNode:
 
     async def _actions_for(self, episode: int, tick: int, t0: float, period: float
                            ) -> dict[int, Action]:
-        """The actions for ``tick``: in real time, those in before the next tick is due;
-        in lock-step, those of every agent present, up to the deadline."""
+        """The actions for ``tick`` of every agent present: in real time, those in before
+        the next tick is due; in lock-step, up to the deadline, asking again for those
+        overdue. Either way the world steps as soon as they are all in."""
         if self.runtime.realtime:
             # Stop collecting a little before the boundary, so that recording and stepping
             # are done when the next tick is due.
             margin = min(0.002, period / 4)
-            return await self._collect(episode, tick, t0 + (tick + 1) * period - margin, True)
+            return await self._collect(episode, tick, t0 + (tick + 1) * period - margin, False)
         return await self._collect(episode, tick, clock() + self.runtime.action_deadline_s,
-                                   False)
+                                   True)
 
 
 async def _until(when: float) -> None:
