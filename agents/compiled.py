@@ -195,16 +195,17 @@ def _update(u: Any, played: Any, regret: Any, count: Any, aset: Any, track: Any,
             spread: Any, on_aset: bool, t: Any, rho_kind: int, rho: float, adaptive: bool,
             phi: float, decay_others: bool, plus: bool) -> Any:
     """Eq. (3)–(4) of :func:`agents.decoy.learn`: the instant regrets, the counts, ρ and the
-    new average regrets ``(R, K)``."""
+    new average regrets ``(R, K)``; each row's reward, ``u`` at the heading played."""
     m_count, k_count = u.shape
     r = np.empty_like(u)
     count_new = np.empty_like(u)
     regret_new = np.empty_like(u)
     track_new, spread_new = track.copy(), spread.copy()
+    reward = np.empty(m_count)
     rho_mk = np.empty(k_count)
     e_abs = np.empty(k_count)
     for m in range(m_count):
-        base = u[m, played[m]]
+        base = reward[m] = u[m, played[m]]
         for k in range(k_count):
             r[m, k] = u[m, k] - base
             inside = aset[m, k] or not on_aset
@@ -233,7 +234,7 @@ def _update(u: Any, played: Any, regret: Any, count: Any, aset: Any, track: Any,
             avg = regret[m, k]
             value = (1.0 - rho_mk[k]) * avg + rho_mk[k] * r[m, k] if inside else avg
             regret_new[m, k] = _maximum(value, 0.0) if plus else value
-    return r, count_new, regret_new, track_new, spread_new
+    return r, count_new, regret_new, track_new, spread_new, reward
 
 
 @_jit
@@ -272,11 +273,14 @@ def _fov_terms(ship: Any, att: Any, gamma: Any, ft: Any, velocity: bool) -> Any:
 
 @_jit
 def _policy(ship: Any, ship_step: float, att: Any, gamma: Any, los: Any, row_b: Any, row_i: Any,
-            ft_new: Any, los_new: Any, fov: Any, regret: Any, count: Any, instant: Any,
-            has_instant: bool, nav: float, reach: float, windows: Any, heading: Any,
-            one_sided: bool, gate_m: float, on_aset: bool, instant_test: bool) -> Any:
-    """:func:`agents.decoy._next_policy` after the arc tangents, ``(R, K)``: the attackers
-    one step ahead, the range gate, the action set, the fallback and the weights."""
+            ft_new: Any, los_new: Any, off_axis: Any, half_angle: float, regret: Any,
+            count: Any, instant: Any, has_instant: bool, nav: float, reach: float,
+            windows: Any, heading: Any, one_sided: bool, gate_m: float, on_aset: bool,
+            instant_test: bool) -> Any:
+    """:func:`agents.decoy._next_policy` after the arc tangents (``off_axis``, the HVA's
+    angle off each attacker's boresight ``(B, N)``), ``(R, K)``: the attackers one step
+    ahead, the range gate, the action set, the fallback, the weights and each row's largest
+    average regret on its action set."""
     rows, k_count = los_new.shape
     att_new = np.empty((rows, k_count, 2))
     gamma_new = np.empty((rows, k_count))
@@ -285,10 +289,12 @@ def _policy(ship: Any, ship_step: float, att: Any, gamma: Any, los: Any, row_b: 
     weights = np.empty((rows, k_count))
     regret_out, count_out = regret.copy(), count.copy()
     fell_back = np.empty(rows, dtype=np.bool_)
+    max_regret = np.empty(rows)
     turn = np.empty(k_count, dtype=np.bool_)
     for row in range(rows):
         b, i = row_b[row], row_i[row]
         sx, sy = ship[b, 0] + 0.0, ship[b, 1] + ship_step
+        fov = abs(off_axis[b, i]) <= half_angle
         some = False
         for k in range(k_count):
             g = gamma[b, i] + nav * _wrap(los_new[row, k] - los[b, i])
@@ -300,18 +306,20 @@ def _policy(ship: Any, ship_step: float, att: Any, gamma: Any, los: Any, row_b: 
             diff = (k - heading[b, i]) % k_count
             turn[k] = min(diff, k_count - diff) <= windows[i]
             d = gate[row, k] if one_sided else abs(gate[row, k])
-            aset[row, k] = turn[k] and (d <= gate_m or not fov[row])
+            aset[row, k] = turn[k] and (d <= gate_m or not fov)
             some |= aset[row, k]
         fallback, best = 0, np.inf
         for k in range(k_count):
             if (aset[row, k] if some else turn[k]) and abs(gate[row, k]) < best:
                 fallback, best = k, abs(gate[row, k])
-        positive, instant_max = False, 0.0
+        positive, instant_max, max_regret[row] = False, 0.0, -np.inf
         for k in range(k_count):
             if not some:
                 aset[row, k] = k == fallback
             if on_aset and not aset[row, k]:
                 regret_out[row, k], count_out[row, k] = 0.0, 0.0
+            if aset[row, k]:
+                max_regret[row] = max(max_regret[row], regret_out[row, k])
             weights[row, k] = _maximum(regret_out[row, k], 0.0) if aset[row, k] else 0.0
             positive |= weights[row, k] > 0.0
             if has_instant:
@@ -322,7 +330,25 @@ def _policy(ship: Any, ship_step: float, att: Any, gamma: Any, los: Any, row_b: 
             for k in range(k_count):
                 weights[row, k] = 1.0 if k == fallback else 0.0
         fell_back[row] = not positive
-    return att_new, gamma_new, gate, aset, weights, regret_out, count_out, fell_back
+    return (att_new, gamma_new, gate, aset, weights, regret_out, count_out, fell_back,
+            max_regret)
+
+
+@_jit
+def _learn_ahead(model: int, coop: bool, w1: float, w2: float, speed: float,
+                 ship_speed: float, ship: Any, hp: Any, ft: Any, att: Any, gamma: Any,
+                 row_b: Any, row_i: Any, lft: Any, latt: Any, lgamma: Any, played: Any,
+                 regret: Any, count: Any, aset: Any, track: Any, spread: Any, on_aset: bool,
+                 t: Any, rho_kind: int, rho: float, adaptive: bool, phi: float,
+                 decay_others: bool, plus: bool, steps: Any, velocity: bool) -> Any:
+    """A learning step up to its arc tangents, in one call: :func:`_payoffs`,
+    :func:`_update`, then :func:`_ahead` and :func:`_fov_terms` on the state reached."""
+    u = _payoffs(model, coop, w1, w2, speed, ship_speed, ship, hp, ft, att, gamma, row_b,
+                 row_i, lft, latt, lgamma)
+    learnt = _update(u, played, regret, count, aset, track, spread, on_aset, t, rho_kind,
+                     rho, adaptive, phi, decay_others, plus)
+    return (learnt + _ahead(ft, att, row_b, row_i, steps)
+            + _fov_terms(ship, att, gamma, ft, velocity))
 
 
 @_jit
@@ -465,23 +491,27 @@ def _stacked(arrays: Sequence[np.ndarray]) -> np.ndarray:
 
 
 def _policy_rows(s: _Settings, state: dyn.WorldState, rows: _Rows, regret: F64, count: F64,
-                 instant: F64 | None) -> dict[str, np.ndarray]:
+                 instant: F64 | None, ahead: tuple[np.ndarray, ...] | None = None
+                 ) -> dict[str, np.ndarray]:
     """:func:`agents.decoy._next_policy` of each row (``state`` C-contiguous): the
     look-ahead (``ft``, ``attacker``, ``gamma``, ``los``), ``gate``, ``action_set``,
-    ``weights``, ``regret``, ``count`` and ``fallback``."""
-    ft_new, rel = _ahead(state.ft, state.attacker, rows.b, rows.i, s.steps)
+    ``weights``, ``regret``, ``count``, ``fallback`` and ``max_avg_regret``. ``ahead`` is
+    what :func:`_ahead` and :func:`_fov_terms` give, when a kernel has computed it."""
+    ft_new, rel, cross, dot = ahead or (
+        *_ahead(state.ft, state.attacker, rows.b, rows.i, s.steps),
+        *_fov_terms(state.ship, state.attacker, state.gamma, state.ft, s.velocity_boresight))
     los_new = np.arctan2(rel[..., 1], rel[..., 0])
-    cross, dot = _fov_terms(state.ship, state.attacker, state.gamma, state.ft,
-                            s.velocity_boresight)
-    fov = (np.abs(np.arctan2(cross, dot)) <= s.half_angle)[rows.b, rows.i]
     out = _policy(state.ship, s.ship_step, state.attacker, state.gamma, state.los, rows.b,
-                  rows.i, ft_new, los_new, fov, regret, count,
-                  instant if instant is not None else regret, instant is not None, s.nav,
-                  s.reach, s.windows, state.ft_heading, s.one_sided, s.gate_m, s.on_aset,
-                  s.instant_test)
-    names = ("attacker", "gamma", "gate", "action_set", "weights", "regret", "count",
-             "fallback")
-    return {"ft": ft_new, "los": los_new, **dict(zip(names, out, strict=True))}
+                  rows.i, ft_new, los_new, np.arctan2(cross, dot), s.half_angle, regret,
+                  count, instant if instant is not None else regret, instant is not None,
+                  s.nav, s.reach, s.windows, state.ft_heading, s.one_sided, s.gate_m,
+                  s.on_aset, s.instant_test)
+    return {"ft": ft_new, "los": los_new, **dict(zip(_POLICY, out, strict=True))}
+
+
+#: What :func:`_policy` gives, in its order.
+_POLICY = ("attacker", "gamma", "gate", "action_set", "weights", "regret", "count",
+           "fallback", "max_avg_regret")
 
 
 def _learn_rows(s: _Settings, state: dyn.WorldState, rows: _Rows, played: I64, t: I64,
@@ -489,18 +519,15 @@ def _learn_rows(s: _Settings, state: dyn.WorldState, rows: _Rows, played: I64, t
     """:func:`agents.decoy.learn` of each row: ``memory`` holds the rows ``(R, K, ...)`` of
     the look-ahead's FT, attacker and heading, then of :data:`_LEARNT`; ``t`` each row's
     update count. What :func:`_policy_rows` gives, with the new ``track``, ``spread`` and
-    the report (``reward``, ``max_avg_regret``)."""
+    the ``reward``."""
     ft, attacker, gamma, regret, count, aset, track, spread = memory
-    u = _payoffs(s.model, s.coop, s.w1, s.w2, s.speed, s.ship_speed, state.ship,
-                 state.honeypot, state.ft, state.attacker, state.gamma, rows.b, rows.i, ft,
-                 attacker, gamma)
-    r, count, regret, track, spread = _update(
-        u, played, regret, count, aset, track, spread, s.on_aset, t, s.rho_kind, s.rho,
-        s.adaptive, s.phi, s.decay_others, s.plus)
-    out = _policy_rows(s, state, rows, regret, count, r)
-    out["track"], out["spread"] = track, spread
-    out["reward"] = u[np.arange(u.shape[0]), played]
-    out["max_avg_regret"] = np.where(out["action_set"], out["regret"], -np.inf).max(axis=-1)
+    r, count, regret, track, spread, reward, *ahead = _learn_ahead(
+        s.model, s.coop, s.w1, s.w2, s.speed, s.ship_speed, state.ship, state.honeypot,
+        state.ft, state.attacker, state.gamma, rows.b, rows.i, ft, attacker, gamma, played,
+        regret, count, aset, track, spread, s.on_aset, t, s.rho_kind, s.rho, s.adaptive,
+        s.phi, s.decay_others, s.plus, s.steps, s.velocity_boresight)
+    out = _policy_rows(s, state, rows, regret, count, r, tuple(ahead))
+    out["track"], out["spread"], out["reward"] = track, spread, reward
     return out
 
 
