@@ -458,14 +458,19 @@ class _Rows:
     @classmethod
     def each(cls, memories: Sequence[DecoyMemory]) -> _Rows:
         """The agents of each memory of one episode, memory j being episode j."""
-        return cls(np.concatenate([np.full(m.agents.size, j) for j, m in enumerate(memories)]),
-                   np.concatenate([m.agents for m in memories]))
+        return _each(tuple(tuple(m.agents.tolist()) for m in memories))
 
 
 @functools.lru_cache(maxsize=256)
 def _grid(batch: int, agents: tuple[int, ...]) -> _Rows:
     ids = np.array(agents, dtype=np.int64)
     return _Rows(np.repeat(np.arange(batch), ids.size), np.tile(ids, batch))
+
+
+@functools.lru_cache(maxsize=256)
+def _each(agents: tuple[tuple[int, ...], ...]) -> _Rows:
+    return _Rows(np.repeat(np.arange(len(agents)), [len(a) for a in agents]),
+                 np.array([i for a in agents for i in a], dtype=np.int64))
 
 
 _STATE = ("ship", "honeypot", "ft", "ft_heading", "attacker", "gamma", "los")
@@ -542,28 +547,33 @@ def _read(memory: DecoyMemory) -> list[np.ndarray]:
     return [look.ft, look.attacker, look.gamma, *(getattr(memory, f) for f in _LEARNT)]
 
 
-def _memory(out: dict[str, np.ndarray], agents: I64, t: int, shape: tuple[int, ...],
-            rows: slice = slice(None)) -> DecoyMemory:
-    """A memory of ``shape`` ``(B, M, K)`` from its rows of ``out``."""
-    vector = (*shape, 2)
-    look = dyn.Propagation(ft=out["ft"][rows].reshape(vector),
-                           attacker=out["attacker"][rows].reshape(vector),
-                           gamma=out["gamma"][rows].reshape(shape),
-                           los=out["los"][rows].reshape(shape))
-    zeros = np.zeros(shape)
+def _shaped(out: dict[str, np.ndarray], shape: tuple[int, int]) -> dict[str, np.ndarray]:
+    """Each of ``out``'s rows ``(R, ...)`` as ``(B, M, ...)``, ``shape`` being ``(B, M)``."""
+    if shape[0] == 1:  # one episode: a new leading axis, cheaper than a reshape
+        return {f: a[None] for f, a in out.items()}
+    return {f: a.reshape(shape + a.shape[1:]) for f, a in out.items()}
+
+
+def _memory(parts: dict[str, np.ndarray], agents: I64, t: int, rows: slice | None = None
+            ) -> DecoyMemory:
+    """A memory from ``parts`` (:func:`_shaped`), or from its ``rows`` of their agents."""
+    def part(f: str) -> np.ndarray:
+        return parts[f] if rows is None else parts[f][:, rows]
+
+    regret = part("regret")
+    zeros = np.zeros(regret.shape)
+    look = dyn.Propagation(ft=part("ft"), attacker=part("attacker"), gamma=part("gamma"),
+                           los=part("los"))
     return DecoyMemory(
-        agents=agents, regret=out["regret"][rows].reshape(shape),
-        count=out["count"][rows].reshape(shape), t=t,
-        action_set=out["action_set"][rows].reshape(shape),
-        weights=out["weights"][rows].reshape(shape), gate=out["gate"][rows].reshape(shape),
-        lookahead=look, track=out["track"][rows].reshape(shape) if "track" in out else zeros,
-        spread=out["spread"][rows].reshape(shape) if "spread" in out else zeros)
+        agents=agents, regret=regret, count=part("count"), t=t,
+        action_set=part("action_set"), weights=part("weights"), gate=part("gate"),
+        lookahead=look, track=part("track") if "track" in parts else zeros,
+        spread=part("spread") if "spread" in parts else zeros)
 
 
-def _report(out: dict[str, np.ndarray], shape: tuple[int, ...],
-            rows: slice = slice(None)) -> StepReport:
-    return StepReport(*(out[f][rows].reshape(shape) for f in ("reward", "max_avg_regret",
-                                                               "fallback")))
+def _report(parts: dict[str, np.ndarray], rows: slice | None = None) -> StepReport:
+    return StepReport(*(parts[f] if rows is None else parts[f][:, rows]
+                        for f in ("reward", "max_avg_regret", "fallback")))
 
 
 def resume(learner: LearnerParams, params: WorldParams, state: dyn.WorldState, agents: I64,
@@ -575,7 +585,7 @@ def resume(learner: LearnerParams, params: WorldParams, state: dyn.WorldState, a
                        _Rows.grid(state.batch, agents),
                        _flat(np.array(regret, dtype=float)),  # a copy: a checkpoint's
                        _flat(np.array(count, dtype=float)), None)  # arrays may be read-only
-    return _memory(out, agents, t, shape)
+    return _memory(_shaped(out, shape[:2]), agents, t)
 
 
 def start(learner: LearnerParams, params: WorldParams, state: dyn.WorldState, agents: I64,
@@ -596,31 +606,32 @@ def learn(learner: LearnerParams, params: WorldParams, memory: DecoyMemory, play
     out = _learn_rows(_settings(learner, params), _contiguous(state_next),
                       _Rows.grid(state_next.batch, memory.agents),
                       _flat(np.asarray(played, dtype=np.int64)), t, *_block_rows([memory]))
-    learned = _memory(out, memory.agents, memory.t + 1, shape)
+    parts = _shaped(out, shape[:2])
+    learned = _memory(parts, memory.agents, memory.t + 1)
     if state_next.batch == 1:  # a decoy's (a batch of episodes pays its calls once)
         _keep_block((learned,), out)
-    return learned, _report(out, shape[:2])
+    return learned, _report(parts)
 
 
 def learn_each(learner: LearnerParams, params: WorldParams, memories: Sequence[DecoyMemory],
-               played: Sequence[I64], states: dyn.WorldState
-               ) -> list[tuple[DecoyMemory, StepReport]]:
+               played: I64, states: dyn.WorldState) -> list[tuple[DecoyMemory, StepReport]]:
     """:func:`learn` for several memories of one episode each, memory j on episode j of
     ``states`` (the decoys of one process, each on the team as it knows it), in one call
-    of each kernel. The memories it returns stay rows of one block: learning on them next
-    reads the block as it is."""
+    of each kernel; ``played`` ``(R,)`` is what each agent of each memory played, in their
+    order. The memories it returns stay rows of one block: learning on them next reads the
+    block as it is."""
     if len(memories) == 1:
-        return [learn(learner, params, memories[0], played[0], states)]
-    t = np.concatenate([np.full(m.agents.size, m.t + 1) for m in memories])
-    out = _learn_rows(_settings(learner, params), _contiguous(states), _Rows.each(memories),
-                      np.concatenate([_flat(np.asarray(p, dtype=np.int64)) for p in played]),
-                      t, *_block_rows(memories))
+        return [learn(learner, params, memories[0], played[None, :], states)]
+    rows = _Rows.each(memories)
+    t = np.array([m.t + 1 for m in memories])[rows.b]
+    out = _learn_rows(_settings(learner, params), _contiguous(states), rows,
+                      np.asarray(played, dtype=np.int64), t, *_block_rows(memories))
+    parts = _shaped(out, (1, rows.b.size))
     results, first = [], 0
     for m in memories:
-        rows = slice(first, first + m.agents.size)
-        first = rows.stop
-        results.append((_memory(out, m.agents, m.t + 1, m.regret.shape, rows),
-                        _report(out, m.regret.shape[:2], rows)))
+        mine = slice(first, first + m.agents.size)
+        first = mine.stop
+        results.append((_memory(parts, m.agents, m.t + 1, mine), _report(parts, mine)))
     _keep_block(tuple(memory for memory, _ in results), out)
     return results
 

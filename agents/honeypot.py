@@ -14,7 +14,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from types import ModuleType
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 
@@ -54,7 +54,10 @@ class HoneypotDecoy:
         self.world, self.learner = world, learner
         self.schema = schema(world)
         self._me = np.array([agent], dtype=np.int64)
-        self._initial = dyn.initial(world, batch=1)
+        init = dyn.initial(world, batch=1)
+        self._initial = _Known(list(init.ft[0]), list(init.attacker[0]),
+                               init.ft_heading[0].tolist(), init.gamma[0].tolist(),
+                               init.los[0].tolist())
         self._memory: decoy.DecoyMemory | None = None
         self._saved: Payload | None = None
         self._uniforms = np.zeros(1)
@@ -92,15 +95,15 @@ class HoneypotDecoy:
         if learning:
             first = decoys[learning[0]]
             known = team if len(learning) == len(decoys) else team.rows(learning)
-            learned = compiled.learn_each(
-                first.learner, first.world, [memories[k] for k in learning],
-                [known.ft_heading[row:row + 1, decoys[k]._me]
-                 for row, k in enumerate(learning)], known)
+            # What each played: its FT's heading as it senses it (its own in ``known``).
+            played = np.array([calls[k].obs["heading"] for k in learning], dtype=np.int64)
+            learned = compiled.learn_each(first.learner, first.world,
+                                          [memories[k] for k in learning], played, known)
             for k, (memory, info) in zip(learning, learned, strict=True):
                 memories[k] = memory
-                reports[k] = {"reward": float(info.reward[0, 0]),
-                              "max_avg_regret": float(info.max_avg_regret[0, 0]),
-                              "fallback": bool(info.fallback[0, 0])}
+                reports[k] = {"reward": info.reward.item(),
+                              "max_avg_regret": info.max_avg_regret.item(),
+                              "fallback": info.fallback.item()}
         uniforms = [d._uniforms[min(call.tick, d._uniforms.size - 1)]
                     for d, call in zip(decoys, calls, strict=True)]
         headings = compiled.choose_each(memories, [np.array([[u]]) for u in uniforms])
@@ -147,13 +150,12 @@ class HoneypotDecoy:
         return compiled.resume(self.learner, self.world, state, self._me, saved["regret"],
                             saved["count"], int(saved["t"]))
 
-    def _know(self, row: int, team: dyn.WorldState, obs: Payload,
-              peers: Mapping[int, Heard]) -> None:
-        """Write the team as this decoy knows it into ``team``'s ``row``: itself as sensed,
-        each peer as last heard (or dead-reckoned); a peer never heard stays at its
-        initial state."""
-        ft, att, heading = team.ft[row], team.attacker[row], team.ft_heading[row]
-        gamma, los = team.gamma[row], team.los[row]
+    def _know(self, obs: Payload, peers: Mapping[int, Heard]) -> _Known:
+        """The team as this decoy knows it: itself as sensed, each peer as last heard (or
+        dead-reckoned); a peer never heard stays at its initial state."""
+        init = self._initial
+        ft, att = init.ft.copy(), init.attacker.copy()
+        heading, gamma, los = init.heading.copy(), init.gamma.copy(), init.los.copy()
         for j, heard in peers.items():
             ft[j], att[j] = self._estimate(j, heard)
             d = heard.data
@@ -161,6 +163,7 @@ class HoneypotDecoy:
         i = int(self._me[0])
         ft[i], att[i] = obs["ft"], obs["attacker"]
         heading[i], gamma[i], los[i] = obs["heading"], obs["gamma"], obs["los"]
+        return _Known(ft, att, heading, gamma, los)
 
     def _estimate(self, j: int, heard: Heard) -> tuple[np.ndarray, np.ndarray]:
         """A peer's FT and attacker now: as heard, or extrapolated ``age`` ticks along its
@@ -186,18 +189,26 @@ class HoneypotDecoy:
                 "position": decoy_position(ft, att, self.world.decoy_offset_m)}
 
 
+class _Known(NamedTuple):
+    """Each agent's FT, attacker, FT heading, attacker heading and line of sight, as one
+    decoy knows them: lists indexed by agent."""
+
+    ft: list[Any]
+    attacker: list[Any]
+    heading: list[Any]
+    gamma: list[Any]
+    los: list[Any]
+
+
 def _team_states(decoys: Sequence[HoneypotDecoy], calls: Sequence[Call]) -> dyn.WorldState:
     """The team as each decoy knows it, decoy k's in row k of one batch (the rows the
-    compiled learner takes at once); its arrays are written here, before anyone reads
-    them."""
-    n, init = len(decoys), decoys[0]._initial
-    team = dyn.WorldState(
+    compiled learner takes at once), each field made by one array call."""
+    known = [d._know(call.obs, call.peers) for d, call in zip(decoys, calls, strict=True)]
+    return dyn.WorldState(
         tick=calls[0].tick, ship=np.array([call.obs["ship"] for call in calls]),
         honeypot=np.array([call.obs["honeypot"] for call in calls]),
-        ft=init.ft.repeat(n, axis=0), ft_heading=init.ft_heading.repeat(n, axis=0),
-        attacker=init.attacker.repeat(n, axis=0), gamma=init.gamma.repeat(n, axis=0),
-        los=init.los.repeat(n, axis=0))
-    for row, (d, call) in enumerate(zip(decoys, calls, strict=True)):
-        d._know(row, team, call.obs, call.peers)
-    return team
-
+        ft=np.array([k.ft for k in known], dtype=np.float64),
+        ft_heading=np.array([k.heading for k in known], dtype=np.int64),
+        attacker=np.array([k.attacker for k in known], dtype=np.float64),
+        gamma=np.array([k.gamma for k in known], dtype=np.float64),
+        los=np.array([k.los for k in known], dtype=np.float64))

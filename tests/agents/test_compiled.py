@@ -92,7 +92,7 @@ def _episode_each(world: WorldParams, learner: LearnerParams, seeds: list[int]) 
         rows = [b for b, _ in keys]  # memory j learns on episode j of this batch
         known = state.rows(rows)
         learned = compiled.learn_each(learner, world, [mine[key] for key in keys],
-                                      [headings[b:b + 1, [i]] for b, i in keys], known)
+                                      np.array([headings[b, i] for b, i in keys]), known)
         for (b, i), (memory, _) in zip(keys, learned, strict=True):
             for name in MEMORY:
                 assert _identical(getattr(ref[i], name)[b:b + 1], getattr(memory, name)), (
@@ -139,8 +139,8 @@ def test_every_path_runs_on_the_kernels_warm_up_loaded() -> None:
 
     world, learner = WorldParams(), LearnerParams()
     compiled.warm_up(learner, world)
-    kernels: list[Any] = [compiled._payoffs, compiled._update, compiled._ahead,
-                          compiled._fov_terms, compiled._policy, compiled._sample]
+    kernels: list[Any] = [compiled._learn_ahead, compiled._ahead, compiled._fov_terms,
+                          compiled._policy, compiled._sample]
     before = [len(k.signatures) for k in kernels]
     noisy = WorldParams(sensing_sigma_m=5.0, sensing_sigma_deg=0.1, max_time_s=3.0)
     run_inprocess(noisy, learner, [1, 2])
@@ -153,6 +153,6 @@ def test_every_path_runs_on_the_kernels_warm_up_loaded() -> None:
     uniforms = np.random.default_rng(0).random((1, 4, 3))
     played = compiled.choose(resumed, uniforms[:, 2:3, 1])
     step = dyn.step(world, state, np.zeros((1, 4), dtype=np.int64))
-    compiled.learn_each(learner, world, [resumed, memory], [played, played],
+    compiled.learn_each(learner, world, [resumed, memory], np.concatenate([played[0]] * 2),
                         step.rows([0, 0]))
     assert [len(k.signatures) for k in kernels] == before
