@@ -13,6 +13,7 @@ $(STAMP): pyproject.toml
 	$(BIN)/pip install --quiet --upgrade pip
 	$(BIN)/pip install --quiet -e '.[dev,dask,pettingzoo]'
 	$(BIN)/python -m agents.compiled  # compile the learner's kernels once, not in every process
+	$(BIN)/python -m world.compiled  # and the world's step
 	touch $(STAMP)
 
 # The paper scenario as world + 4 decoy processes over Zenoh on loopback, then Table 1.

@@ -26,13 +26,13 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, get_args
 
-import numba
 import numpy as np
 
 from agents.decoy import I64, DecoyMemory, StepReport, initial_policy
 from agents.params import LearnerParams
 from agents.regret import F64
 from world import dynamics as dyn
+from world.compiled import jit, wrap
 from world.geometry import MissModel
 from world.params import WorldParams
 
@@ -40,32 +40,20 @@ _MISS_MODELS: tuple[str, ...] = get_args(MissModel)
 _VELOCITY_LINE, _LOS_LINE = _MISS_MODELS.index("velocity_line"), _MISS_MODELS.index("los_line")
 _RHO_CONSTANT, _RHO_GLOBAL, _RHO_PER_HEADING = 0, 1, 2  # how ρ is chosen
 
-_jit = numba.njit(cache=True, nogil=True)
 
-
-@_jit
+@jit
 def _maximum(a: float, b: float) -> float:
     """``np.maximum`` of two floats (the first on a tie, NaN first)."""
     return a if a >= b or a != a else b
 
 
-@_jit
+@jit
 def _minimum(a: float, b: float) -> float:
     """``np.minimum`` of two floats."""
     return a if a <= b or a != a else b
 
 
-@_jit
-def _wrap(angle: float) -> float:
-    """:func:`world.geometry.wrap` of one angle. ``np.remainder(x, 2π)`` is ``x`` itself
-    for ``0 < x < 2π`` (the remainder is exact): the common case skips the division."""
-    x = angle + math.pi
-    if not 0.0 < x < 2.0 * math.pi:
-        x %= 2.0 * math.pi
-    return x - math.pi
-
-
-@_jit
+@jit
 def _line_miss(tx: float, ty: float, ox: float, oy: float, dx: float, dy: float) -> float:
     """:func:`world.geometry.line_miss` of one path."""
     rx, ry = tx - ox, ty - oy
@@ -74,7 +62,7 @@ def _line_miss(tx: float, ty: float, ox: float, oy: float, dx: float, dy: float)
     return math.hypot(rx, ry)
 
 
-@_jit
+@jit
 def _miss(model: int, sx: float, sy: float, svx: float, svy: float, ax: float, ay: float,
           gamma: float, speed: float, fx: float, fy: float) -> float:
     """:func:`world.geometry.miss_distance` of one attacker."""
@@ -92,7 +80,7 @@ def _miss(model: int, sx: float, sy: float, svx: float, svy: float, ax: float, a
     return math.hypot(rx + tau * wx, ry + tau * wy)
 
 
-@_jit
+@jit
 def _block_sum(a: Any, lo: int, n: int) -> float:
     """NumPy's sum of at most 128 items: eight running sums, then the rest in turn."""
     total: float = 0.0
@@ -115,7 +103,7 @@ def _block_sum(a: Any, lo: int, n: int) -> float:
     return total
 
 
-@_jit
+@jit
 def _pairwise_sum(a: Any) -> float:
     """NumPy's pairwise sum of a vector: its order of additions, so its rounding. Above
     128 items it adds the sums of two halves (the first a multiple of 8), here walked with
@@ -146,7 +134,7 @@ def _pairwise_sum(a: Any) -> float:
     return total
 
 
-@_jit
+@jit
 def _payoffs(model: int, coop: bool, w1: float, w2: float, speed: float, ship_speed: float,
              ship: Any, hp: Any, ft: Any, att: Any, gamma: Any, row_b: Any, row_i: Any,
              lft: Any, latt: Any, lgamma: Any) -> Any:
@@ -190,7 +178,7 @@ def _payoffs(model: int, coop: bool, w1: float, w2: float, speed: float, ship_sp
     return u
 
 
-@_jit
+@jit
 def _update(u: Any, played: Any, regret: Any, count: Any, aset: Any, track: Any,
             spread: Any, on_aset: bool, t: Any, rho_kind: int, rho: float, adaptive: bool,
             phi: float, decay_others: bool, plus: bool) -> Any:
@@ -237,7 +225,7 @@ def _update(u: Any, played: Any, regret: Any, count: Any, aset: Any, track: Any,
     return r, count_new, regret_new, track_new, spread_new, reward
 
 
-@_jit
+@jit
 def _ahead(ft: Any, att: Any, row_b: Any, row_i: Any, steps: Any) -> Any:
     """The rows' FTs moved by every heading and their lines of sight from the attackers
     (:func:`world.dynamics.propagate`, before its arc tangent) ``(R, K, 2)``."""
@@ -253,7 +241,7 @@ def _ahead(ft: Any, att: Any, row_b: Any, row_i: Any, steps: Any) -> Any:
     return ft_new, rel
 
 
-@_jit
+@jit
 def _fov_terms(ship: Any, att: Any, gamma: Any, ft: Any, velocity: bool) -> Any:
     """The cross and dot products of :func:`world.geometry.in_fov` for every attacker
     ``(B, N)``."""
@@ -271,7 +259,7 @@ def _fov_terms(ship: Any, att: Any, gamma: Any, ft: Any, velocity: bool) -> Any:
     return cross, dot
 
 
-@_jit
+@jit
 def _policy(ship: Any, ship_step: float, att: Any, gamma: Any, los: Any, row_b: Any, row_i: Any,
             ft_new: Any, los_new: Any, off_axis: Any, half_angle: float, regret: Any,
             count: Any, instant: Any, has_instant: bool, nav: float, reach: float,
@@ -297,7 +285,7 @@ def _policy(ship: Any, ship_step: float, att: Any, gamma: Any, los: Any, row_b: 
         fov = abs(off_axis[b, i]) <= half_angle
         some = False
         for k in range(k_count):
-            g = gamma[b, i] + nav * _wrap(los_new[row, k] - los[b, i])
+            g = gamma[b, i] + nav * wrap(los_new[row, k] - los[b, i])
             gamma_new[row, k] = g
             ax, ay = att[b, i, 0] + reach * math.cos(g), att[b, i, 1] + reach * math.sin(g)
             att_new[row, k, 0], att_new[row, k, 1] = ax, ay
@@ -334,7 +322,7 @@ def _policy(ship: Any, ship_step: float, att: Any, gamma: Any, los: Any, row_b: 
             max_regret)
 
 
-@_jit
+@jit
 def _learn_ahead(model: int, coop: bool, w1: float, w2: float, speed: float,
                  ship_speed: float, ship: Any, hp: Any, ft: Any, att: Any, gamma: Any,
                  row_b: Any, row_i: Any, lft: Any, latt: Any, lgamma: Any, played: Any,
@@ -351,7 +339,7 @@ def _learn_ahead(model: int, coop: bool, w1: float, w2: float, speed: float,
             + _fov_terms(ship, att, gamma, ft, velocity))
 
 
-@_jit
+@jit
 def _sample(weights: Any, u: Any) -> Any:
     """:func:`agents.regret.sample` of each row ``(R,)``."""
     m_count, k_count = weights.shape

@@ -64,7 +64,8 @@ def decoy_position(ft: NDArray[np.float64], attacker: NDArray[np.float64],
 
 
 class HoneypotWorld:
-    """One Honeypot Ambush episode at a time (a batch of one of :mod:`world.dynamics`)."""
+    """One Honeypot Ambush episode at a time (a batch of one of :mod:`world.dynamics`,
+    stepped by its compiled twin :mod:`world.compiled`)."""
 
     def __init__(self, params: WorldParams) -> None:
         self.params = params
@@ -73,7 +74,12 @@ class HoneypotWorld:
         self.dt_s = params.dt_s
         self._initial = dyn.initial(params, batch=1)
         self.state = self._initial
+        self._passed = False  # whether every attacker has passed its FT
         self._noise: NDArray[np.float64] | None = None
+        from world import compiled  # numba: loaded by the processes that step a world only
+
+        compiled.warm_up(params)
+        self._step = compiled.step
 
     @property
     def tick(self) -> int:
@@ -84,6 +90,7 @@ class HoneypotWorld:
         """Back to t = 0; the episode's sensing noise, if the decoys sense with noise (the
         dynamics draw nothing: the rest of the randomness is the agents')."""
         self.state = self._initial
+        self._passed = bool(dyn.attackers_passed(self.params, self.state).all())
         self._noise = sensing.draws(self.params, run_seeds(seed, self.n_agents).world)
 
     def observe(self, agent: int) -> Payload:
@@ -108,12 +115,11 @@ class HoneypotWorld:
         for i, action in enumerate(actions):
             if action is not None:
                 headings[0, i] = action["heading"]
-        self.state = dyn.step(self.params, self.state, headings)
+        self.state, self._passed = self._step(self.params, self.state, headings)
 
     def done(self) -> bool:
         """Every attacker has passed its FT, or the episode hit ``max_time_s``."""
-        return self.state.tick >= self.params.max_ticks or bool(
-            dyn.attackers_passed(self.params, self.state).all())
+        return self.state.tick >= self.params.max_ticks or self._passed
 
     def record(self) -> dict[str, NDArray[np.generic]]:
         """The raw state of every decoy's triple at this tick."""
