@@ -47,7 +47,7 @@ class HoneypotDecoy:
     """Decoy ``agent`` of a team of ``n_agents``.
 
     Its learner is :mod:`agents.compiled`, imported when a decoy is made: a process that
-    never learns (the launcher) does not load numba (0.4 s, 60 MiB).
+    never learns (the launcher) does not load numba (0.4 s, about 120 MiB).
     """
 
     def __init__(self, world: WorldParams, learner: LearnerParams, agent: int) -> None:
