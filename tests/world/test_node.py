@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import asyncio
+from collections.abc import Sequence
 from contextlib import AsyncExitStack
 from pathlib import Path
 
@@ -13,6 +14,7 @@ import pytest
 from comms.codec import encode
 from comms.keys import Keys
 from comms.memory import MemoryHub, MemoryTransport
+from comms.payload import Payload
 from experiments.config import ExperimentConfig
 from experiments.inprocess import run_inprocess
 from experiments.processes import world_node
@@ -140,6 +142,41 @@ async def test_late_and_forged_actions_are_counted_not_applied(tmp_path: Path,
     assert report.rejected["msgpack"] + report.rejected["kind"] > 0
     clean = run_inprocess(cfg.world, cfg.learner, [0])
     _assert_same(trace, clean, FIELDS)
+
+
+async def test_realtime_world_steps_once_every_action_is_in(
+        tmp_path: Path, run_id: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    """In real time the world steps as soon as every decoy's action is in, not at the end
+    of the tick's period (decoys on the in-memory transport answer within milliseconds)."""
+    from world.honeypot import HoneypotWorld
+    from world.node import clock
+
+    cfg = ExperimentConfig.model_validate({"world": {"max_time_s": 1.0},
+                                           "runtime": {"realtime": True, "speed": 1.0}})
+    began: list[float] = []
+    stepped: list[float] = []
+    observe, step = HoneypotWorld.observe, HoneypotWorld.step
+
+    def observed(self: HoneypotWorld, agent: int) -> Payload:
+        if agent == 0:
+            began.append(clock())
+        return observe(self, agent)
+
+    def step_now(self: HoneypotWorld, actions: Sequence[Payload | None]) -> None:
+        stepped.append(clock())
+        step(self, actions)
+
+    monkeypatch.setattr(HoneypotWorld, "observe", observed)
+    monkeypatch.setattr(HoneypotWorld, "step", step_now)
+    hub = MemoryHub()
+    report, _ = await run_nodes(cfg, run_id, MemoryTransport(hub),
+                                [MemoryTransport(hub) for _ in range(4)],
+                                [[0], [1], [2], [3]], tmp_path)
+    assert report.episodes[0].late_actions == 0
+    period = cfg.world.dt_s
+    waits = [s - b for b, s in zip(began, stepped, strict=False)]
+    assert len(waits) == report.episodes[0].ticks - 1
+    assert float(np.median(waits)) < period / 2  # waiting out the tick would be ~period
 
 
 async def test_realtime_ticks_on_the_wall_clock(tmp_path: Path, run_id: str) -> None:
