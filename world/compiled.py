@@ -87,8 +87,8 @@ def _flown(att: Any, heading: Any, reach: float, speed: float, ft_new: Any,
 
 
 @dataclass(frozen=True, slots=True)
-class _Tables:
-    """What the kernels take of one world's parameters."""
+class Tables:
+    """What the kernels take of one world's parameters (:func:`tables`)."""
 
     steps: Any  # ft_steps (N, K, 2)
     velocities: Any  # ft_velocities (N, K, 2)
@@ -100,9 +100,11 @@ class _Tables:
 
 
 @functools.cache
-def _tables(params: WorldParams) -> _Tables:
+def tables(params: WorldParams) -> Tables:
+    """The kernels' tables for ``params``; a world keeps them (hashing its parameters on
+    every tick would cost a tenth of the step)."""
     ship_step = params.dt_s * params.ship_speed_mps
-    return _Tables(
+    return Tables(
         steps=np.ascontiguousarray(dyn.ft_steps(params)),
         velocities=np.ascontiguousarray(dyn.ft_velocities(params)),
         nav=params.nav_constant, reach=params.dt_s * params.attacker_speed_mps,
@@ -110,12 +112,11 @@ def _tables(params: WorldParams) -> _Tables:
         hp_step=ship_step * params.honeypot_speed_factor)
 
 
-def step(params: WorldParams, state: dyn.WorldState, headings: np.ndarray
+def step(t: Tables, state: dyn.WorldState, headings: np.ndarray
          ) -> tuple[dyn.WorldState, bool]:
     """:func:`world.dynamics.step` of one episode (``state.batch == 1``, C-contiguous
-    arrays, ``headings`` ``(1, N)`` int64), and whether every attacker has then passed its
-    FT."""
-    t = _tables(params)
+    arrays, ``headings`` ``(1, N)`` int64, the caller's own: they become the new state's),
+    and whether every attacker has then passed its FT."""
     ft_new, rel = _moved(state.ft, state.attacker, t.steps, headings)
     los_new = np.arctan2(rel[..., 1], rel[..., 0])
     gamma_new = _turned(state.gamma, state.los, los_new, t.nav)
@@ -123,14 +124,14 @@ def step(params: WorldParams, state: dyn.WorldState, headings: np.ndarray
         state.attacker, unit(gamma_new), t.reach, t.speed, ft_new, t.velocities, headings,
         state.ship, state.honeypot, t.ship_step, t.hp_step)
     return dyn.WorldState(tick=state.tick + 1, ship=ship, honeypot=honeypot, ft=ft_new,
-                          ft_heading=headings.copy(), attacker=attacker, gamma=gamma_new,
+                          ft_heading=headings, attacker=attacker, gamma=gamma_new,
                           los=los_new), bool(passed)
 
 
 def warm_up(params: WorldParams) -> None:
     """Load (or compile) the kernels now: a tick should not pay their first call."""
     state = dyn.initial(params, batch=1)
-    step(params, state, state.ft_heading.copy())
+    step(tables(params), state, state.ft_heading.copy())
 
 
 if __name__ == "__main__":  # `python -m world.compiled`: compile and cache the kernels now

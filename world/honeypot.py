@@ -79,7 +79,7 @@ class HoneypotWorld:
         from world import compiled  # numba: loaded by the processes that step a world only
 
         compiled.warm_up(params)
-        self._step = compiled.step
+        self._step, self._tables = compiled.step, compiled.tables(params)
 
     @property
     def tick(self) -> int:
@@ -115,7 +115,7 @@ class HoneypotWorld:
         for i, action in enumerate(actions):
             if action is not None:
                 headings[0, i] = action["heading"]
-        self.state, self._passed = self._step(self.params, self.state, headings)
+        self.state, self._passed = self._step(self._tables, self.state, headings)
 
     def done(self) -> bool:
         """Every attacker has passed its FT, or the episode hit ``max_time_s``."""

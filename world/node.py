@@ -465,13 +465,13 @@ class WorldNode:
                 self.trace.write_tick(episode, tick, w.record(),
                                       [got.get(i) for i in range(n)], late)
             rep.ticks = tick + 1  # ticks played, the first being tick 0
-            if w.done():
+            over = w.done()
+            if not over:
+                w.step([got[i].data if i in got else None for i in range(n)])
+            if self.runtime.realtime:  # every tick lasts its period, the last too
+                await _until(t0 + rep.ticks * period)
+            if over:
                 break
-            w.step([got[i].data if i in got else None for i in range(n)])
-            if self.runtime.realtime:
-                await _until(t0 + (tick + 1) * period)
-        if self.runtime.realtime:
-            await _until(t0 + rep.ticks * period)  # the last tick lasts its period too
         rep.wall_s = clock() - t0
         rep.cpu_s = process_cpu_s() - cpu0
         rep.rss_mib = rss_mib()

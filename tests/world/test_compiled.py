@@ -28,12 +28,13 @@ def test_compiled_step_equals_the_numpy_step(fields: dict[str, Any]) -> None:
     field of the state identical, and the end test with it."""
     params = WorldParams.model_validate(fields)
     rng = np.random.default_rng(len(fields))
+    tables = compiled.tables(params)
     ref = mine = dyn.initial(params, batch=1)
     passed_at = []
     for _ in range(params.max_ticks + 20):
         headings = rng.integers(0, params.n_headings, size=(1, params.n_agents))
         ref = dyn.step(params, ref, headings)
-        mine, passed = compiled.step(params, mine, headings)
+        mine, passed = compiled.step(tables, mine, headings)
         for name in FIELDS:
             a, b = getattr(ref, name), getattr(mine, name)
             assert a.dtype == b.dtype and a.shape == b.shape, name
