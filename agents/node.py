@@ -40,7 +40,7 @@ from agents.inbox import Inbox
 from agents.protocol import Agent, Call, Decision, act_together
 from agents.seeding import run_seeds
 from comms.codec import decode, encode, pack
-from comms.errors import DecoynetError, MalformedMessage
+from comms.errors import DecoynetError, MalformedMessage, count_malformed
 from comms.keys import Keys
 from comms.links import UnreliableLinks
 from comms.messages import (
@@ -168,8 +168,7 @@ class AgentProcess:
         try:
             return decode(payload, key)
         except MalformedMessage as exc:
-            self.stats.rejected[exc.reason] += 1
-            log.warning("%s", exc)
+            count_malformed(self.stats.rejected, exc, log)
             return None
 
     async def serve(self) -> AgentStats:

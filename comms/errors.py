@@ -15,6 +15,9 @@ reaches the command line is a bug in decoynet, shown with its traceback.
 
 from __future__ import annotations
 
+import logging
+from collections import Counter
+
 
 class DecoynetError(Exception):
     """Base class of every error decoynet raises on purpose."""
@@ -46,3 +49,12 @@ class MalformedMessage(CommsError):
 
 class TransportError(CommsError):
     """A transport operation failed."""
+
+
+def count_malformed(counts: Counter[str], exc: MalformedMessage, log: logging.Logger) -> None:
+    """Count ``exc`` under its reason; log it at the 1st, 10th, 100th, ... of that reason,
+    so that a flood of bad input is counted in full but not written out line by line."""
+    counts[exc.reason] += 1
+    n = counts[exc.reason]
+    if n == 10 ** (len(str(n)) - 1):
+        log.warning("%s%s", exc, "" if n == 1 else f" ({n} {exc.reason} refusals so far)")

@@ -6,7 +6,9 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
+from comms.codec import MAX_PAYLOAD_BYTES
 from comms.links import FaultParams
+from comms.session import MessageLimit
 from comms.topology import TopologyParams
 
 
@@ -45,6 +47,12 @@ class RuntimeParams(BaseModel):
     ready_timeout_s: float = Field(
         60.0, gt=0.0, description="how long the world waits for every decoy to be ready"
     )
+    rejoin_timeout_s: float = Field(
+        30.0, gt=0.0, description="when every agent has left, how long the world waits "
+        "for one to come back (the episode paused) before it stops the run")
+    max_message_bytes: MessageLimit = Field(
+        MAX_PAYLOAD_BYTES, description="the world's session, the run's router, drops any "
+        "larger message before it reaches Python or anyone else")
 
 
 class NetworkParams(BaseModel):

@@ -4,12 +4,18 @@ from __future__ import annotations
 
 import re
 from pathlib import Path
-from typing import Literal
+from typing import Annotated, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
+from comms.codec import MAX_PAYLOAD_BYTES
+
 _ENDPOINT = re.compile(r"^(tcp|udp|tls|quic|ws|unixsock-stream)/\S+$")
 
+
+#: The largest message a session accepts, in bytes: by default the codec's own limit, far
+#: above the largest message a run sends (the run's configuration, a few kB).
+MessageLimit = Annotated[int, Field(ge=4096, le=MAX_PAYLOAD_BYTES)]
 
 #: How a process joins the Zenoh network.
 Mode = Literal["peer", "client", "router"]
@@ -27,6 +33,9 @@ class SessionConfig(BaseModel):
             set override it.
         connect_timeout_s: how long a client keeps trying to reach its router before its
             session fails to open.
+        max_message_bytes: Zenoh drops any larger message this session receives, before
+            it reaches Python (at the world's session, the run's router, before it is
+            forwarded to anyone).
     """
 
     model_config = ConfigDict(frozen=True, extra="forbid")
@@ -37,6 +46,7 @@ class SessionConfig(BaseModel):
     multicast_scouting: bool = False
     config_file: Path | None = None
     connect_timeout_s: float = Field(default=30.0, gt=0.0)
+    max_message_bytes: MessageLimit = MAX_PAYLOAD_BYTES
 
     @field_validator("listen", "connect")
     @classmethod

@@ -56,6 +56,20 @@ def zenoh_config(cfg: SessionConfig) -> Any:
         if cfg.connect or not cfg.config_file:
             conf.insert_json5("connect/endpoints", json.dumps(list(cfg.connect)))
         conf.insert_json5("scouting/multicast/enabled", json.dumps(cfg.multicast_scouting))
+        # Oversized messages are dropped by Zenoh, before Python (or, at the run's router,
+        # before anyone else) sees them.
+        conf.insert_json5("low_pass_filter", json.dumps([{
+            "id": "max-message-size", "flows": ["ingress"], "key_exprs": ["**"],
+            "messages": ["put", "delete", "query", "reply"],
+            "size_limit": cfg.max_message_bytes}]))
+        if cfg.mode == "router":
+            # A router that blocks on one link that does not drain (a client that floods or
+            # stops reading) stalls its whole runtime, every other link's keep-alives with
+            # it, until the leases expire. It drops what that link cannot take instead;
+            # lock-step asks again for anything lost.
+            conf.insert_json5("qos/network", json.dumps([{
+                "id": "never-block-on-a-link", "flows": ["egress"], "key_exprs": ["**"],
+                "messages": ["put", "delete"], "overwrite": {"congestion_control": "drop"}}]))
         if cfg.mode == "client":
             # Wait for the router (the world) to come up, then fail with a clear error.
             conf.insert_json5("connect/timeout_ms", json.dumps(int(1e3 * cfg.connect_timeout_s)))

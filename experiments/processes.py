@@ -184,6 +184,7 @@ async def world_process(
     if out is not None:
         write_json(out / "run.json", _run_record(run, cfg, "running"))
         write_atomic(out / "config.toml", to_toml(cfg.model_dump(mode="json")))
+    session = session.model_copy(update={"max_message_bytes": cfg.runtime.max_message_bytes})
     try:
         async with ZenohTransport.open(session) as transport:
             node = world_node(cfg, run, transport, out)
@@ -201,7 +202,8 @@ async def world_process(
         if out is not None and node is not None:
             write_json(out / "world.json", result.world)
             _collect(cfg, result, out)
-            write_json(out / "run.json", _run_record(run, cfg, status))
+            write_json(out / "run.json", {**_run_record(run, cfg, status),
+                                          "stopped": node.report.stopped})
     return result
 
 
@@ -329,6 +331,7 @@ async def launch(cfg: ExperimentConfig, opts: LaunchOptions) -> LaunchResult:
         result.failures = children.failures
         _collect(cfg, result, out)
         write_json(out / "run.json", {**_run_record(run_id, cfg, status),
+                                      "stopped": result.world.get("stopped", ""),
                                       "restarts": children.restarts,
                                       "pids": children.pids,
                                       "failures": children.failures})
@@ -521,12 +524,16 @@ def _collect(cfg: ExperimentConfig, result: LaunchResult, out: Path) -> LaunchRe
     if not trace_path.exists():
         return result
     measure = cfg.plugin.metrics
+    # Only the episodes played to their end: a run stopped in the middle of one leaves
+    # its first ticks in the trace, but they are no episode of the scenario.
+    ended = sum(bool(e.get("complete")) for e in result.world.get("episodes", []))
     try:
-        result.episodes = [] if measure is None else measure(cfg.world, cfg.learner,
-                                                             trace_path, cfg.seed)
+        measured = [] if measure is None else measure(cfg.world, cfg.learner, trace_path,
+                                                      cfg.seed)
     except ValueError as exc:
         log.warning("no metrics: %s", exc)
         return result
+    result.episodes = measured[:ended]
     write_json(out / "metrics.json", run_json(cfg, result))
     return result
 

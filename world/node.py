@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from comms.codec import decode, encode, pack
-from comms.errors import DecoynetError, MalformedMessage
+from comms.errors import DecoynetError, MalformedMessage, count_malformed
 from comms.keys import Keys
 from comms.messages import (
     LINK_COUNTS,
@@ -66,6 +66,10 @@ class NotReady(DecoynetError, TimeoutError):
     """Not every decoy became ready in time."""
 
 
+class TeamGone(DecoynetError, RuntimeError):
+    """Every agent left in the middle of the run and none came back in time."""
+
+
 @dataclass
 class EpisodeReport:
     """What happened in one episode, beside the trace."""
@@ -79,6 +83,8 @@ class EpisodeReport:
     wall_s: float = 0.0
     cpu_s: float = 0.0
     rss_mib: float = 0.0  # the world process's resident memory at the episode's end
+    complete: bool = False  # played to its end (not cut short by a stopped run)
+    paused_s: float = 0.0  # how long it waited with every agent gone
 
     @property
     def ticks_per_s(self) -> float:
@@ -93,6 +99,7 @@ class WorldReport:
     episodes: list[EpisodeReport] = field(default_factory=list)
     rejected: Counter[str] = field(default_factory=Counter)
     complete: bool = False
+    stopped: str = ""  # why the run stopped before its end, if it did
     by_pair: dict[str, dict[str, int]] = field(default_factory=dict)
     outages: list[dict[str, Any]] = field(default_factory=list)
     resends: list[dict[str, Any]] = field(default_factory=list)  # lock-step: asked again
@@ -114,6 +121,7 @@ class WorldReport:
         refused = self.rejected + self.rejected_by_decoys
         return {
             "complete": self.complete,
+            "stopped": self.stopped,
             "episodes": [vars(e) for e in self.episodes],
             "rejected": {k: v for k, v in refused.items() if k not in TIMING_REASONS},
             "late_or_early": {k: v for k, v in refused.items() if k in TIMING_REASONS},
@@ -190,10 +198,12 @@ class WorldNode:
         self._obs: list[bytes] = []  # this tick's observations, to send again if asked
         self._asked: set[tuple[int, int]] = set()  # (episode, tick) asked again
         self._all_left = asyncio.Event()
+        self._someone_back = asyncio.Event()
         self._link_report = asyncio.Event()
         self._reported: dict[int, set[int]] = {}
         self._now_episode = -1
         self._now_tick = 0
+        self._origin = 0.0  # real time: when this episode's tick 0 was due (pauses added)
 
     async def serve(self) -> WorldReport:
         """Run the handshake and every episode; publish the shutdown on every exit path.
@@ -218,10 +228,14 @@ class WorldNode:
                 for e in range(self.n_episodes):
                     await self._episode(e)
                 self.report.complete = True
+            except TeamGone as exc:
+                self.report.stopped = str(exc)
+                raise
             finally:
                 self.t.publish(self.keys.control, encode(Shutdown(
                     complete=self.report.complete,
-                    reason="" if self.report.complete else "interrupted",
+                    reason=self.report.stopped or ("" if self.report.complete
+                                                   else "interrupted"),
                 )))
                 if self.report.complete:
                     # Every decoy still here reports its links for the last episode before
@@ -248,12 +262,13 @@ class WorldNode:
     async def _announce(self, alive: Subscription) -> None:
         async for d in alive:
             idx = self.keys.agent_of(d.key)
-            if idx is None:
+            if idx is None or idx >= self.n_agents:  # no agent of this run
                 continue
             if d.alive:
                 log.info("decoy token %s: announcing the run", d.key)
                 self._present.add(idx)
                 self._all_left.clear()
+                self._someone_back.set()
                 self.t.publish(self.keys.info, self.info)
                 for outage in self.report.outages:
                     if outage["agent"] == idx and outage["to_tick"] is None:
@@ -280,7 +295,7 @@ class WorldNode:
         try:
             msg = decode(d.payload, d.key)
         except MalformedMessage as exc:
-            self.report.rejected[exc.reason] += 1
+            count_malformed(self.report.rejected, exc, log)
             return
         if isinstance(msg, LinkReport) and self.keys.agent_of(d.key) == msg.agent:
             self.report.add_links(msg)
@@ -327,8 +342,7 @@ class WorldNode:
         try:
             msg = decode(payload, key)
         except MalformedMessage as exc:
-            self.report.rejected[exc.reason] += 1
-            log.warning("%s", exc)
+            count_malformed(self.report.rejected, exc, log)
             return None
         if not isinstance(msg, Action):
             self.report.rejected["wrong_kind"] += 1
@@ -440,7 +454,7 @@ class WorldNode:
         self.report.episodes.append(rep)
         self.t.publish(self.keys.control, encode(Start(episode=episode, seed=seed)))
         period = w.dt_s / self.runtime.speed
-        t0 = clock()
+        t0 = self._origin = clock()
         cpu0 = process_cpu_s()
         w.reset(seed)
         said_at = t0
@@ -448,7 +462,7 @@ class WorldNode:
         while True:
             tick = self._now_tick = w.tick
             if self.runtime.realtime:
-                jitter = (clock() - (t0 + tick * period)) * 1e3
+                jitter = (clock() - (self._origin + tick * period)) * 1e3
                 self.report.tick_jitter_ms.append(jitter)
                 rep.max_tick_jitter_ms = max(rep.max_tick_jitter_ms, jitter)
             self._observe(episode)
@@ -456,7 +470,7 @@ class WorldNode:
                 said_at = clock()
                 self.t.publish(self.keys.control, encode(Progress(episode=episode, tick=tick)))
                 self.t.publish(self.keys.info, self.info)  # for watchers that came late
-            got = await self._actions_for(episode, tick, t0, period)
+            got = await self._actions_for(episode, tick, period)
             late = [i not in got for i in range(n)]
             for i in range(n):
                 rep.late_by_agent[i] += late[i]
@@ -469,30 +483,75 @@ class WorldNode:
             if not over:
                 w.step([got[i].data if i in got else None for i in range(n)])
             if self.runtime.realtime:  # every tick lasts its period, the last too
-                await _until(t0 + rep.ticks * period)
+                await _until(self._origin + rep.ticks * period)
             if over:
                 break
         rep.wall_s = clock() - t0
         rep.cpu_s = process_cpu_s() - cpu0
         rep.rss_mib = rss_mib()
+        rep.complete = True
         self.t.publish(self.keys.control, encode(EpisodeEnd(
             episode=episode, ticks=rep.ticks, late_actions=rep.late_actions,
             actions=rep.ticks * n, max_tick_jitter_ms=rep.max_tick_jitter_ms)))
         log.info("episode %d ended after %d ticks (%d late actions)", episode, rep.ticks,
                  rep.late_actions)
 
-    async def _actions_for(self, episode: int, tick: int, t0: float, period: float
-                           ) -> dict[int, Action]:
+    async def _actions_for(self, episode: int, tick: int, period: float) -> dict[int, Action]:
         """The actions for ``tick`` of every agent present: in real time, those in before
         the next tick is due; in lock-step, up to the deadline, asking again for those
-        overdue. Either way the world steps as soon as they are all in."""
+        overdue. Either way the world steps as soon as they are all in. With every agent
+        gone, the tick waits for one to come back (:meth:`_rejoined`)."""
         if self.runtime.realtime:
             # Stop collecting a little before the boundary, so that recording and stepping
             # are done when the next tick is due.
             margin = min(0.002, period / 4)
-            return await self._collect(episode, tick, t0 + (tick + 1) * period - margin, False)
-        return await self._collect(episode, tick, clock() + self.runtime.action_deadline_s,
-                                   True)
+            got = await self._collect(episode, tick, self._origin + (tick + 1) * period - margin,
+                                      False)
+        else:
+            got = await self._collect(episode, tick, clock() + self.runtime.action_deadline_s,
+                                      True)
+        if got or self._present:
+            return got
+        return await self._rejoined(episode, tick)
+
+    async def _rejoined(self, episode: int, tick: int) -> dict[int, Action]:
+        """Every agent has left: nobody plays ``tick``, so it waits, its episode's clock
+        stopped, until an agent that comes back acts on it (asked again as in lock-step),
+        for up to ``rejoin_timeout_s``.
+
+        Raises:
+            TeamGone: nobody came back in time; it names who left when.
+        """
+        start = clock()
+        timeout_s = self.runtime.rejoin_timeout_s
+        log.warning("episode %d tick %d: every agent has left; the run waits up to %g s for "
+                    "one to come back", episode, tick, timeout_s)
+        try:
+            async with asyncio.timeout(timeout_s):
+                while True:
+                    while not self._present:
+                        self._someone_back.clear()
+                        await self._someone_back.wait()
+                    got = await self._collect(episode, tick,
+                                              clock() + self.runtime.action_deadline_s, True)
+                    if got:
+                        break
+        except TimeoutError:
+            raise TeamGone(f"every agent had left by episode {episode} tick {tick} and none "
+                           f"came back within {timeout_s:g} s "
+                           f"(runtime.rejoin_timeout_s): {self._who_left()}") from None
+        paused = clock() - start
+        self._origin += paused
+        self.report.episodes[-1].paused_s += paused
+        log.warning("episode %d tick %d: agents %s back after %.1f s", episode, tick,
+                    sorted(got), paused)
+        return got
+
+    def _who_left(self) -> str:
+        """Each agent gone now, and when it left."""
+        return ", ".join(f"agent {o['agent']} left at episode {o['episode']} tick "
+                         f"{o['from_tick']}" for o in self.report.outages
+                         if o["to_tick"] is None)
 
 
 async def _until(when: float) -> None:

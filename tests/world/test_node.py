@@ -3,23 +3,26 @@
 from __future__ import annotations
 
 import asyncio
+import re
 from collections.abc import Sequence
 from contextlib import AsyncExitStack
 from pathlib import Path
 
 import msgpack
 import numpy as np
+import pandas as pd
 import pytest
 
+from agents.node import AgentProcess
 from comms.codec import encode
 from comms.keys import Keys
 from comms.memory import MemoryHub, MemoryTransport
 from comms.payload import Payload
 from experiments.config import ExperimentConfig
 from experiments.inprocess import run_inprocess
-from experiments.processes import world_node
+from experiments.processes import make_agent, world_node
 from tests.nodes import honeypot_action, run_nodes, zenoh_team
-from world.node import NotReady
+from world.node import NotReady, TeamGone, WorldNode
 
 SHORT = {"world": {"max_time_s": 3.0}}
 
@@ -258,3 +261,70 @@ async def test_lockstep_recovers_lost_messages_by_asking_again(tmp_path: Path,
     assert {(5, (2,)), (9, (1,))} <= asked
     assert not report.rejected  # answers to the requests are not bad input
     _assert_same(trace, run_inprocess(cfg.world, cfg.learner, [3]), FIELDS)
+
+
+async def _team_leaves(tmp_path: Path, run_id: str, comes_back: bool
+                       ) -> tuple[WorldNode, BaseException | None]:
+    """A run whose every agent leaves at tick 20 of episode 0; with ``comes_back``, the
+    team is started again a moment later (fresh: no checkpoints)."""
+    cfg = ExperimentConfig.model_validate({"seed": 5, "episodes": 2, **SHORT,
+                                           "runtime": {"rejoin_timeout_s": 1.0}})
+    hub = MemoryHub()
+    world = world_node(cfg, run_id, MemoryTransport(hub), tmp_path)
+
+    def team() -> asyncio.Task[object]:
+        proc = AgentProcess(MemoryTransport(hub), run_id, [0, 1, 2, 3], make_agent)
+        return asyncio.ensure_future(proc.serve())
+
+    first = team()
+    serving = asyncio.ensure_future(world.serve())
+    while world._now_tick < 20:
+        await asyncio.sleep(0.001)
+    first.cancel()  # its tokens go: the world sees every agent leave
+    again = None
+    if comes_back:
+        await asyncio.sleep(0.2)
+        again = team()
+    try:
+        await serving
+        failure = None
+    except BaseException as exc:
+        failure = exc
+    finally:
+        if again is not None:
+            await again
+        assert world.trace is not None
+        world.trace.close()
+    return world, failure
+
+
+def _played_by_someone(trace_csv: Path) -> pd.DataFrame:
+    """Per recorded (episode, tick): whether some agent's action was taken."""
+    df = pd.read_csv(trace_csv)
+    acted = df[[c for c in df.columns if c.startswith("action_")]].notna().any(axis=1)
+    return acted.groupby([df["episode"], df["tick"]]).any()
+
+
+async def test_a_run_whose_team_is_gone_stops_naming_who_left_when(tmp_path: Path,
+                                                                   run_id: str) -> None:
+    world, failure = await _team_leaves(tmp_path, run_id, comes_back=False)
+    assert isinstance(failure, ExceptionGroup)
+    gone = failure.subgroup(TeamGone)
+    assert gone is not None
+    assert re.search(r"none came back within 1 s .*agent 0 left at episode 0 tick 2\d",
+                     str(gone.exceptions[0]))
+    assert "agent 3 left at episode 0 tick" in world.report.stopped
+    (episode,) = world.report.episodes  # episode 1 never began
+    assert not episode.complete and episode.ticks in range(20, 25)
+    played = _played_by_someone(tmp_path / "trace.csv")
+    assert played.all() and len(played) == episode.ticks  # no tick nobody played
+
+
+async def test_a_run_waits_for_its_team_to_come_back(tmp_path: Path, run_id: str) -> None:
+    world, failure = await _team_leaves(tmp_path, run_id, comes_back=True)
+    assert failure is None and world.report.complete
+    first, second = world.report.episodes
+    assert first.complete and second.complete and first.paused_s >= 0.2
+    played = _played_by_someone(tmp_path / "trace.csv")
+    assert played.all()  # the ticks of the pause were not played by nobody
+    assert len(played) == first.ticks + second.ticks  # each recorded once
