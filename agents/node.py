@@ -56,6 +56,7 @@ from comms.messages import (
     Share,
     Shutdown,
     Start,
+    construct,
 )
 from comms.params import NetworkParams
 from comms.payload import Payload, Schema, check, from_wire, same, to_wire
@@ -440,8 +441,8 @@ class AgentProcess:
         """Hand a hosted agent's share for ``tick`` (said ahead: ``forecast``) to the
         other agents hosted here."""
         if len(self.ids) > 1:
-            share = Share.model_construct(**_tag(me, obs), tick=tick, data=data,
-                                          relayed=relayed, said_ahead=forecast)
+            share = construct(Share, **_tag(me, obs), tick=tick, data=data,
+                              relayed=relayed, said_ahead=forecast)
             if self._arrive(share):
                 self._wake_waiters()
 

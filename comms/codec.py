@@ -15,6 +15,10 @@ from comms.payload import to_wire
 #: Payloads larger than this are refused before decoding.
 MAX_PAYLOAD_BYTES = 1 << 20
 
+#: How many decoded messages :func:`decode` keeps by their bytes.
+DECODED_KEPT = 256
+_decoded: dict[bytes, Message] = {}
+
 
 def encode(message: Message) -> bytes:
     """A message as msgpack bytes."""
@@ -50,10 +54,17 @@ def pack(model: type[Tagged], **fields: Any) -> bytes:
 def decode(payload: bytes, key: str = "") -> Message:
     """Decode and validate one message.
 
+    The same bytes decode to the same (immutable) message, once: in one process every
+    receiver of a publication (the world and the peers over the in-memory transport) gets
+    the same bytes, and so the message decoded by the first.
+
     Raises:
         MalformedMessage: with ``reason`` one of ``oversized``, ``msgpack``, ``not_a_map``,
             ``kind``, ``version``, ``schema``.
     """
+    known = _decoded.get(payload)
+    if known is not None:
+        return known
     if len(payload) > MAX_PAYLOAD_BYTES:
         raise MalformedMessage(key, "oversized", f"{len(payload)} bytes")
     try:
@@ -67,8 +78,12 @@ def decode(payload: bytes, key: str = "") -> Message:
     if data.get("v") != SCHEMA_VERSION:
         raise MalformedMessage(key, "version", repr(data.get("v"))[:80])
     try:
-        return MESSAGE_ADAPTER.validate_python(data)
+        message = MESSAGE_ADAPTER.validate_python(data)
     except ValidationError as exc:
         first = exc.errors()[0]
         where = ".".join(str(p) for p in first["loc"])
         raise MalformedMessage(key, "schema", f"{where}: {first['msg']}") from exc
+    if len(_decoded) >= DECODED_KEPT:
+        _decoded.clear()
+    _decoded[payload] = message
+    return message

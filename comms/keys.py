@@ -127,12 +127,18 @@ class Keys:
 
     def agent_of(self, key: str) -> int | None:
         """The agent index in an ``agent/<i>/…``, ``obs/<i>`` or token key, else None."""
-        tail = key[len(self.root) + 1 :] if key.startswith(self.root + "/") else ""
-        parts = tail.split("/")
-        for i, part in enumerate(parts[:-1]):
-            if part in ("agent", "obs") and parts[i + 1].isdigit():
-                return int(parts[i + 1])
-        return None
+        return _agent_of(self.root, key)
+
+
+@functools.lru_cache(maxsize=1 << 12)
+def _agent_of(root: str, key: str) -> int | None:
+    """:meth:`Keys.agent_of`, cached: a run's processes ask it of a few keys many times."""
+    tail = key[len(root) + 1 :] if key.startswith(root + "/") else ""
+    parts = tail.split("/")
+    for i, part in enumerate(parts[:-1]):
+        if part in ("agent", "obs") and parts[i + 1].isdigit():
+            return int(parts[i + 1])
+    return None
 
 
 @functools.lru_cache(maxsize=1 << 16)

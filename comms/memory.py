@@ -21,6 +21,7 @@ class MemoryHub:
     subs: list[tuple[str, Subscription]] = field(default_factory=list)
     watches: list[tuple[str, Subscription]] = field(default_factory=list)
     tokens: dict[str, int] = field(default_factory=dict)
+    generation: int = 0  # changes with ``subs``: the transports' routes are made anew
 
     def _announce(self, key: str, alive: bool) -> None:
         for expr, sub in self.watches:
@@ -52,19 +53,35 @@ class MemoryTransport:
         self._hub = hub
         self._mine: list[Subscription] = []
         self._tokens: list[_MemoryToken] = []
+        self._routes: dict[tuple[str, bool], list[Subscription]] = {}
+        self._generation = -1
         self.published = 0
         self.published_bytes = 0
 
     def publish(self, key: str, payload: bytes, remote_only: bool = False) -> None:
         self.published += 1
         self.published_bytes += len(payload)
-        for expr, sub in list(self._hub.subs):
-            if key_matches(expr, key) and not (remote_only and sub in self._mine):
-                sub.push(Delivery(key, payload))
+        delivery = Delivery(key, payload)  # frozen: one for every subscription
+        for sub in self._route(key, remote_only):
+            sub.push(delivery)
+
+    def _route(self, key: str, remote_only: bool) -> list[Subscription]:
+        """The subscriptions a publication on ``key`` reaches (made once per key and set of
+        subscriptions)."""
+        if self._generation != self._hub.generation:
+            self._routes.clear()
+            self._generation = self._hub.generation
+        route = self._routes.get((key, remote_only))
+        if route is None:
+            route = self._routes[(key, remote_only)] = [
+                sub for expr, sub in self._hub.subs
+                if key_matches(expr, key) and not (remote_only and sub in self._mine)]
+        return route
 
     def subscribe(self, *key_exprs: str, maxsize: int = DEFAULT_QUEUE) -> Subscription:
         sub = Subscription(asyncio.get_running_loop(), maxsize)
         self._hub.subs.extend((expr, sub) for expr in key_exprs)
+        self._hub.generation += 1
         self._mine.append(sub)
         return sub
 
@@ -91,5 +108,6 @@ class MemoryTransport:
         for sub in self._mine:
             sub.closed = True
         self._hub.subs = [(e, s) for e, s in self._hub.subs if s not in self._mine]
+        self._hub.generation += 1
         self._hub.watches = [(e, s) for e, s in self._hub.watches if s not in self._mine]
         self._mine.clear()

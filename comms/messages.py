@@ -11,9 +11,12 @@ model is a new version, never an edit in place.
 
 from __future__ import annotations
 
-from typing import Annotated, Any, Literal
+import functools
+from collections.abc import Callable
+from typing import Annotated, Any, Literal, TypeVar
 
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, PlainSerializer, TypeAdapter
+from pydantic_core import PydanticUndefined
 
 from comms import payload
 
@@ -32,6 +35,39 @@ SchemaName = Annotated[str, Field(pattern=r"^[A-Za-z0-9_.:-]{1,128}$")]
 #: What a decoy counts of one incoming link per episode: the columns of a
 #: :class:`LinkReport` row after the sender, and of ``links_*`` in every results table.
 LINK_COUNTS: tuple[str, ...] = ("sent", "delivered", "dropped", "duplicated", "delayed")
+
+
+M = TypeVar("M", bound=BaseModel)
+
+
+@functools.cache
+def _defaults(model: type[BaseModel]) -> tuple[dict[str, Any], tuple[tuple[str, Any], ...]]:
+    """``model``'s fields with their plain defaults (in field order), and the fields whose
+    default is made by a factory, with it."""
+    plain: dict[str, Any] = {}
+    made: list[tuple[str, Callable[[], Any]]] = []
+    for name, info in model.model_fields.items():
+        plain[name] = None if info.default is PydanticUndefined else info.default
+        if info.default_factory is not None:
+            made.append((name, info.default_factory))  # type: ignore[arg-type]
+    return plain, tuple(made)
+
+
+def construct(model: type[M], **values: Any) -> M:
+    """``model.model_construct(**values)`` at a tenth of its cost, for values that are
+    trusted (made by the runtime, or checked already): the runtime makes one per peer and
+    tick."""
+    plain, made = _defaults(model)
+    fields = {**plain, **values}
+    for name, factory in made:
+        if name not in values:
+            fields[name] = factory()
+    obj = object.__new__(model)
+    object.__setattr__(obj, "__dict__", fields)
+    object.__setattr__(obj, "__pydantic_fields_set__", set(values))
+    object.__setattr__(obj, "__pydantic_extra__", None)
+    object.__setattr__(obj, "__pydantic_private__", None)
+    return obj
 
 
 class _Message(BaseModel):
@@ -140,8 +176,8 @@ class Action(Tagged):
         """The share for ``tick + 1`` this action carries, if any."""
         if self.forecast is None:
             return None
-        return Share.model_construct(
-            schema_name=self.schema_name, schema_version=self.schema_version,
+        return construct(
+            Share, schema_name=self.schema_name, schema_version=self.schema_version,
             episode=self.episode, agent=self.agent, tick=self.tick + 1, data=self.forecast,
             relayed=self.relayed, said_ahead=True)
 

@@ -26,6 +26,7 @@ BUILTIN: dict[str, str] = {
     "honeypot": "experiments.honeypot:SCENARIO",
     "matrix": "experiments.matrix:SCENARIO",
     "pettingzoo": "experiments.pettingzoo:SCENARIO",
+    "null": "experiments.null:SCENARIO",
 }
 
 

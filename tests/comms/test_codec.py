@@ -24,6 +24,7 @@ from comms.messages import (
     Share,
     Shutdown,
     Start,
+    construct,
 )
 
 finite = st.floats(-1e9, 1e9, allow_nan=False, allow_infinity=False)
@@ -142,3 +143,31 @@ def test_malformed_payloads_name_the_reason(payload: bytes, reason: str) -> None
 def test_random_bytes_never_escape_as_another_error(payload: bytes) -> None:
     with contextlib.suppress(MalformedMessage):
         decode(payload)
+
+
+def test_the_same_bytes_decode_to_the_same_message_once() -> None:
+    wire = encode(Share(schema_name="s", schema_version=1, episode=0, tick=3, agent=1,
+                        data={"x": 1.0}))
+    first = decode(wire)
+    assert decode(bytes(wire)) is first  # equal bytes of another object too
+    with pytest.raises(MalformedMessage):  # a failure is never kept
+        decode(wire[:-1])
+    with pytest.raises(MalformedMessage):
+        decode(wire[:-1])
+
+
+@pytest.mark.parametrize(("model", "values"), [
+    (Share, {"schema_name": "s", "schema_version": 1, "episode": 2, "tick": 3, "agent": 1,
+             "data": {"x": 1.0}, "relayed": (), "said_ahead": True}),
+    (Relayed, {"tick": 3, "agent": 2, "data": {"x": 1.0}}),
+    (Action, {"schema_name": "s", "schema_version": 1, "episode": 0, "tick": 5, "agent": 0,
+              "data": {"a": 1}}),  # report and the rest at their defaults
+])
+def test_construct_makes_what_model_construct_makes(model: Any, values: dict[str, Any]
+                                                    ) -> None:
+    made, reference = construct(model, **values), model.model_construct(**values)
+    assert made == reference and made.model_fields_set == reference.model_fields_set
+    if isinstance(made, Share | Action):
+        assert encode(made) == encode(reference)
+    if model is Action:  # a default made by a factory is made anew each time
+        assert made.report == {} and made.report is not construct(model, **values).report

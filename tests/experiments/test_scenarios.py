@@ -57,7 +57,8 @@ async def test_every_built_in_game_runs_and_its_gap_falls(tmp_path: Path, game: 
 @pytest.mark.parametrize("scenario", [
     {"scenario": "matrix", "world": {"game": "random", "players": 4, "rounds": 400}},
     {"scenario": "pettingzoo", "world": {"kwargs": {"N": 4, "max_cycles": 40}}},
-], ids=["matrix", "mpe2-simple-spread"])
+    {"scenario": "null", "world": {"ticks": 300}},
+], ids=["matrix", "mpe2-simple-spread", "null"])
 async def test_a_faulty_network_over_processes_equals_one_process(
         tmp_path: Path, scenario: dict[str, Any]) -> None:
     """Separate processes over Zenoh and one process over the in-memory transport, on a
