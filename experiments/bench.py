@@ -414,17 +414,23 @@ async def lockstep(n_agents: int = 4, agents_per_process: int = 1,
                    realtime_speed: float | None = None,
                    max_time_s: float | None = None) -> dict[str, Any]:
     """A paper episode as world + decoy processes; the world's ticks per second, traffic."""
-    import tempfile
-    from pathlib import Path
-
-    from experiments.processes import LaunchOptions, launch
-
     data: dict[str, Any] = {"world": {"n_agents": n_agents}}
     if max_time_s is not None:
         data["world"]["max_time_s"] = max_time_s
     if realtime_speed is not None:
         data["runtime"] = {"realtime": True, "speed": realtime_speed}
-    cfg = ExperimentConfig.model_validate(data)
+    return await launched(ExperimentConfig.model_validate(data), agents_per_process)
+
+
+async def launched(cfg: ExperimentConfig, agents_per_process: int = 1) -> dict[str, Any]:
+    """The first episode of ``cfg`` as world + agent processes over Zenoh: ticks per
+    second, traffic, CPU per tick (and tick jitter in real time)."""
+    import tempfile
+    from pathlib import Path
+
+    from experiments.processes import LaunchOptions, launch
+
+    n_agents = cfg.n_agents
     with tempfile.TemporaryDirectory(prefix="decoynet-bench-") as tmp:
         result = await launch(cfg, LaunchOptions(out=Path(tmp),
                                                  agents_per_process=agents_per_process))
@@ -443,11 +449,49 @@ async def lockstep(n_agents: int = 4, agents_per_process: int = 1,
            "agent_cpu_ms_per_tick": 1e3 * traffic.get("decoys_cpu_s", 0.0) / ticks / n_agents,
            "cpu_ms_per_tick": 1e3 * (traffic.get("world_cpu_s", 0.0)
                                      + traffic.get("decoys_cpu_s", 0.0)) / ticks}
-    if realtime_speed is not None:
+    if cfg.runtime.realtime:
         jitter = np.asarray(result.world.get("tick_jitter_ms", [0.0]))
-        out.update(speedup=realtime_speed, jitter_p50_ms=float(np.percentile(jitter, 50)),
+        out.update(speedup=cfg.runtime.speed, jitter_p50_ms=float(np.percentile(jitter, 50)),
                    jitter_p99_ms=float(np.percentile(jitter, 99)))
     return out
+
+
+def null_config(ticks: int) -> ExperimentConfig:
+    """The null scenario (:mod:`experiments.null`, no work at all) for ``ticks`` ticks, with
+    the paper's four agents."""
+    return ExperimentConfig.model_validate({"scenario": "null", "world": {"ticks": ticks}})
+
+
+async def null_in_memory(ticks: int = 20_000) -> dict[str, Any]:
+    """The null scenario in memory: the world node and one agent process per agent in
+    this process over the in-memory transport (the node path of ``run --inprocess``),
+    recording as any run; what the runtime costs without a network."""
+    import tempfile
+    from pathlib import Path
+
+    from experiments.processes import run_in_memory
+
+    cfg = null_config(ticks)
+    with tempfile.TemporaryDirectory(prefix="decoynet-bench-") as tmp:
+        result = await run_in_memory(cfg, Path(tmp))
+    ep = result.world["episodes"][0]
+    nodes = cfg.n_agents + 1
+    cpu_ms = 1e3 * ep["cpu_s"] / ep["ticks"]
+    return {"mode": "memory", "nodes": nodes, "ticks": ep["ticks"],
+            "ticks_per_s": ep["ticks"] / ep["wall_s"], "cpu_ms_per_tick": cpu_ms,
+            "overhead_us_per_node_tick": 1e3 * cpu_ms / nodes}
+
+
+def runtime_null(runs: list[dict[str, Any]], floor: dict[str, Any],
+                 memory: dict[str, Any]) -> dict[str, Any]:
+    """The null scenario's lock-step runs over Zenoh (the median beside every run) against
+    the no-work floor of the same bench: its ratio, and what the runtime adds to the
+    floor's CPU per node and tick; with the in-memory run beside."""
+    run = _median_run(runs)
+    nodes = run["n_agents"] + 1
+    extra_ms = run["cpu_ms_per_tick"] - floor["cpu_ms_per_tick"]
+    return {**run, "mode": "zenoh", "ratio_to_floor": run["ticks_per_s"] / floor["ticks_per_s"],
+            "overhead_us_per_node_tick": 1e3 * extra_ms / nodes, "memory": memory}
 
 
 def scaling_inprocess(n_agents: int) -> dict[str, Any]:
@@ -526,11 +570,12 @@ def run_bench(seeds: int = 100, scale: bool = True,
     rtt = event_loop.run(zenoh_rtt())
     result["zenoh_rtt_us"] = rtt
     # The paper episode, the no-work tick and the bare tick, interleaved 3 times: medians.
-    episodes, floors4, bares = [], [], []
+    episodes, floors4, bares, nulls = [], [], [], []
     for _ in range(3):
         episodes.append(event_loop.run(lockstep(4), loop=LAUNCHER_LOOP))
         floors4.append(event_loop.run(tick_floor(4)))
         bares.append(event_loop.run(tick_floor(4, bare=True)))
+        nulls.append(event_loop.run(launched(null_config(3000)), loop=LAUNCHER_LOOP))
     ls = _median_run(episodes)
     ls["tick_over_rtt"] = (1e6 / ls["ticks_per_s"]) / rtt["median"]
     floors = [event_loop.run(tick_floor(n)) for n in (1, 2)] + [_median_run(floors4)]
@@ -544,6 +589,8 @@ def run_bench(seeds: int = 100, scale: bool = True,
     result["floor"] = floors[-1]
     result["floor_by_n"] = floors
     result["bare"] = bare
+    result["runtime_null"] = runtime_null(nulls, floors[-1],
+                                          event_loop.run(null_in_memory()))
     on_progress("the work of a tick; the links; deliveries per topology; a soak")
     result["work"] = _median_work([work_per_tick() for _ in range(3)])
     result["work_in_memory"] = event_loop.run(work_in_memory(4))
@@ -615,6 +662,14 @@ def targets(result: dict[str, Any]) -> list[str]:
     ls, rt = result["lockstep"], result["realtime"]
     line("no-work tick, world + 4 processes", result["floor"]["ticks_per_s"], 1000.0,
          "ticks/s", False)
+    if (null := result.get("runtime_null")) is not None:
+        line("null scenario / no-work tick (Zenoh)", null["ratio_to_floor"], 0.7, "", False)
+        line("null: runtime's CPU per node-tick (Zenoh)", null["overhead_us_per_node_tick"],
+             150.0, "us", True)
+        line("null in memory, 5 nodes", null["memory"]["ticks_per_s"], 5000.0, "ticks/s",
+             False)
+        line("null in memory: CPU per node-tick", null["memory"]["overhead_us_per_node_tick"],
+             40.0, "us", True)
     line("lock-step ticks/s, world + 4 processes", ls["ticks_per_s"], 700.0, "ticks/s",
          False)
     if "ratio_to_floor" in ls:
@@ -708,7 +763,9 @@ def format_bench(result: dict[str, Any]) -> str:
           f"   {d['cpu_ms_per_tick']:>5.2f}   {d['cpu_ms_per_tick'] / d['tick_ms']:>5.2f}"
           for label, d in (("one process per decoy", result["lockstep"]),
                            ("messages only (no work)", result.get("floor")),
-                           ("bare (science, no runtime)", result.get("bare")))
+                           ("bare (science, no runtime)", result.get("bare")),
+                           ("null scenario (no work, full runtime)",
+                            result.get("runtime_null")))
           if d is not None and "cpu_ms_per_tick" in d),
         *(["the no-work tick against the number of decoy processes (2 CPUs here)",
             f"  {'decoys':>6} {'processes':>9} {'ticks/s':>8} {'round trips':>11} "

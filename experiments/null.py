@@ -33,7 +33,7 @@ class NullParams(BaseModel):
     model_config = ConfigDict(frozen=True, extra="forbid")
 
     n_agents: int = Field(4, ge=1, le=4096, description="how many agents")
-    ticks: int = Field(400, ge=0, description="ticks per episode (the last is tick `ticks`)")
+    ticks: int = Field(400, ge=1, description="ticks per episode")
     dt_s: float = Field(0.1, gt=0.0, description="simulated seconds per tick")
 
 
@@ -61,8 +61,9 @@ class NullWorld:
         self.tick += 1
 
     def done(self) -> bool:
-        """After ``ticks`` ticks."""
-        return self.tick >= self.params.ticks
+        """At tick ``ticks - 1``: the world records the tick at which it is done (and
+        steps no more), so an episode has ``ticks`` ticks, 0 to ``ticks - 1``."""
+        return self.tick >= self.params.ticks - 1
 
     def record(self) -> dict[str, np.ndarray]:
         """What each agent senses."""

@@ -9,6 +9,7 @@ from typing import Any
 import msgpack
 
 from agents.protocol import Heard
+from experiments import bench
 from experiments.bench import format_bench, tick_floor, zenoh_rtt
 
 
@@ -103,3 +104,15 @@ def test_the_idle_penalty_measures_each_gap() -> None:
     assert set(idle["us_per_piece"]) == {"gap_0ms", "gap_2ms"}
     assert all(v > 0 for v in idle["us_per_piece"].values())
     assert idle["ratio_to_back_to_back"]["gap_0ms"] == 1.0
+
+
+async def test_the_null_scenario_is_timed_through_the_runtime() -> None:
+    memory = await bench.null_in_memory(ticks=500)
+    assert memory["ticks"] == 500 and memory["nodes"] == 5
+    assert memory["overhead_us_per_node_tick"] > 0
+    run = await bench.launched(bench.null_config(300))
+    floor = await bench.tick_floor(4, ticks=300, warmup=50)
+    null = bench.runtime_null([run], floor, memory)
+    assert null["ticks"] == 300 and null["late_actions"] == 0
+    assert null["ratio_to_floor"] == run["ticks_per_s"] / floor["ticks_per_s"]
+    assert null["memory"] is memory and null["runs_ticks_per_s"] == [run["ticks_per_s"]]
