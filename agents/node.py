@@ -40,7 +40,7 @@ from agents.inbox import Inbox
 from agents.protocol import Agent, Call, Decision, act_together
 from agents.seeding import run_seeds
 from comms.codec import decode, encode, pack
-from comms.errors import DecoynetError, MalformedMessage, count_malformed
+from comms.errors import TOLD_PER_SENDER, DecoynetError, MalformedMessage, count_malformed
 from comms.keys import Keys
 from comms.links import UnreliableLinks
 from comms.messages import (
@@ -164,6 +164,7 @@ class AgentProcess:
         self._tokens: list[Token] = []
         self._peers: Subscription | None = None
         self._ready = False
+        self._told: dict[int, int] = {}  # payloads refused and logged, by sender
 
     def _decode(self, payload: bytes, key: str) -> Message | None:
         try:
@@ -263,11 +264,23 @@ class AgentProcess:
         if (msg.schema_name, msg.schema_version) != (self.schema.name, self.schema.version):
             return "wrong_schema"
         fields = self.schema.obs if isinstance(msg, Observation) else self.schema.share
-        if check(msg.data, fields) is not None:
-            return "bad_payload"
-        if isinstance(msg, Share) and any(check(r.data, fields) for r in msg.relayed):
+        why = check(msg.data, fields)
+        if why is None and isinstance(msg, Share):
+            why = next((w for r in msg.relayed if (w := check(r.data, fields))), None)
+        if why is not None:
+            self._tell(msg, f"{msg.kind} {why}")
             return "bad_payload"
         return None
+
+    def _tell(self, msg: Observation | Share, why: str) -> None:
+        """Say why a payload was refused, the first times per sender."""
+        told = self._told[msg.agent] = self._told.get(msg.agent, 0) + 1
+        if told <= TOLD_PER_SENDER:
+            sender = "the world" if isinstance(msg, Observation) else f"agent {msg.agent}"
+            log.warning("refused a message of %s (bad_payload), episode %d tick %d: %s%s",
+                        sender, msg.episode, msg.tick, why,
+                        "; more of these are counted, not logged"
+                        if told == TOLD_PER_SENDER else "")
 
     def _set_info(self, msg: Info) -> None:
         if self.info is not None:

@@ -51,6 +51,11 @@ class TransportError(CommsError):
     """A transport operation failed."""
 
 
+#: How many refusals of a payload's content a process logs per sender and reason, with
+#: what was wrong (the rest are counted).
+TOLD_PER_SENDER = 3
+
+
 def count_malformed(counts: Counter[str], exc: MalformedMessage, log: logging.Logger) -> None:
     """Count ``exc`` under its reason; log it at the 1st, 10th, 100th, ... of that reason,
     so that a flood of bad input is counted in full but not written out line by line."""

@@ -169,10 +169,16 @@ def check(payload: Payload, fields: Fields, partial: bool = False) -> str | None
             continue
         least, most = (value, value) if not shape else (value.min(), value.max())
         if low is not None and least < low:
-            return f"{name}: below {low}"
+            return f"{name} = {least}: below {low} {_range(low, high)}"
         if high is not None and most >= high:
-            return f"{name}: not below {high}"
+            return f"{name} = {most}: not below {high} {_range(low, high)}"
     return None
+
+
+def _range(low: int | None, high: int | None) -> str:
+    """A field's rule, as a check's reason says it."""
+    return f"(its range is [low, high) = [{'-inf' if low is None else low}, " \
+           f"{'inf' if high is None else high}))"
 
 
 def same(a: Payload, b: Payload) -> bool:

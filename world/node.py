@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from comms.codec import decode, encode, pack
-from comms.errors import DecoynetError, MalformedMessage, count_malformed
+from comms.errors import TOLD_PER_SENDER, DecoynetError, MalformedMessage, count_malformed
 from comms.keys import Keys
 from comms.messages import (
     LINK_COUNTS,
@@ -98,6 +98,7 @@ class WorldReport:
 
     episodes: list[EpisodeReport] = field(default_factory=list)
     rejected: Counter[str] = field(default_factory=Counter)
+    rejected_examples: dict[str, str] = field(default_factory=dict)  # reason → the first
     complete: bool = False
     stopped: str = ""  # why the run stopped before its end, if it did
     by_pair: dict[str, dict[str, int]] = field(default_factory=dict)
@@ -126,6 +127,7 @@ class WorldReport:
             "rejected": {k: v for k, v in refused.items() if k not in TIMING_REASONS},
             "late_or_early": {k: v for k, v in refused.items() if k in TIMING_REASONS},
             "rejected_by_world": dict(self.rejected),
+            "rejected_examples": self.rejected_examples,
             "rejected_by_decoys": dict(self.rejected_by_decoys),
             "outages": self.outages,
             "resends": self.resends,
@@ -197,6 +199,7 @@ class WorldNode:
         self._present: set[int] = set()
         self._obs: list[bytes] = []  # this tick's observations, to send again if asked
         self._asked: set[tuple[int, int]] = set()  # (episode, tick) asked again
+        self._told: dict[tuple[int, str], int] = {}  # refusals logged, by sender, reason
         self._all_left = asyncio.Event()
         self._someone_back = asyncio.Event()
         self._link_report = asyncio.Event()
@@ -347,32 +350,51 @@ class WorldNode:
         if not isinstance(msg, Action):
             self.report.rejected["wrong_kind"] += 1
             return None
-        reason = self._refusal(msg, key)
-        if reason is None and (msg.episode, msg.tick) != (episode, tick):
+        refused = self._refusal(msg, key)
+        if refused is None and (msg.episode, msg.tick) != (episode, tick):
             if self.trace is not None:
                 self.trace.write_late(msg)  # what the agent did all the same, for a replay
             if (msg.episode, msg.tick) in self._asked:
                 return None  # an answer to a request of ours, overtaken: not bad input
-            reason = "stale"
-        if reason is not None:
-            self.report.rejected[reason] += 1
+            self.report.rejected["stale"] += 1
+            return None
+        if refused is not None:
+            self._refuse(msg, *refused)
             return None
         return msg
 
-    def _refusal(self, msg: Action, key: str) -> str | None:
-        """Why an action is refused, whatever its tick, or None."""
+    def _refusal(self, msg: Action, key: str) -> tuple[str, str] | None:
+        """Why an action is refused, whatever its tick (a countable reason, and what was
+        wrong), or None."""
         if self.keys.agent_of(key) != msg.agent:
-            return "wrong_key"
+            return "wrong_key", f"agent {msg.agent}'s action on {key}"
         if msg.agent >= self.n_agents:
-            return "out_of_range"
+            return "out_of_range", f"agent {msg.agent}, of a run of {self.n_agents}"
         if (msg.schema_name, msg.schema_version) != (self.schema.name, self.schema.version):
-            return "wrong_schema"
-        if check(msg.data, self.schema.action) or check(msg.report, self.schema.report,
-                                                         partial=True):
-            return "bad_payload"
+            return "wrong_schema", (f"schema {msg.schema_name} {msg.schema_version}, the "
+                                    f"run's is {self.schema.name} {self.schema.version}")
+        why = check(msg.data, self.schema.action)
+        if why is not None:
+            return "bad_payload", f"action {why}"
+        why = check(msg.report, self.schema.report, partial=True)
+        if why is not None:
+            return "bad_payload", f"report {why}"
         if any(p >= self.n_agents or p == msg.agent or t > msg.tick for p, t, _ in msg.heard):
-            return "bad_heard"  # a peer the run lacks, itself, or a share from its future
+            # a peer the run lacks, itself, or a share from its future
+            return "bad_heard", f"heard {list(msg.heard)} at tick {msg.tick}"
         return None
+
+    def _refuse(self, msg: Action, reason: str, why: str) -> None:
+        """Count a refused action; say why the first times per sender and reason, and keep
+        the first example of each reason for ``world.json``."""
+        self.report.rejected[reason] += 1
+        told = self._told[(msg.agent, reason)] = self._told.get((msg.agent, reason), 0) + 1
+        example = f"agent {msg.agent}, episode {msg.episode} tick {msg.tick}: {why}"
+        self.report.rejected_examples.setdefault(reason, example)
+        if told <= TOLD_PER_SENDER:
+            log.warning("refused an action (%s) of %s%s", reason, example,
+                        "; more of these are counted, not logged"
+                        if told == TOLD_PER_SENDER else "")
 
     async def _collect(self, episode: int, tick: int, deadline: float,
                        resend: bool) -> dict[int, Action]:

@@ -21,8 +21,9 @@ def test_arrays_travel_with_their_dtype_and_shape_and_come_back_read_only() -> N
 @pytest.mark.parametrize(("payload", "reason"), [
     ({"ft": np.zeros(2), "heading": 3}, "missing ['ok']"),
     ({"ft": np.zeros(3), "heading": 3, "ok": True}, "ft: expected shape (2,)"),
-    ({"ft": np.zeros(2), "heading": 36, "ok": True}, "heading: not below 36"),
-    ({"ft": np.zeros(2), "heading": -1, "ok": True}, "heading: below 0"),
+    ({"ft": np.zeros(2), "heading": 36, "ok": True},
+     "heading = 36: not below 36 (its range is [low, high) = [0, 36))"),
+    ({"ft": np.zeros(2), "heading": -1, "ok": True}, "heading = -1: below 0"),
     ({"ft": np.zeros(2), "heading": 1.5, "ok": True}, "heading: expected kind 'i'"),
     ({"ft": np.zeros(2), "heading": 1, "ok": True, "x": 1}, "unexpected ['x']"),
 ])

@@ -132,6 +132,7 @@ async def test_late_and_forged_actions_are_counted_not_applied(tmp_path: Path,
         for _ in range(200):
             rogue.publish(keys.action(1), encode(honeypot_action(0, 10_000, 1, 0)))
             rogue.publish(keys.action(1), encode(honeypot_action(0, 0, 2, 0)))
+            rogue.publish(keys.action(1), encode(honeypot_action(0, 3, 1, 40)))
             rogue.publish(keys.action(1), b"\x00garbage")
             await asyncio.sleep(0.001)
 
@@ -143,6 +144,12 @@ async def test_late_and_forged_actions_are_counted_not_applied(tmp_path: Path,
     assert report.rejected["stale"] > 0
     assert report.rejected["wrong_key"] > 0
     assert report.rejected["msgpack"] + report.rejected["kind"] > 0
+    # What was wrong is kept, field, value and rule: an author sees why.
+    assert report.rejected_examples["bad_payload"] == (
+        "agent 1, episode 0 tick 3: action heading = 40: not below 36 (its range is "
+        "[low, high) = [0, 36))")
+    assert "agent 2's action on" in report.rejected_examples["wrong_key"]
+    assert report.as_dict()["rejected_examples"] == report.rejected_examples
     clean = run_inprocess(cfg.world, cfg.learner, [0])
     _assert_same(trace, clean, FIELDS)
 
