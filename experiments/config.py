@@ -107,6 +107,10 @@ class ExperimentConfig(BaseModel):
             value = data.get(table, {})
             if isinstance(value, model):
                 continue
+            unknown = _unknown_fields(model, value, (table,))
+            if unknown:
+                errors += unknown
+                continue
             try:
                 out[table] = model.model_validate(value)
             except ValidationError as exc:
@@ -142,6 +146,27 @@ class ExperimentConfig(BaseModel):
             raise ConfigError(f"unknown scheme {scheme!r}; choose one of {sorted(SCHEMES)}")
         learner = self.learner.model_copy(update=SCHEMES[scheme])
         return self.model_copy(update={"learner": LearnerParams(**learner.model_dump())})
+
+
+def _unknown_fields(model: type[BaseModel], value: Any, loc: tuple[str, ...]
+                   ) -> list[InitErrorDetails]:
+    """The keys of ``value`` that ``model`` has no field for (in the tables of its fields
+    that are models too), as errors at their place: a scenario's model that would ignore
+    them (a plain ``BaseModel`` does) must not run with its defaults instead."""
+    if not isinstance(value, dict):
+        return []
+    fields = model.model_fields
+    names = {f.alias or n for n, f in fields.items()} | set(fields)
+    errors: list[InitErrorDetails] = []
+    for key, item in value.items():
+        if key not in names:
+            errors.append({"type": "extra_forbidden", "loc": (*loc, key), "input": item})
+            continue
+        info = fields.get(key)
+        inner = info.annotation if info is not None else None
+        if isinstance(inner, type) and issubclass(inner, BaseModel):
+            errors += _unknown_fields(inner, item, (*loc, key))
+    return errors
 
 
 def _located(table: str, exc: ValidationError) -> list[InitErrorDetails]:
@@ -231,6 +256,8 @@ def _field_bounds(loc: tuple[Any, ...]) -> str | None:
 def _what_is_wrong(err: Any) -> str:
     """An error's message in plain words, with the value given (once)."""
     msg = str(err["msg"]).removeprefix("Value error, ").removeprefix("Assertion failed, ")
+    if err["type"] == "extra_forbidden":
+        msg = "unknown field"
     bound = _BOUNDS.get(err["type"])
     if bound is not None:
         both = _field_bounds(tuple(err["loc"]))

@@ -3,18 +3,46 @@ Zenoh processes, the same as in one process; the honeypot as a PettingZoo Parall
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 from typing import Any
 
 import pytest
+from pydantic import BaseModel
 
 from experiments.cli import main
-from experiments.config import ExperimentConfig
+from experiments.config import ConfigError, ExperimentConfig, load_config
+from experiments.null import SCENARIO as NULL
 from experiments.processes import LaunchOptions, launch, run_in_memory
 
 pettingzoo = pytest.importorskip("pettingzoo")
 pytest.importorskip("mpe2")
+
+
+class LooseParams(BaseModel):
+    """A scenario's params as a plain model, which would ignore what it does not know."""
+
+    n_agents: int = 4
+    ticks: int = 10
+    dt_s: float = 0.1
+
+
+LOOSE = dataclasses.replace(NULL, name="loose", world_params=LooseParams)
+
+
+def test_unknown_fields_are_refused_whatever_the_scenario_models_say(tmp_path: Path) -> None:
+    config = tmp_path / "c.toml"
+    config.write_text('scenario = "tests.experiments.test_scenarios:LOOSE"\n'
+                      "[world]\nsise = 20\n")
+    with pytest.raises(ConfigError, match=r"world\.sise: unknown field \(got 20\)"):
+        load_config(config)
+    with pytest.raises(ConfigError, match=r"world\.sizee: unknown field"):
+        load_config(None, {"scenario": "tests.experiments.test_scenarios:LOOSE",
+                           "world.sizee": 20})
+    ok = load_config(None, {"scenario": "tests.experiments.test_scenarios:LOOSE",
+                            "world.ticks": 20})
+    assert ok.world.ticks == 20
 
 
 def _cfg(data: dict[str, Any]) -> ExperimentConfig:
