@@ -18,6 +18,7 @@ from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from comms.errors import DecoynetError
+from comms.links import LinkParams
 
 Adjacency = NDArray[np.bool_]
 TopologyName = Literal[
@@ -125,7 +126,8 @@ def parse_edge_list(
     """Parse ``i j [key=value ...]`` lines (``#`` comments) into an adjacency and settings.
 
     Raises:
-        EdgeListError: naming the line, for malformed lines, unknown agents, self-loops.
+        EdgeListError: naming the line, for malformed lines, unknown agents, self-loops,
+            unknown link settings.
     """
     adj = np.zeros((n, n), dtype=bool)
     settings: dict[tuple[int, int], dict[str, Any]] = {}
@@ -147,6 +149,9 @@ def parse_edge_list(
         extra: dict[str, Any] = {}
         for item in m.group(3).split():
             key, _, value = item.partition("=")
+            if key not in LinkParams.model_fields:
+                raise EdgeListError(f"{source}:{lineno}: unknown link setting {key!r} (known: "
+                                    f"{', '.join(sorted(LinkParams.model_fields))})")
             try:
                 extra[key] = float(value)
             except ValueError as exc:

@@ -77,8 +77,12 @@ def _session_from(args: argparse.Namespace) -> Any:
 
 def _add_network_args(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("agent-to-agent network (every link; see [network] in the config)")
-    g.add_argument("--topology", choices=[t for t in get_args(TopologyName) if t != "file"],
-                   help="communication topology (default complete, the paper's)")
+    g.add_argument("--topology", choices=get_args(TopologyName),
+                   help="communication topology (default complete, the paper's; file: the "
+                   "edge list given with --edges)")
+    g.add_argument("--edges", type=Path, metavar="FILE",
+                   help="an edge list, one link a line: 'i j [key=value ...]' with any of a "
+                   "link's fault settings (implies --topology file)")
     g.add_argument("--drop", type=float, metavar="P", help="independent loss probability")
     g.add_argument("--latency-ticks", type=int, metavar="K", help="lock-step delay in ticks")
     g.add_argument("--latency-ms", type=float, metavar="MS", help="real-time delay")
@@ -96,6 +100,7 @@ FLAG_FIELDS = {
     "--scenario": "scenario", "--agents": "world.n_agents", "--seed": "seed",
     "--episodes": "episodes", "--speed": "runtime.speed",
     "--deadline": "runtime.action_deadline_s", "--topology": "network.topology.name",
+    "--edges": "network.topology.file",
     "--drop": "network.faults.default.drop_p",
     "--latency-ticks": "network.faults.default.latency_ticks",
     "--latency-ms": "network.faults.default.latency_ms",
@@ -126,6 +131,8 @@ def _network_overrides(args: argparse.Namespace) -> dict[str, Any]:
             raise ExperimentError(f"--gilbert-elliott takes four numbers p,r,1-h,1-k; got "
                                   f"{ge!r}")
         out["network.faults.default.gilbert_elliott"] = values
+    if getattr(args, "edges", None) is not None and getattr(args, "topology", None) is None:
+        out["network.topology.name"] = "file"
     if getattr(args, "relay", False):
         out["network.relay"] = True
     if getattr(args, "dead_reckoning", False):

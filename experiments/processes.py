@@ -327,6 +327,8 @@ async def launch(cfg: ExperimentConfig, opts: LaunchOptions) -> LaunchResult:
                 result.world = json.loads(world_json.read_text(encoding="utf-8"))
         if status == "complete" and not result.world.get("complete", False):
             status = "incomplete"
+        if children.failures:  # a process died of an error: never a complete run
+            status = "failed"
         result.complete = status == "complete"
         result.failures = children.failures
         _collect(cfg, result, out)

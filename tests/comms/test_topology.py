@@ -49,7 +49,8 @@ def test_edge_list_with_settings() -> None:
     [("0 4\n", r"edges>:1: unknown agent 4 \(the run has 4: 0\.\.3\)"),
      ("0 1\n2 2\n", r":2: self-loop 2 2"),
      ("0 1 x\n", r":1: expected 'i j \[key=value \.\.\.\]'"),
-     ("0 1 drop_p=lots\n", r":1: drop_p='lots' is not a number")],
+     ("0 1 drop_p=lots\n", r":1: drop_p='lots' is not a number"),
+     ("0 1\n1 2 dorp_p=0.1\n", r":2: unknown link setting 'dorp_p' \(known: .*drop_p")],
 )
 def test_edge_list_errors_name_the_line(text: str, match: str) -> None:
     with pytest.raises(EdgeListError, match=match):

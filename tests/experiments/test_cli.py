@@ -199,3 +199,17 @@ def test_the_table_is_the_same_from_one_worker_or_several() -> None:
     for doc in (one, two):
         doc["schemes"]["rm_rho_0.95"].pop("wall_s")
     assert one == two
+
+
+def test_an_edge_list_is_checked_before_any_process_starts(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    edges = tmp_path / "edges.txt"
+    edges.write_text("0 1\n1 2 dorp_p=0.1\n")
+    out = tmp_path / "run"
+    assert main(["run", "--scenario", "null", "--edges", str(edges), "--out", str(out)]) == 2
+    assert f"{edges}:2: unknown link setting 'dorp_p'" in capsys.readouterr().err
+    assert not out.exists()
+    edges.write_text("0 1\n1 2 drop_p=0.5\n2 3\n3 0\n")
+    assert main(["run", "--inprocess", "--scenario", "null", "--set", "world.ticks=20",
+                 "--edges", str(edges), "--out", str(out)]) == 0
+    assert 'name = "file"' in (out / "config.toml").read_text()

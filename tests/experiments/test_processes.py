@@ -149,6 +149,9 @@ def test_a_dead_decoy_leaves_the_world_going_and_fails_the_launcher(tmp_path: Pa
     assert proc.returncode != 0
     result = json.loads((tmp_path / "r.json").read_text())  # written all the same
     assert len(result["episodes"]) == 2 and result["outages"][0]["agent"] == 2
+    # A process died of an error: the run is never complete, however far the world got.
+    assert not result["complete"]
+    assert json.loads((tmp_path / "run.json").read_text())["status"] == "failed"
     assert "agent-2 exited with status -9" in out.decode()
     assert not any(_alive(pid) for pid in procs.values())
     world = json.loads((tmp_path / "world.json").read_text())

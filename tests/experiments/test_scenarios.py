@@ -12,7 +12,8 @@ import pytest
 from pydantic import BaseModel
 
 from experiments.cli import main
-from experiments.config import ConfigError, ExperimentConfig, load_config
+from experiments.config import ExperimentConfig, load_config
+from experiments.errors import ConfigError
 from experiments.null import SCENARIO as NULL
 from experiments.processes import LaunchOptions, launch, run_in_memory
 
