@@ -279,8 +279,12 @@ def build_parser() -> argparse.ArgumentParser:
     _add_zenoh_args(p, None)
 
     p = sub.add_parser("watch", help="watch a running run live",
-                       description="Connect to a run's endpoint and show tick, miss distance, "
-                       "FT separation and distance to the honeypot as they happen.")
+                       description="Connect to a run's endpoint (of any scenario) and show, "
+                       "as they happen: the episode and tick, ticks per second and an ETA, "
+                       "each agent's latest report, the age of what it heard of the others, "
+                       "its late actions and the loss on its links, and the scenario's own "
+                       "status lines (the honeypot: miss distances, separation; a matrix "
+                       "game: the CCE gap of the play so far).")
     p.add_argument("--connect", required=True, metavar="ENDPOINT", help="the run's endpoint")
     p.add_argument("--run-id", default="*", help="only this run (default: any)")
     p.add_argument("--every", type=float, default=0.5, metavar="S", help="refresh period")

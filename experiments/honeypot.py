@@ -70,4 +70,5 @@ SCENARIO = Scenario(
     metric_names=METRICS,
     notes=paper_notes,
     status=status,
+    episode_ticks=lambda world: round(world.max_time_s / world.dt_s) + 1,
 )

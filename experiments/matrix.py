@@ -79,4 +79,5 @@ SCENARIO = Scenario(
     metric_names=METRICS,
     notes=notes,
     joint_status=joint_status,
+    episode_ticks=lambda world: world.rounds,
 )

@@ -93,4 +93,5 @@ class NullAgent(AgentBase):
         return self._decision
 
 
-SCENARIO = Scenario("null", NullParams, NoParams, NullWorld, NullAgent)
+SCENARIO = Scenario("null", NullParams, NoParams, NullWorld, NullAgent,
+                    episode_ticks=lambda world: world.ticks)

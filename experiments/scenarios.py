@@ -60,6 +60,8 @@ class Scenario:
             agent's latest observation.
         joint_status: one line of what the play so far adds up to, for ``decoynet
             watch``: ``(world params, the joint actions of every complete tick so far)``.
+        episode_ticks: the most ticks an episode of these world params plays, for the ETA
+            of ``decoynet watch`` (without it, the length of the episodes already played).
     """
 
     name: str
@@ -72,6 +74,7 @@ class Scenario:
     notes: Callable[[Any, Any], list[str]] | None = None
     status: Callable[[dict[int, Payload]], str] | None = None
     joint_status: Callable[[Any, list[dict[int, Payload]]], str] | None = None
+    episode_ticks: Callable[[Any], int] | None = None
 
 
 def resolve(name: str) -> Scenario:

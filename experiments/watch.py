@@ -20,7 +20,7 @@ from typing import Any
 from comms.codec import decode
 from comms.errors import MalformedMessage
 from comms.keys import PREFIX
-from comms.messages import Action, Info, Observation, Shutdown
+from comms.messages import Action, EpisodeEnd, Info, Observation, Shutdown
 from comms.payload import Payload
 from comms.session import SessionConfig
 from comms.zenoh_transport import ZenohTransport
@@ -38,7 +38,6 @@ class RunView:
     run: str
     episode: int = 0
     tick: int = 0
-    schema: str = ""
     info: Info | None = None
     obs: dict[int, Payload] = field(default_factory=dict)
     reports: dict[int, Payload] = field(default_factory=dict)
@@ -49,11 +48,15 @@ class RunView:
     reported: Counter[int] = field(default_factory=Counter)  # actions seen per agent
     joint: dict[int, dict[int, Payload]] = field(default_factory=dict)  # tick → actions
     clock: tuple[float, int] | None = None  # (wall time, tick) when first seen
+    played: int | None = None  # ticks of the last episode that ended
 
-    def take(self, msg: Observation | Action | Info) -> None:
+    def take(self, msg: Observation | Action | Info | EpisodeEnd) -> None:
         """Fold one message into the view."""
         if isinstance(msg, Info):
             self.info = msg
+            return
+        if isinstance(msg, EpisodeEnd):
+            self.played = msg.ticks
             return
         if msg.episode > self.episode:  # a new episode: its counts start afresh
             self.observed, self.acted, self.joint, self.clock = {}, {}, {}, None
@@ -61,7 +64,6 @@ class RunView:
             self.episode, self.tick = msg.episode, msg.tick
         if self.clock is None:
             self.clock = (time.monotonic(), msg.tick)
-        self.schema = msg.schema_name
         if isinstance(msg, Observation):
             self.obs[msg.agent] = msg.data
             self.observed.setdefault(msg.agent, set()).add(msg.tick)
@@ -90,13 +92,30 @@ class RunView:
         if elapsed <= 0 or ticks <= 0:
             return ""
         rate = ticks / elapsed
-        cap = _episode_ticks(self.info)
+        cap = self._episode_ticks()
         eta = f", ETA {(cap - self.tick) / rate:.0f} s" if cap and cap > self.tick else ""
         return f"{rate:.0f} ticks/s{eta}"
 
+    def _plugin(self) -> Scenario | None:
+        """The run's scenario, by its configured name (``module:attribute`` for a plug-in),
+        once the run's configuration is known."""
+        if self.info is None:
+            return None
+        try:
+            return resolve(self.info.scenario)
+        except ScenarioError:
+            return None
+
+    def _episode_ticks(self) -> int | None:
+        """An episode's length in ticks: as the scenario says, else as the last one was."""
+        plugin = self._plugin()
+        if plugin is not None and plugin.episode_ticks is not None and self.info is not None:
+            return plugin.episode_ticks(plugin.world_params.model_validate(self.info.world))
+        return self.played
+
     def extra(self) -> list[str]:
         """The scenario's own lines: what the agents sense, and what the play adds up to."""
-        plugin = _plugin(self.schema)
+        plugin = self._plugin()
         lines = []
         if plugin is not None and plugin.status is not None and self.obs:
             lines.append(plugin.status(self.obs))
@@ -137,25 +156,6 @@ class RunView:
             table.add_row(str(i), *(_short(report.get(k)) for k in keys), ages or "-",
                           str(self.late(i)), loss)
         return table
-
-
-def _plugin(schema: str) -> Scenario | None:
-    try:
-        return resolve(schema) if schema else None
-    except ScenarioError:
-        return None
-
-
-def _episode_ticks(info: Info | None) -> int | None:
-    """An episode's length in ticks, where the world's parameters say it."""
-    if info is None:
-        return None
-    world = info.world
-    if "rounds" in world:
-        return int(world["rounds"])
-    if "max_time_s" in world and info.dt_s > 0:
-        return int(world["max_time_s"] / info.dt_s)
-    return None
 
 
 def _short(value: object) -> str:
@@ -202,7 +202,7 @@ async def _follow(views: dict[str, RunView], subs: tuple[Any, ...], every_s: flo
                 except MalformedMessage:
                     continue
                 run_id = d.key.split("/")[2]
-                if isinstance(msg, Observation | Action | Info):
+                if isinstance(msg, Observation | Action | Info | EpisodeEnd):
                     views.setdefault(run_id, RunView(run_id)).take(msg)
                 elif isinstance(msg, Shutdown):
                     show()
