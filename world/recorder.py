@@ -24,8 +24,13 @@ from typing import IO, Any
 import numpy as np
 from numpy.typing import NDArray
 
+from comms.errors import DecoynetError
 from comms.messages import Action
 from comms.payload import Schema
+
+
+class ColumnClash(DecoynetError, ValueError):
+    """Two of a trace's columns would have the same name."""
 
 LINK_COLUMNS: tuple[str, ...] = (
     "episode", "tick", "src", "dst", "msg_tick", "reason", "delay_ticks",
@@ -84,10 +89,24 @@ def decision_row(action: Action, on_time: bool, cells: list[str], n_agents: int)
 
 
 def trace_columns(schema: Schema, n_agents: int) -> tuple[str, ...]:
-    """The header of a trace of ``schema`` with ``n_agents`` agents."""
-    return ("episode", "tick", "time_s", "agent", *schema.record, "late",
-            *output_columns(schema), "stale_peers",
-            *(f"age_{j}" for j in range(n_agents)))
+    """The header of a trace of ``schema`` with ``n_agents`` agents.
+
+    Raises:
+        ColumnClash: a field of the scenario's record, action or report would take the name
+            of another column (its own or the runtime's), here or in ``decisions.csv``.
+    """
+    columns = ("episode", "tick", "time_s", "agent", *schema.record, "late",
+               *output_columns(schema), "stale_peers",
+               *(f"age_{j}" for j in range(n_agents)))
+    for header, name in ((columns, "trace.csv"),
+                         (decision_columns(schema, n_agents), "decisions.csv")):
+        twice = sorted({c for c in header if header.count(c) > 1})
+        if twice:
+            raise ColumnClash(f"schema {schema.name!r}: {name} would have the columns {twice} "
+                              f"twice (a record or report field of the same name as another, "
+                              f"or as one of the runtime's: {', '.join(DECISION_HEAD)}, "
+                              f"time_s, late, age_<j>, heard_<j>, forecast_<j>); rename it")
+    return columns
 
 
 def cell(value: Any) -> str:
@@ -132,9 +151,10 @@ class TraceWriter:
         self.schema = schema
         self.n_agents = n_agents
         self.ages = ages
+        header = trace_columns(schema, n_agents)  # refused before a file is opened
         self._fh: IO[str] | None = path.open("w", encoding="utf-8", newline="")
         self._csv = csv.writer(self._fh, lineterminator="\n")
-        self._csv.writerow(trace_columns(schema, n_agents))
+        self._csv.writerow(header)
         self.rows = 0
         self._blank_ages = [""] * n_agents
         self._blank_tail = [""] * (len(schema.action) + len(schema.report)) + [

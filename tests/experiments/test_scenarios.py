@@ -11,11 +11,15 @@ from typing import Any
 import pytest
 from pydantic import BaseModel
 
+from comms.payload import Field
 from experiments.cli import main
 from experiments.config import ExperimentConfig, load_config
 from experiments.errors import ConfigError
 from experiments.null import SCENARIO as NULL
+from experiments.null import SCHEMA as NULL_SCHEMA
+from experiments.null import NullAgent, NullWorld
 from experiments.processes import LaunchOptions, launch, run_in_memory
+from world.recorder import ColumnClash
 
 pettingzoo = pytest.importorskip("pettingzoo")
 pytest.importorskip("mpe2")
@@ -44,6 +48,27 @@ def test_unknown_fields_are_refused_whatever_the_scenario_models_say(tmp_path: P
     ok = load_config(None, {"scenario": "tests.experiments.test_scenarios:LOOSE",
                             "world.ticks": 20})
     assert ok.world.ticks == 20
+
+
+CLASHING = dataclasses.replace(NULL_SCHEMA, report={"x": Field("f")})  # and record's x
+
+
+class ClashingWorld(NullWorld):
+    schema = CLASHING
+
+
+class ClashingAgent(NullAgent):
+    schema = CLASHING
+
+
+CLASH = dataclasses.replace(NULL, name="clash", world=ClashingWorld, agent=ClashingAgent)
+
+
+async def test_clashing_columns_are_refused_when_the_run_starts(tmp_path: Path) -> None:
+    cfg = ExperimentConfig.model_validate(
+        {"scenario": "tests.experiments.test_scenarios:CLASH"})
+    with pytest.raises(ColumnClash, match=r"trace.csv would have the columns \['x'\] twice"):
+        await run_in_memory(cfg, tmp_path)
 
 
 def _cfg(data: dict[str, Any]) -> ExperimentConfig:
