@@ -668,23 +668,39 @@ class AgentProcess:
         return self.checkpoint_dir / f"agent-{i}.ckpt"
 
     def _save(self, me: _Hosted, obs: Observation) -> None:
-        """Save ``me``'s learning state (atomically: a crash never leaves half a file)."""
+        """Save ``me``'s learning state durably: written and synced under another name,
+        renamed into place, the folder synced (a crash or a power cut leaves the old
+        checkpoint or the new one, never half of one)."""
         state = me.agent.save()
         if not state:
             return
         path = self._checkpoint_path(me.id)
         tmp = path.with_suffix(".tmp")
-        write_checkpoint(tmp, state, self.keys.run, obs.episode, obs.tick)
+        with tmp.open("wb") as fh:
+            write_checkpoint(fh, state, self.keys.run, obs.episode, obs.tick)
+            fh.flush()
+            os.fsync(fh.fileno())
         os.replace(tmp, path)
+        folder = os.open(path.parent, os.O_RDONLY)
+        try:
+            os.fsync(folder)
+        finally:
+            os.close(folder)
 
     def _load(self, i: int, episode: int) -> tuple[int, Payload] | None:
         """Agent i's checkpoint of this run and episode, if asked for and found: its tick
         and the agent's state."""
         if self.checkpoint_dir is None or self._run_info().rejoin != "checkpoint":
             return None
+        path = self._checkpoint_path(i)
+        if not path.exists():
+            return None
         try:
-            run, saved_episode, tick, state = read_checkpoint(self._checkpoint_path(i))
-        except (OSError, KeyError, ValueError):
+            run, saved_episode, tick, state = read_checkpoint(path)
+        except (OSError, ValueError) as exc:
+            self.stats.rejected["damaged_checkpoint"] += 1
+            log.warning("agent %d rejoins fresh: its checkpoint %s cannot be read (%s)", i,
+                        path, exc)
             return None
         if run != self.keys.run or saved_episode != episode:
             return None  # another run's, or another episode's

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import re
 from collections.abc import Sequence
 from contextlib import AsyncExitStack
@@ -335,3 +336,32 @@ async def test_a_run_waits_for_its_team_to_come_back(tmp_path: Path, run_id: str
     played = _played_by_someone(tmp_path / "trace.csv")
     assert played.all()  # the ticks of the pause were not played by nobody
     assert len(played) == first.ticks + second.ticks  # each recorded once
+
+
+async def test_a_damaged_checkpoint_is_reported_and_its_agent_rejoins_fresh(
+        tmp_path: Path, run_id: str, caplog: pytest.LogCaptureFixture) -> None:
+    cfg = ExperimentConfig.model_validate({"seed": 6, **SHORT})
+    hub = MemoryHub()
+    world = world_node(cfg, run_id, MemoryTransport(hub), tmp_path)
+    saved = tmp_path / "checkpoints"
+
+    def agents(ids: list[int]) -> asyncio.Task[object]:
+        proc = AgentProcess(MemoryTransport(hub), run_id, ids, make_agent, saved)
+        return asyncio.ensure_future(proc.serve())
+
+    others, third = agents([0, 1, 2]), agents([3])
+    serving = asyncio.ensure_future(world.serve())
+    while world._now_tick < 15:
+        await asyncio.sleep(0.001)
+    third.cancel()
+    with contextlib.suppress(asyncio.CancelledError):
+        await third  # its tokens withdrawn
+    (saved / "agent-3.ckpt").write_bytes(b"\x93 not a checkpoint")
+    again = agents([3])
+    report = await serving
+    await asyncio.gather(others, again)
+    assert world.trace is not None
+    world.trace.close()
+    assert report.complete and report.rejected_by_decoys["damaged_checkpoint"] == 1
+    assert f"its checkpoint {saved / 'agent-3.ckpt'} cannot be read" in caplog.text
+    assert not (saved / "agent-3.tmp").exists()  # every checkpoint renamed into place
