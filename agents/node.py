@@ -40,7 +40,13 @@ from agents.inbox import Inbox
 from agents.protocol import Agent, Call, Decision, act_together
 from agents.seeding import run_seeds
 from comms.codec import decode, encode, pack
-from comms.errors import TOLD_PER_SENDER, DecoynetError, MalformedMessage, count_malformed
+from comms.errors import (
+    TOLD_PER_SENDER,
+    Blame,
+    DecoynetError,
+    MalformedMessage,
+    count_malformed,
+)
 from comms.keys import Keys
 from comms.links import UnreliableLinks
 from comms.messages import (
@@ -165,6 +171,7 @@ class AgentProcess:
         self._peers: Subscription | None = None
         self._ready = False
         self._told: dict[int, int] = {}  # payloads refused and logged, by sender
+        self._in: dict[str, Blame] = {}  # the agents' calls, blamed on the scenario
 
     def _decode(self, payload: bytes, key: str) -> Message | None:
         try:
@@ -294,6 +301,8 @@ class AgentProcess:
             self._adjacency = adjacency(self.network.topology, msg.n_agents, msg.seed)
         self._hosted = {i: _Hosted(i, self.make_agent(msg, i)) for i in self.ids}
         self.schema = self._hosted[self.ids[0]].agent.schema
+        self._in = {name: Blame(msg.scenario, f"Agent.{name}")
+                    for name in ("start", "share", "act", "save", "load")}
         self.info = msg
         self._peers = self.t.subscribe(*self._peer_keys(msg.n_agents))
         self._info_ready.set()
@@ -593,7 +602,8 @@ class AgentProcess:
         """``me``'s act; with several agents hosted here, those ready at the same moment
         act together (:func:`agents.protocol.act_together`), each as it would alone."""
         if len(self._hosted) == 1:
-            return me.agent.act(*call)
+            with self._in["act"]:
+                return me.agent.act(*call)
         done: asyncio.Future[Decision] = asyncio.get_running_loop().create_future()
         self._acting.append((me.agent, call, done))
         if len(self._acting) == 1:
@@ -608,7 +618,8 @@ class AgentProcess:
             return
         ready, self._acting = self._acting, []
         try:
-            decisions = act_together([a for a, _, _ in ready], [c for _, c, _ in ready])
+            with self._in["act"]:
+                decisions = act_together([a for a, _, _ in ready], [c for _, c, _ in ready])
         except Exception as exc:  # each waiting agent's task fails with it
             for _, _, done in ready:
                 if not done.cancelled():
@@ -627,17 +638,20 @@ class AgentProcess:
             del self._inboxes[key]
         me.episode, me.forecast, me.acted = obs.episode, None, None
         me.said.clear()
-        me.agent.start(run_seeds(info.seed + obs.episode, info.n_agents).agents[me.id])
+        with self._in["start"]:
+            me.agent.start(run_seeds(info.seed + obs.episode, info.n_agents).agents[me.id])
         self.stats.episodes += 1
         if obs.tick > 0:
             saved = self._load(me.id, obs.episode)
             if saved is not None:
                 me.checkpoint_tick, state = saved
-                me.agent.load(state)
+                with self._in["load"]:
+                    me.agent.load(state)
 
     def _share_sensed(self, me: _Hosted, obs: Observation, box: Inbox) -> None:
         """Share what ``me`` senses at this tick, unless its forecast already said it."""
-        data = me.agent.share(obs.tick, obs.data)
+        with self._in["share"]:
+            data = me.agent.share(obs.tick, obs.data)
         box.own_position = data.get("position")
         told = me.forecast
         if told is None or told[0] != obs.tick or not same(told[1], data):
@@ -671,7 +685,8 @@ class AgentProcess:
         """Save ``me``'s learning state durably: written and synced under another name,
         renamed into place, the folder synced (a crash or a power cut leaves the old
         checkpoint or the new one, never half of one)."""
-        state = me.agent.save()
+        with self._in["save"]:
+            state = me.agent.save()
         if not state:
             return
         path = self._checkpoint_path(me.id)

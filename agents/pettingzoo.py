@@ -68,7 +68,7 @@ class PolicyAgent:
         action = self.policy(obs["obs"], peers, self.space, self._rng)
         value = int(action) if getattr(self.space, "n", None) is not None else np.asarray(
             action, dtype=np.float64)
-        return Decision({"action": value}, {"reward": float(obs["reward"])})
+        return Decision({"action": value}, {"reward_seen": float(obs["reward"])})
 
     def save(self) -> Payload:
         """A policy keeps no state that decoynet knows of."""

@@ -4,6 +4,7 @@
 
     DecoynetError            what decoynet raises on purpose: a mistake in what it was
     │                        asked, or a failure outside it; said in one line
+    ├── ScenarioFailed       the scenario's own code raised (scenario, function, error)
     ├── UsageError           a setting refused (a run id, an event loop), also a ValueError
     └── CommsError
         ├── MalformedMessage bytes that do not decode to a valid message (key, reason)
@@ -21,6 +22,40 @@ from collections import Counter
 
 class DecoynetError(Exception):
     """Base class of every error decoynet raises on purpose."""
+
+
+class ScenarioFailed(DecoynetError):
+    """The scenario's own code raised: a bug of the scenario's, not of decoynet's.
+
+    Attributes:
+        scenario: the scenario as configured (a built-in name or ``module:attribute``).
+        function: where it raised (``import``, ``World.step``, ``Agent.act``, ...).
+        error: what it raised (also the ``__cause__``).
+    """
+
+    def __init__(self, scenario: str, function: str, error: BaseException) -> None:
+        super().__init__(f"the scenario {scenario!r} failed in its {function}: "
+                         f"{type(error).__name__}: {error}")
+        self.scenario, self.function, self.error = scenario, function, error
+
+
+class Blame:
+    """A context that re-raises an exception of the code inside it as the scenario's
+    (:class:`ScenarioFailed`), naming ``function``: ``with blame_step: world.step(...)``.
+    Reusable, and nearly free on the hot path."""
+
+    __slots__ = ("function", "scenario")
+
+    def __init__(self, scenario: str, function: str) -> None:
+        self.scenario, self.function = scenario, function
+
+    def __enter__(self) -> None:
+        return None
+
+    def __exit__(self, kind: type[BaseException] | None, error: BaseException | None,
+                 tb: object) -> None:
+        if isinstance(error, Exception) and not isinstance(error, DecoynetError):
+            raise ScenarioFailed(self.scenario, self.function, error) from error
 
 
 class UsageError(DecoynetError, ValueError):

@@ -47,6 +47,10 @@ class RuntimeParams(BaseModel):
     ready_timeout_s: float = Field(
         60.0, gt=0.0, description="how long the world waits for every decoy to be ready"
     )
+    agent_errors: Literal["stop", "continue"] = Field(
+        "stop", description="an agent process that dies of an error in the scenario's code "
+        "stops the run (stop), or the run goes on without that agent (continue: counted as "
+        "its outage)")
     rejoin_timeout_s: float = Field(
         30.0, gt=0.0, description="when every agent has left, how long the world waits "
         "for one to come back (the episode paused) before it stops the run")

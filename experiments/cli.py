@@ -11,7 +11,7 @@ from pathlib import Path
 from typing import Any, get_args
 
 from comms import loop as event_loop
-from comms.errors import DecoynetError
+from comms.errors import DecoynetError, ScenarioFailed
 from comms.loop import EventLoop
 from comms.session import Mode
 from comms.topology import TopologyName
@@ -24,7 +24,7 @@ from experiments.config import (
 )
 from experiments.errors import ExperimentError
 from experiments.executors import ExecutorName
-from experiments.processes import RestartPolicy
+from experiments.processes import SCENARIO_EXIT, ChildFailed, RestartPolicy
 
 log = logging.getLogger(__name__)
 
@@ -665,13 +665,18 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.event_loop is not None:
             event_loop.choose(args.event_loop)
         return COMMANDS[args.command](args)
+    except ScenarioFailed as exc:
+        return _scenario_failed(args.command, exc)
     except DecoynetError as exc:
         print(f"decoynet {args.command}: error: {exc}", file=sys.stderr)
-        return 2
+        return exc.exit_status if isinstance(exc, ChildFailed) else 2
     except ExceptionGroup as group:
         leaves = _leaves(group)
         if not all(isinstance(leaf, DecoynetError) for leaf in leaves):
             return _bug(args.command, group)
+        failed = [leaf for leaf in leaves if isinstance(leaf, ScenarioFailed)]
+        if failed:
+            return _scenario_failed(args.command, failed[0])
         for leaf in leaves:
             print(f"decoynet {args.command}: error: {type(leaf).__name__}: {leaf}",
                   file=sys.stderr)
@@ -688,6 +693,25 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 #: The exit status of a bug in decoynet (EX_SOFTWARE).
 BUG_EXIT = 70
+
+#: Where decoynet calls a scenario's code: frames of these files are not the scenario's.
+_RUNTIME_FILES = ("world/node.py", "agents/node.py", "agents/protocol.py", "comms/errors.py",
+                  "experiments/processes.py", "experiments/scenarios.py")
+
+
+def _scenario_failed(command: str, exc: ScenarioFailed) -> int:
+    """The scenario's own bug: one line naming it, then the traceback of its own frames."""
+    import traceback
+
+    frames = [f for f in traceback.extract_tb(exc.error.__traceback__)
+              if not f.filename.endswith(_RUNTIME_FILES) and not f.filename.startswith("<")]
+    print(f"decoynet {command}: error: {exc}", file=sys.stderr)
+    if isinstance(exc.error, SyntaxError):  # where in its file, with a caret
+        print("".join(traceback.format_exception_only(exc.error)), end="", file=sys.stderr)
+    elif frames:
+        print("the scenario's code, where it raised:", file=sys.stderr)
+        print("".join(traceback.format_list(frames)), end="", file=sys.stderr)
+    return SCENARIO_EXIT
 
 
 def _bug(command: str, exc: BaseException) -> int:

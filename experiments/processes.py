@@ -43,7 +43,7 @@ from typing import Any, Literal, TypeVar
 from agents.node import AgentProcess
 from agents.protocol import Agent
 from comms.codec import decode
-from comms.errors import MalformedMessage, TransportError
+from comms.errors import Blame, MalformedMessage, ScenarioFailed, TransportError
 from comms.keys import Keys
 from comms.loop import EventLoop
 from comms.loop import chosen as chosen_loop
@@ -72,14 +72,22 @@ T = TypeVar("T")
 #: What the launcher does when a decoy process fails.
 RestartPolicy = Literal["never", "on-failure"]
 
+#: The exit status of a command whose scenario's own code raised (decoynet's own clear
+#: errors exit 2, its bugs 70).
+SCENARIO_EXIT = 3
+
 
 class ChildFailed(ExperimentError):
     """A child process exited with an error; the message carries its last output, and
-    ``result`` what the run produced all the same (None when the world itself failed)."""
+    ``result`` what the run produced all the same (None when the world itself failed);
+    ``exit_status``: the launcher's (:data:`SCENARIO_EXIT` when the scenario's code
+    raised in a child)."""
 
-    def __init__(self, message: str, result: LaunchResult | None = None) -> None:
+    def __init__(self, message: str, result: LaunchResult | None = None,
+                 exit_status: int = 2) -> None:
         super().__init__(message)
         self.result = result
+        self.exit_status = exit_status
 
 
 def new_run_id() -> str:
@@ -154,7 +162,8 @@ def world_node(cfg: ExperimentConfig, run: str, transport: Transport,
     """The world node of run ``run`` for ``cfg`` on ``transport``, recording its trace and
     its link events (a header only on an ideal network) in ``out``; the caller closes
     ``node.trace``."""
-    world = cfg.plugin.world(cfg.world)
+    with Blame(cfg.scenario, "world (made from its [world] table)"):
+        world = cfg.plugin.world(cfg.world)
     trace = None
     if out is not None:
         trace = TraceWriter(out / "trace.csv", world.schema, world.n_agents, world.dt_s,
@@ -167,8 +176,10 @@ def world_node(cfg: ExperimentConfig, run: str, transport: Transport,
 def make_agent(info: Info, agent: int) -> Agent:
     """Agent ``agent`` of the run ``info`` describes, made by its scenario's plug-in."""
     plugin = resolve(info.scenario)
-    return plugin.agent(plugin.world_params.model_validate(info.world),
-                        plugin.learner_params.model_validate(info.learner), agent)
+    world = plugin.world_params.model_validate(info.world)
+    learner = plugin.learner_params.model_validate(info.learner)
+    with Blame(info.scenario, "agent (made from its [world] and [learner] tables)"):
+        return plugin.agent(world, learner, agent)
 
 
 async def world_process(
@@ -249,6 +260,12 @@ def _child(args: list[str]) -> list[str]:
     return [sys.executable, "-m", "experiments.cli", *args]
 
 
+def _cause(log: Path) -> str:
+    """The scenario's failure a child's log ends with (its one-line error)."""
+    lines = [x for x in _tail(log, 40).splitlines() if "error: the scenario" in x]
+    return lines[-1].split("error: ", 1)[1] if lines else "the scenario's code raised"
+
+
 def _tail(path: Path, lines: int = 15) -> str:
     try:
         text = path.read_text(encoding="utf-8", errors="replace").splitlines()
@@ -297,6 +314,7 @@ async def launch(cfg: ExperimentConfig, opts: LaunchOptions) -> LaunchResult:
                               str(out / "checkpoints"), *child_session, *zconf(role)])
     result = LaunchResult(run_id=run_id, out=out, complete=False, endpoint=endpoint)
     children = _Children(out, specs, opts)
+    children.stop_on_agent_error = cfg.runtime.agent_errors == "stop"
     status = "failed"
     try:
         for role in specs:
@@ -333,7 +351,8 @@ async def launch(cfg: ExperimentConfig, opts: LaunchOptions) -> LaunchResult:
         result.failures = children.failures
         _collect(cfg, result, out)
         write_json(out / "run.json", {**_run_record(run_id, cfg, status),
-                                      "stopped": result.world.get("stopped", ""),
+                                      "stopped": children.stopped
+                                      or result.world.get("stopped", ""),
                                       "restarts": children.restarts,
                                       "pids": children.pids,
                                       "failures": children.failures})
@@ -357,13 +376,20 @@ async def run_in_memory(cfg: ExperimentConfig, out: Path, run_id: str | None = N
     n, k = cfg.n_agents, max(1, agents_per_process)
     procs = [AgentProcess(MemoryTransport(hub), run_id, list(range(s, min(s + k, n))),
                           make_agent, out / "checkpoints") for s in range(0, n, k)]
-    status = "failed"
+    status, stopped = "failed", ""
     try:
-        async with asyncio.TaskGroup() as tg:
-            for proc in procs:
-                tg.create_task(proc.serve(), name=f"agents-{proc.ids[0]}")
-            await asyncio.sleep(0)
-            report = await tg.create_task(node.serve(), name="world")
+        try:
+            async with asyncio.TaskGroup() as tg:
+                for proc in procs:
+                    tg.create_task(proc.serve(), name=f"agents-{proc.ids[0]}")
+                await asyncio.sleep(0)
+                report = await tg.create_task(node.serve(), name="world")
+        except* ScenarioFailed as failed:
+            first: BaseException = failed
+            while isinstance(first, BaseExceptionGroup):  # the groups keep their nesting
+                first = first.exceptions[0]
+            stopped = str(first)
+            raise
         status = "complete" if report.complete else "incomplete"
     except (asyncio.CancelledError, KeyboardInterrupt):
         status = "interrupted"
@@ -376,6 +402,7 @@ async def run_in_memory(cfg: ExperimentConfig, out: Path, run_id: str | None = N
         write_json(out / "world.json", result.world)
         _collect(cfg, result, out)
         write_json(out / "run.json", {**_run_record(run_id, cfg, status),
+                                      "stopped": stopped or node.report.stopped,
                                       "transport": "memory"})
     return result
 
@@ -392,6 +419,8 @@ class _Children:
         self.restarts: dict[str, int] = {}
         self.failures: list[str] = []
         self.pids: dict[str, list[int]] = {}
+        self.stopped = ""  # the scenario's failure that stopped the run, if one did
+        self.stop_on_agent_error = True
 
     def log(self, role: str) -> Path:
         return self.out / "logs" / f"{role}.log"
@@ -425,6 +454,8 @@ class _Children:
             for fut in done:
                 role, rc = waits.pop(fut), fut.result()
                 if role == "world":
+                    if rc == SCENARIO_EXIT:
+                        self.stopped = _cause(self.log(role))
                     if rc != 0:
                         # The decoys notice by themselves and stop with their own error;
                         # give them the time to before the launcher stops them.
@@ -433,8 +464,16 @@ class _Children:
                         for other in waits:
                             other.cancel()
                         raise ChildFailed(f"world exited with status {rc}:\n"
-                                          f"{_tail(self.log(role))}")
+                                          f"{_tail(self.log(role))}",
+                                          exit_status=SCENARIO_EXIT if self.stopped else 2)
                     world_done = True
+                elif rc == SCENARIO_EXIT and self.stop_on_agent_error:
+                    self.failures.append(f"{role} exited with status {rc}:\n"
+                                         f"{_tail(self.log(role))}")
+                    self.stopped = _cause(self.log(role))
+                    raise ChildFailed(f"{role}: {self.stopped} (the run stops: set "
+                                      f"runtime.agent_errors = \"continue\" to go on "
+                                      f"without it)", exit_status=SCENARIO_EXIT)
                 elif rc != 0 and not world_done:
                     tries = self.restarts.get(role, 0)
                     if self.opts.restart == "on-failure" and tries < self.opts.restart_limit:

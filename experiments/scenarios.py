@@ -17,7 +17,7 @@ from typing import Any
 from pydantic import BaseModel, ConfigDict
 
 from agents.protocol import Agent
-from comms.errors import DecoynetError
+from comms.errors import DecoynetError, ScenarioFailed
 from comms.payload import Payload
 from world.protocol import World
 
@@ -85,9 +85,16 @@ def resolve(name: str) -> Scenario:
         raise ScenarioError(f"unknown scenario {name!r}: use one of {sorted(BUILTIN)} or "
                             "'package.module:attribute'")
     try:
-        found = getattr(importlib.import_module(module_name), attribute)
-    except ImportError as exc:
-        raise ScenarioError(f"scenario {name!r}: cannot import {module_name}: {exc}") from exc
+        module = importlib.import_module(module_name)
+    except ModuleNotFoundError as exc:
+        if exc.name is None or not (module_name + ".").startswith(exc.name + "."):
+            raise ScenarioFailed(name, "import", exc) from exc  # it imports what is not here
+        raise ScenarioError(f"scenario {name!r}: cannot import {module_name}: {exc} (is "
+                            f"its folder on PYTHONPATH?)") from exc
+    except Exception as exc:  # anything its module raised as it was imported
+        raise ScenarioFailed(name, "import", exc) from exc
+    try:
+        found = getattr(module, attribute)
     except AttributeError as exc:
         raise ScenarioError(f"scenario {name!r}: {module_name} has no {attribute}") from exc
     if not isinstance(found, Scenario):

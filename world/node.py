@@ -19,7 +19,14 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from comms.codec import decode, encode, pack
-from comms.errors import TOLD_PER_SENDER, DecoynetError, MalformedMessage, count_malformed
+from comms.errors import (
+    TOLD_PER_SENDER,
+    Blame,
+    DecoynetError,
+    MalformedMessage,
+    ScenarioFailed,
+    count_malformed,
+)
 from comms.keys import Keys
 from comms.messages import (
     LINK_COUNTS,
@@ -195,6 +202,8 @@ class WorldNode:
         self.n_episodes = info.episodes
         self.report = WorldReport()
         self.info = encode(info)
+        self._in = {name: Blame(info.scenario, f"World.{name}")
+                    for name in ("reset", "observe", "record", "done", "step")}
         self._actions: Subscription | None = None
         self._present: set[int] = set()
         self._obs: list[bytes] = []  # this tick's observations, to send again if asked
@@ -231,7 +240,7 @@ class WorldNode:
                 for e in range(self.n_episodes):
                     await self._episode(e)
                 self.report.complete = True
-            except TeamGone as exc:
+            except (TeamGone, ScenarioFailed) as exc:
                 self.report.stopped = str(exc)
                 raise
             finally:
@@ -451,9 +460,11 @@ class WorldNode:
 
     def _observe(self, episode: int) -> None:
         w, name, version = self.world, self.schema.name, self.schema.version
+        with self._in["observe"]:
+            sensed = [w.observe(i) for i in range(self.n_agents)]
         self._obs = [pack(Observation, schema_name=name, schema_version=version,
-                          episode=episode, tick=w.tick, agent=i, data=w.observe(i))
-                     for i in range(self.n_agents)]
+                          episode=episode, tick=w.tick, agent=i, data=data)
+                     for i, data in enumerate(sensed)]
         for i, payload in enumerate(self._obs):
             self.t.publish(self.keys.obs(i), payload)
 
@@ -478,7 +489,8 @@ class WorldNode:
         period = w.dt_s / self.runtime.speed
         t0 = self._origin = clock()
         cpu0 = process_cpu_s()
-        w.reset(seed)
+        with self._in["reset"]:
+            w.reset(seed)
         said_at = t0
         self._now_episode = episode
         while True:
@@ -498,12 +510,16 @@ class WorldNode:
                 rep.late_by_agent[i] += late[i]
             rep.late_actions += sum(late)
             if self.trace is not None:
-                self.trace.write_tick(episode, tick, w.record(),
-                                      [got.get(i) for i in range(n)], late)
+                with self._in["record"]:
+                    record = w.record()
+                self.trace.write_tick(episode, tick, record, [got.get(i) for i in range(n)],
+                                      late)
             rep.ticks = tick + 1  # ticks played, the first being tick 0
-            over = w.done()
+            with self._in["done"]:
+                over = w.done()
             if not over:
-                w.step([got[i].data if i in got else None for i in range(n)])
+                with self._in["step"]:
+                    w.step([got[i].data if i in got else None for i in range(n)])
             if self.runtime.realtime:  # every tick lasts its period, the last too
                 await _until(self._origin + rep.ticks * period)
             if over:

@@ -22,7 +22,7 @@ from comms.payload import Field as PayloadField
 from comms.payload import Payload, Schema
 
 SCHEMA_NAME = "pettingzoo"
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2  # 2: the agents report the reward they acted on as reward_seen
 
 
 def import_object(spec: str) -> Any:
@@ -86,7 +86,7 @@ def schema(params: PettingZooParams) -> Schema:
     return Schema(
         name=SCHEMA_NAME, version=SCHEMA_VERSION,
         obs={"obs": obs, "reward": PayloadField("f"), "done": PayloadField("b")},
-        action={"action": action}, share={"obs": obs}, report={"reward": PayloadField("f")},
+        action={"action": action}, share={"obs": obs}, report={"reward_seen": PayloadField("f")},
         record={"reward": PayloadField("f"), "return": PayloadField("f"),
                 "done": PayloadField("b")},
     )

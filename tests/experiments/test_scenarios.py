@@ -71,6 +71,51 @@ async def test_clashing_columns_are_refused_when_the_run_starts(tmp_path: Path) 
         await run_in_memory(cfg, tmp_path)
 
 
+class BuggyAgent(NullAgent):
+    """Agent 2 divides by zero at tick 5: an author's bug."""
+
+    def act(self, tick: int, obs: Any, peers: Any) -> Any:
+        if tick == 5 and self.agent == 2:
+            return 1 / (tick - 5)
+        return super().act(tick, obs, peers)
+
+
+BUGGY = dataclasses.replace(NULL, name="buggy", agent=BuggyAgent)
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(120)
+@pytest.mark.parametrize("inprocess", [False, True], ids=["processes", "in-process"])
+def test_an_error_in_the_scenarios_code_is_the_scenarios(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str], inprocess: bool) -> None:
+    argv = ["run", "--scenario", "tests.experiments.test_scenarios:BUGGY", "--set",
+            "world.ticks=5000", "--out", str(tmp_path)]
+    assert main([*argv, *(["--inprocess"] if inprocess else [])]) == 3  # not 70, a bug
+    err = capsys.readouterr().err
+    said = ("the scenario 'tests.experiments.test_scenarios:BUGGY' failed in its "
+            "Agent.act: ZeroDivisionError: division by zero")
+    assert said in err and "this is a bug in decoynet" not in err
+    run = json.loads((tmp_path / "run.json").read_text())
+    assert run["status"] == "failed" and run["stopped"] == said  # with its cause
+    if inprocess:
+        assert "return 1 / (tick - 5)" in err  # the scenario's own frames
+    else:  # the run stopped at once
+        assert "did not keep up" not in err
+        assert len((tmp_path / "trace.csv").read_text().splitlines()) < 4 * 1000
+
+
+def test_a_scenario_that_fails_at_import_is_named(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str],
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    (tmp_path / "broken_scenario.py").write_text("import dataclasses\nx = (\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    assert main(["run", "--inprocess", "--scenario", "broken_scenario:SCENARIO",
+                 "--out", str(tmp_path / "run")]) == 3
+    err = capsys.readouterr().err
+    assert "'broken_scenario:SCENARIO' failed in its import: SyntaxError" in err
+    assert "broken_scenario.py\", line 2" in err
+
+
 def _cfg(data: dict[str, Any]) -> ExperimentConfig:
     return ExperimentConfig.model_validate({"runtime": {"action_deadline_s": 10.0,
                                                         "peer_deadline_s": 10.0}, **data})
