@@ -246,6 +246,25 @@ def build_parser() -> argparse.ArgumentParser:
                    help="mutual TLS and access control with the credentials in DIR (made "
                    "there for this run if DIR has none; see `decoynet secure init`)")
 
+    p = sub.add_parser("chaos", help="strike a multi-process run with faults, then check it",
+                       description="Run world + agent processes over Zenoh in lock-step while "
+                       "a seeded nemesis strikes them: SIGKILL of an agent process (restarted, "
+                       "it rejoins from its checkpoint), SIGSTOP of an agent and of the world "
+                       "past the action deadline, a garbage client's flood, and in every "
+                       "episode a partition, its heal and a burst of loss. Then check the "
+                       "invariants (every episode completed, every tick recorded once, every "
+                       "action the world took in decisions.csv, outages and late actions as "
+                       "the faults make them, a replay bit for bit, no process left, memory "
+                       "flat) and print them. Exit status 0 iff every one holds.")
+    _add_config_args(p)
+    _add_network_args(p)
+    p.add_argument("--seed", type=int, help="root seed of the run and of the nemesis's plan")
+    p.add_argument("--episodes", type=_positive,
+                   help="number of episodes (default 100, or the config's)")
+    p.add_argument("--out", type=Path, help="run directory (default runs/chaos-<run id>)")
+    p.add_argument("--json", type=Path, metavar="PATH",
+                   help="write the faults by kind and the invariants as JSON")
+
     p = sub.add_parser("secure", help="make a run's CA, certificates and Zenoh configs",
                        description="`decoynet secure init DIR --run-id R --agents N` writes "
                        "a CA, a certificate per role (world, agent-i, router, watcher) and "
@@ -585,6 +604,24 @@ def _cmd_run(args: argparse.Namespace) -> int:
     return 0 if result.complete else 1
 
 
+def _cmd_chaos(args: argparse.Namespace) -> int:
+    from experiments.chaos import chaos, format_report
+    from experiments.processes import LAUNCHER_LOOP, new_run_id, until_signal
+    from experiments.records import write_json
+
+    if args.episodes is None and args.config is None:
+        args.episodes = 100
+    cfg = _config_from(args)
+    out = args.out or Path("runs") / f"chaos-{new_run_id()}"
+    _check_outputs(out=out, json=args.json)
+    report = event_loop.run(until_signal(chaos(cfg, out, cfg.seed, say=lambda m: print(
+        m, file=sys.stderr))), loop=LAUNCHER_LOOP)
+    print(format_report(report))
+    if args.json:
+        write_json(args.json, report.as_dict())
+    return 0 if report.holds else 1
+
+
 def _cmd_sweep(args: argparse.Namespace) -> int:
     from experiments.sweep import load_sweep, plot_sweep, run_sweep
 
@@ -638,6 +675,7 @@ COMMANDS = {
     "world": _cmd_world,
     "agent": _cmd_agent,
     "watch": _cmd_watch,
+    "chaos": _cmd_chaos,
     "sweep": _cmd_sweep,
     "secure": _cmd_secure,
     "table": _cmd_table,
