@@ -225,9 +225,15 @@ class Inbox:
         return [(j, k) for j in range(self.n)
                 if j != self.me and (k := self.latest(j, tick)) is not None]
 
-    def take_events(self) -> tuple[tuple[int, int, str, int], ...]:
-        """The link events since the last call."""
-        out, self.events = tuple(self.events), []
+    def take_events(self, tick: int) -> tuple[tuple[int, int, str, int], ...]:
+        """The link events of messages for ticks before ``tick``, to report with the
+        action of ``tick``. When an event was noticed depends on when its message arrived,
+        before or after this agent's last act; by its next tick every message of the ticks
+        before has come (lock-step), so an event is reported at the same tick in any
+        process and over any transport."""
+        out = tuple(e for e in self.events if e[0] < tick)
+        if out:
+            self.events = [e for e in self.events if e[0] >= tick]
         return out
 
     def forget(self, before: int) -> None:

@@ -666,7 +666,7 @@ class AgentProcess:
             Action, **_tag(me, obs), tick=obs.tick, data=decision.action,
             report=decision.report, stale_peers=missing,
             heard=box.used(obs.tick), joined=me.joined, checkpoint_tick=me.checkpoint_tick,
-            link_events=box.take_events(), forecast=decision.forecast, relayed=relayed)
+            link_events=box.take_events(obs.tick), forecast=decision.forecast, relayed=relayed)
         self.t.publish(self.keys.action(me.id), action, remote_only=True)
         me.acted, me.forecast = (obs.tick, action), None
         me.joined, me.checkpoint_tick = False, -1

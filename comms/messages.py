@@ -71,7 +71,9 @@ def construct(model: type[M], **values: Any) -> M:
 
 
 class _Message(BaseModel):
-    model_config = ConfigDict(frozen=True, extra="forbid", arbitrary_types_allowed=True)
+    # No field takes a NaN or an infinity (a payload's floats are checked by its codec).
+    model_config = ConfigDict(frozen=True, extra="forbid", arbitrary_types_allowed=True,
+                              allow_inf_nan=False)
 
     v: Literal[4] = 4
 

@@ -56,6 +56,10 @@ def zenoh_config(cfg: SessionConfig) -> Any:
         if cfg.connect or not cfg.config_file:
             conf.insert_json5("connect/endpoints", json.dumps(list(cfg.connect)))
         conf.insert_json5("scouting/multicast/enabled", json.dumps(cfg.multicast_scouting))
+        # No shared memory: a run's messages are far below its threshold (3 KiB), and a
+        # router that maps each client's pool keeps it after the client leaves (16 MiB a
+        # client, measured).
+        conf.insert_json5("transport/shared_memory/enabled", "false")
         # Oversized messages are dropped by Zenoh, before Python (or, at the run's router,
         # before anyone else) sees them.
         conf.insert_json5("low_pass_filter", json.dumps([{

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import dataclasses
 import json
 import os
 import signal
@@ -170,13 +171,16 @@ async def _strike(s: Strike, out: Path, endpoint: str) -> None:
 
 async def _nemesis(strikes: list[Strike], out: Path, endpoint: str, done: asyncio.Event,
                    say: Callable[[str], None]) -> None:
-    """Strike each of ``strikes`` once the run's trace reaches it."""
+    """Strike each of ``strikes`` once the run's trace reaches it, and set it to the
+    episode and tick where it struck."""
     trace = out / "trace.csv"
-    for s in strikes:
-        while _where(trace) < (s.episode, s.tick):
+    for k, planned in enumerate(strikes):
+        while (at := _where(trace)) < (planned.episode, planned.tick):
             if done.is_set():
                 return
             await asyncio.sleep(0.01)
+        # An episode may end before the planned tick: the strike is where it lands.
+        s = strikes[k] = dataclasses.replace(planned, episode=at[0], tick=at[1])
         say(f"  episode {s.episode} tick {s.tick}: {s.kind}"
             + (f" agent {s.agent}" if s.agent is not None else "")
             + (f" for {s.hold_s:.1f} s" if s.hold_s else ""))
@@ -242,7 +246,10 @@ def check(report: ChaosReport, cfg: ExperimentConfig, result: LaunchResult | Non
         "memory_flat": lambda: _memory(world),
     }
     for name, test in checks.items():
-        why = report.reasons.get(name) or test()
+        try:
+            why = report.reasons.get(name) or test()
+        except Exception as exc:  # a record the check cannot read breaks its invariant
+            why = f"the check could not be made: {type(exc).__name__}: {exc}"
         report.invariants[name] = why is None
         if why is not None:
             report.reasons[name] = why
@@ -286,14 +293,18 @@ def _actions_recorded(trace: pd.DataFrame, decisions: pd.DataFrame) -> str | Non
 
 
 def _outages(strikes: list[Strike], world: dict[str, Any]) -> str | None:
-    kills = Counter((s.agent, s.episode) for s in strikes if s.kind == "kill_agent")
-    outages = world.get("outages", [])
-    seen = Counter((o["agent"], o["episode"]) for o in outages)
-    if seen != kills:
-        return f"outages (agent, episode) {sorted(seen)} against kills {sorted(kills)}"
-    still = [o for o in outages if o["to_tick"] is None]
-    if still:
-        return f"outages never closed (no rejoin): {still}"
+    outages = list(world.get("outages", []))
+    for s in (s for s in strikes if s.kind == "kill_agent"):
+        # A kill at an episode's last tick may reach the world as the next one begins.
+        match = next((o for o in outages if o["agent"] == s.agent
+                      and o["episode"] in (s.episode, s.episode + 1)), None)
+        if match is None:
+            return f"no outage of agent {s.agent} for its kill at episode {s.episode}"
+        outages.remove(match)
+        if match["to_tick"] is None:
+            return f"agent {s.agent}, killed at episode {s.episode}, never came back"
+    if outages:
+        return f"outages without a kill: {outages}"
     return None
 
 
@@ -339,6 +350,8 @@ def _none_left(run: dict[str, Any]) -> str | None:
 def _memory(world: dict[str, Any]) -> str | None:
     grown = {}
     for role, series in world.get("rss_mib_by_episode", {}).items():
+        if not all(isinstance(x, float | int) for x in series):
+            return f"{role}: resident memory not recorded for every episode: {series}"
         if len(series) < 2:
             continue
         mark = min(10, len(series) - 1)

@@ -70,5 +70,5 @@ SCENARIO = Scenario(
     metric_names=METRICS,
     notes=paper_notes,
     status=status,
-    episode_ticks=lambda world: round(world.max_time_s / world.dt_s) + 1,
+    episode_ticks=lambda world: world.max_ticks + 1,  # cut at tick max_ticks
 )

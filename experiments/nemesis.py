@@ -57,12 +57,15 @@ def garbage(heard: bytes, rng: random.Random) -> list[bytes]:
         decoded = msgpack.unpackb(heard, raw=False)
     except Exception:  # msgpack raises several unrelated types; it was garbage already
         decoded = {}
+    poisoned = [msgpack.packb(changed, use_bin_type=True) for changed in
+                (_poisoned(decoded, bad) for bad in (math.nan, math.inf)) if changed != decoded]
     return [
         rng.randbytes(rng.randint(0, 300)),
         heard[: rng.randint(0, max(0, len(heard) - 1))],
         msgpack.packb([1, "two", None, 3.0]),
-        msgpack.packb(_poisoned(decoded, math.nan), use_bin_type=True),
-        msgpack.packb(_poisoned(decoded, math.inf), use_bin_type=True),
+        # A message without a float or an array is not poisoned: its copy would be a
+        # replay of a valid message, no garbage (a secured run refuses replays' senders).
+        *poisoned,
         bytes(OVERSIZED_BYTES),
     ]
 

@@ -309,12 +309,14 @@ class WorldNode:
         except MalformedMessage as exc:
             count_malformed(self.report.rejected, exc, log)
             return
-        if isinstance(msg, LinkReport) and self.keys.agent_of(d.key) == msg.agent:
-            self.report.add_links(msg)
-            self._reported.setdefault(msg.episode, set()).add(msg.agent)
-            self._link_report.set()
-        else:
+        if not isinstance(msg, LinkReport) or self.keys.agent_of(d.key) != msg.agent:
             self.report.rejected["wrong_key"] += 1
+        elif msg.agent in self._reported.setdefault(msg.episode, set()):
+            self.report.rejected["duplicate"] += 1  # an episode is reported once
+        else:
+            self.report.add_links(msg)
+            self._reported[msg.episode].add(msg.agent)
+            self._link_report.set()
 
     async def _wait_ready(self, ready: Subscription, n: int) -> None:
         """Wait for every decoy's ready token; say every few seconds which are missing and

@@ -65,9 +65,11 @@ def test_a_faulty_link_counts_a_drop_at_the_messages_tick() -> None:
     box.advance(0)
     assert not box.arrive(_state(1, 0)) and not box.arrive(_state(1, 1))
     assert (box.counts[1].sent, box.counts[1].dropped) == (1, 1)
-    assert box.take_events() == ((0, 1, "dropped", 0),)
+    assert box.take_events(0) == ()  # reported with the first action after its tick
+    assert box.take_events(1) == ((0, 1, "dropped", 0),)
     box.advance(1)
     assert (box.counts[1].sent, box.counts[1].dropped) == (2, 2)
+    assert box.take_events(2) == ((1, 1, "dropped", 0),) and box.take_events(3) == ()
 
 
 def test_in_real_time_a_latency_runs_from_the_receipt() -> None:

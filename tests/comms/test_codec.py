@@ -19,6 +19,7 @@ from comms.messages import (
     Action,
     EpisodeEnd,
     Info,
+    LinkReport,
     Observation,
     Relayed,
     Share,
@@ -171,3 +172,10 @@ def test_construct_makes_what_model_construct_makes(model: Any, values: dict[str
         assert encode(made) == encode(reference)
     if model is Action:  # a default made by a factory is made anew each time
         assert made.report == {} and made.report is not construct(model, **values).report
+
+
+def test_no_field_of_a_message_takes_an_infinity() -> None:
+    wire = LinkReport(episode=0, agent=1, rows=()).model_dump()
+    for bad in (math.inf, math.nan):
+        with pytest.raises(MalformedMessage, match=r"rss_mib: Input should be a finite number"):
+            decode(msgpack.packb({**wire, "rss_mib": bad}))

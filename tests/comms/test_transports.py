@@ -119,3 +119,17 @@ async def test_closing_a_session_withdraws_its_tokens(free_endpoint: str, run_id
 def test_bad_endpoints_are_refused() -> None:
     with pytest.raises(ValueError, match="PROTOCOL/ADDRESS"):
         SessionConfig(connect=("127.0.0.1:7447",))
+
+
+def test_a_session_uses_no_shared_memory_and_drops_oversized_messages() -> None:
+    """A router that maps a client's shared-memory pool keeps it after the client left
+    (16 MiB a client): no session of a run uses it."""
+    import json as json_
+
+    from comms.zenoh_transport import zenoh_config
+
+    conf = json_.loads(str(zenoh_config(SessionConfig(mode="router", max_message_bytes=8192))))
+    assert conf["transport"]["shared_memory"]["enabled"] is False
+    (size,) = conf["low_pass_filter"]
+    assert size["size_limit"] == 8192 and size["flows"] == ["ingress"]
+    assert conf["qos"]["network"][0]["overwrite"]["congestion_control"] == "drop"

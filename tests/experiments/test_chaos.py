@@ -49,7 +49,7 @@ async def test_every_invariant_holds_under_every_fault(tmp_path: Path) -> None:
     report.reasons.clear()
     report.strikes.append(Strike(3, 5, "kill_agent", agent=0))
     check(report, cfg, None)
-    assert "against kills" in report.reasons["outages_match_kills"]
+    assert "no outage of agent 0" in report.reasons["outages_match_kills"]
 
 
 def test_chaos_refuses_a_real_time_run(tmp_path: Path, capsys: pytest.CaptureFixture[str]

@@ -172,6 +172,10 @@ async def test_a_faulty_network_over_processes_equals_one_process(
     assert over_zenoh.episodes == in_memory.episodes
     assert over_zenoh.world["links"]["dropped"] > 0
     assert over_zenoh.world["links"] == in_memory.world["links"]
+    # Every record the same, the link events' ticks included.
+    for record in ("links.csv", "decisions.csv"):
+        assert (tmp_path / "zenoh" / record).read_text() == (
+            tmp_path / "memory" / record).read_text(), record
 
 
 @pytest.mark.slow

@@ -18,7 +18,9 @@ from agents.node import AgentProcess
 from comms.codec import encode
 from comms.keys import Keys
 from comms.memory import MemoryHub, MemoryTransport
+from comms.messages import LinkReport
 from comms.payload import Payload
+from comms.transport import Delivery
 from experiments.config import ExperimentConfig
 from experiments.inprocess import run_inprocess
 from experiments.processes import make_agent, world_node
@@ -365,3 +367,13 @@ async def test_a_damaged_checkpoint_is_reported_and_its_agent_rejoins_fresh(
     assert report.complete and report.rejected_by_decoys["damaged_checkpoint"] == 1
     assert f"its checkpoint {saved / 'agent-3.ckpt'} cannot be read" in caplog.text
     assert not (saved / "agent-3.tmp").exists()  # every checkpoint renamed into place
+
+
+def test_an_episode_is_reported_once_per_agent(run_id: str) -> None:
+    world = world_node(ExperimentConfig(), run_id, MemoryTransport(MemoryHub()), None)
+    report = encode(LinkReport(episode=0, agent=1, rows=((0, 5, 4, 1, 0, 0),), published=9))
+    key = Keys(run_id).link_report(1)
+    for _ in range(3):  # the agent's report, and two copies of it (a replay)
+        world._on_links(Delivery(key, report))
+    assert world.report.by_pair["0->1"]["sent"] == 5 and world.report.decoy_published == 9
+    assert world.report.rejected["duplicate"] == 2
