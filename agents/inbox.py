@@ -231,7 +231,7 @@ class Inbox:
         before or after this agent's last act; by its next tick every message of the ticks
         before has come (lock-step), so an event is reported at the same tick in any
         process and over any transport."""
-        out = tuple(e for e in self.events if e[0] < tick)
+        out = tuple(sorted(e for e in self.events if e[0] < tick))  # not arrival order
         if out:
             self.events = [e for e in self.events if e[0] >= tick]
         return out

@@ -552,8 +552,11 @@ class AgentProcess:
                 await self._tick(me, obs)
 
     async def _next_observation(self, me: _Hosted) -> Observation | None:
-        """The next observation to act on, or None for one out of order (a repeat, or a
-        forgery). In real time the freshest one: those overtaken are skipped."""
+        """The next observation to act on, or None for one out of order (a repeat, an old
+        one, or a forgery). In real time the freshest one: those overtaken are skipped.
+        A later tick than the next is taken too, in lock-step as well: the world went on
+        without this agent (the observation of a tick lost, and every copy of it), and an
+        agent that waited for it would never act again."""
         queue = self._obs[me.id]
         obs = await queue.get()
         realtime = self._run_info().realtime
@@ -563,10 +566,8 @@ class AgentProcess:
         if (obs.episode, obs.tick) == (me.episode, me.last_tick):
             return None  # sent again by a world that waits for us: answered by _answer
         fresh = me.episode == -1  # an agent (re)joining takes the run where it is
-        in_order = obs.episode == me.episode and (
-            obs.tick == me.last_tick + 1 or (realtime and obs.tick > me.last_tick))
-        next_episode = obs.episode > me.episode and (obs.tick == 0 or realtime)
-        if not (fresh or in_order or next_episode):
+        later = obs.episode == me.episode and obs.tick > me.last_tick
+        if not (fresh or later or obs.episode > me.episode):
             self.stats.rejected["unexpected_tick"] += 1
             return None
         return obs

@@ -38,6 +38,12 @@ import zenoh  # noqa: E402  (after the runtime's setting)
 
 log = logging.getLogger(__name__)
 
+#: The priority of everything decoynet publishes: above a client's default (``DATA``), so
+#: that what a flooding client sends waits in a queue of its own, and is dropped there,
+#: when a link cannot take it all (measured: observations lost to a flood's queue left
+#: every agent a tick behind the world).
+RUN_PRIORITY = zenoh.Priority.DATA_HIGH
+
 _RUST_PLACE = re.compile(r"\s+at\s+/\S+?\.rs:\d+\.?")
 
 
@@ -56,10 +62,6 @@ def zenoh_config(cfg: SessionConfig) -> Any:
         if cfg.connect or not cfg.config_file:
             conf.insert_json5("connect/endpoints", json.dumps(list(cfg.connect)))
         conf.insert_json5("scouting/multicast/enabled", json.dumps(cfg.multicast_scouting))
-        # No shared memory: a run's messages are far below its threshold (3 KiB), and a
-        # router that maps each client's pool keeps it after the client leaves (16 MiB a
-        # client, measured).
-        conf.insert_json5("transport/shared_memory/enabled", "false")
         # Oversized messages are dropped by Zenoh, before Python (or, at the run's router,
         # before anyone else) sees them.
         conf.insert_json5("low_pass_filter", json.dumps([{
@@ -134,16 +136,17 @@ class ZenohTransport:
         return str(self._session.zid())
 
     def publish(self, key: str, payload: bytes, remote_only: bool = False) -> None:
-        """Put ``payload`` on ``key`` (reliable, blocking on congestion); with
-        ``remote_only``, to other sessions only. Not ``express``: through a router it lost
-        messages (see the notes on Zenoh in the README)."""
+        """Put ``payload`` on ``key`` (reliable, blocking on congestion, at
+        :data:`RUN_PRIORITY`); with ``remote_only``, to other sessions only. Not
+        ``express``: through a router it lost messages (see the notes on Zenoh in the
+        README)."""
         pub = self._publishers.get((key, remote_only))
         try:
             if pub is None:
                 where = zenoh.Locality.REMOTE if remote_only else zenoh.Locality.ANY
                 pub = self._session.declare_publisher(
                     key, congestion_control=zenoh.CongestionControl.BLOCK,
-                    allowed_destination=where,
+                    priority=RUN_PRIORITY, allowed_destination=where,
                 )
                 self._publishers[(key, remote_only)] = pub
             pub.put(payload)

@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from comms.errors import TransportError
 from experiments.config import ExperimentConfig
 from experiments.errors import ExperimentError
 from experiments.nemesis import flood
@@ -146,14 +147,12 @@ def _pid(out: Path, role: str) -> int:
     return int(json.loads((out / "processes.json").read_text(encoding="utf-8"))[role])
 
 
-async def _strike(s: Strike, out: Path, endpoint: str) -> None:
-    """Carry out one strike."""
+async def _strike(s: Strike, out: Path, flooding: asyncio.Event) -> None:
+    """Carry out one strike (a flood: by the nemesis's one garbage client)."""
     if s.kind == "flood":
-        stop = asyncio.Event()
-        task = asyncio.ensure_future(flood(endpoint, stop))
+        flooding.set()
         await asyncio.sleep(s.hold_s)
-        stop.set()
-        await task
+        flooding.clear()
         return
     role = "world" if s.kind == "pause_world" else f"agent-{s.agent}"
     pid = _pid(out, role)
@@ -172,8 +171,21 @@ async def _strike(s: Strike, out: Path, endpoint: str) -> None:
 async def _nemesis(strikes: list[Strike], out: Path, endpoint: str, done: asyncio.Event,
                    say: Callable[[str], None]) -> None:
     """Strike each of ``strikes`` once the run's trace reaches it, and set it to the
-    episode and tick where it struck."""
+    episode and tick where it struck. Its garbage client is one Zenoh session on the
+    run's endpoint for the whole run, flooding in bursts."""
     trace = out / "trace.csv"
+    flooding = asyncio.Event()
+    garbage = asyncio.ensure_future(flood(endpoint, done, on=flooding))
+    try:
+        await _strike_all(strikes, trace, out, done, flooding, say)
+    finally:
+        done.set()
+        with contextlib.suppress(TransportError):  # the run ended before it connected
+            await garbage
+
+
+async def _strike_all(strikes: list[Strike], trace: Path, out: Path, done: asyncio.Event,
+                      flooding: asyncio.Event, say: Callable[[str], None]) -> None:
     for k, planned in enumerate(strikes):
         while (at := _where(trace)) < (planned.episode, planned.tick):
             if done.is_set():
@@ -184,7 +196,7 @@ async def _nemesis(strikes: list[Strike], out: Path, endpoint: str, done: asynci
         say(f"  episode {s.episode} tick {s.tick}: {s.kind}"
             + (f" agent {s.agent}" if s.agent is not None else "")
             + (f" for {s.hold_s:.1f} s" if s.hold_s else ""))
-        await _strike(s, out, endpoint)
+        await _strike(s, out, flooding)
 
 
 async def chaos(cfg: ExperimentConfig, out: Path, seed: int,

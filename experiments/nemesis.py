@@ -71,8 +71,11 @@ def garbage(heard: bytes, rng: random.Random) -> list[bytes]:
 
 
 async def flood(endpoint: str, until: asyncio.Event, period_s: float = 0.01, seed: int = 0,
-                session: SessionConfig | None = None) -> FloodReport:
-    """Flood the run behind ``endpoint`` (as a Zenoh client) until ``until`` is set.
+                session: SessionConfig | None = None, on: asyncio.Event | None = None
+                ) -> FloodReport:
+    """Flood the run behind ``endpoint`` (as a Zenoh client) until ``until`` is set; with
+    ``on``, one client that floods in bursts, only while ``on`` is set (it listens all the
+    while).
 
     Raises:
         TransportError: the endpoint refused the client (a secured run does).
@@ -88,7 +91,8 @@ async def flood(endpoint: str, until: asyncio.Event, period_s: float = 0.01, see
             for d in heard.take():
                 if d.key:
                     last[d.key] = d.payload
-            for key, payload in list(last.items()):
+            quiet = on is not None and not on.is_set()
+            for key, payload in [] if quiet else list(last.items()):
                 for junk in garbage(payload, rng):
                     t.publish(key, junk)
                     report.sent += 1

@@ -121,15 +121,12 @@ def test_bad_endpoints_are_refused() -> None:
         SessionConfig(connect=("127.0.0.1:7447",))
 
 
-def test_a_session_uses_no_shared_memory_and_drops_oversized_messages() -> None:
-    """A router that maps a client's shared-memory pool keeps it after the client left
-    (16 MiB a client): no session of a run uses it."""
+def test_a_session_drops_oversized_messages_and_a_router_never_blocks() -> None:
     import json as json_
 
     from comms.zenoh_transport import zenoh_config
 
     conf = json_.loads(str(zenoh_config(SessionConfig(mode="router", max_message_bytes=8192))))
-    assert conf["transport"]["shared_memory"]["enabled"] is False
     (size,) = conf["low_pass_filter"]
     assert size["size_limit"] == 8192 and size["flows"] == ["ingress"]
     assert conf["qos"]["network"][0]["overwrite"]["congestion_control"] == "drop"
