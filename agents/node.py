@@ -28,7 +28,7 @@ import logging
 import os
 import time
 from collections import Counter
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Hashable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, BinaryIO
@@ -41,11 +41,11 @@ from agents.protocol import Agent, Call, Decision, act_together
 from agents.seeding import run_seeds
 from comms.codec import decode, encode, pack
 from comms.errors import (
-    TOLD_PER_SENDER,
     Blame,
     DecoynetError,
     MalformedMessage,
     count_malformed,
+    tell_again,
 )
 from comms.keys import Keys
 from comms.links import UnreliableLinks
@@ -170,7 +170,7 @@ class AgentProcess:
         self._tokens: list[Token] = []
         self._peers: Subscription | None = None
         self._ready = False
-        self._told: dict[int, int] = {}  # payloads refused and logged, by sender
+        self._told: Counter[Hashable] = Counter()  # payloads refused and logged, by sender
         self._in: dict[str, Blame] = {}  # the agents' calls, blamed on the scenario
 
     def _decode(self, payload: bytes, key: str) -> Message | None:
@@ -281,13 +281,11 @@ class AgentProcess:
 
     def _tell(self, msg: Observation | Share, why: str) -> None:
         """Say why a payload was refused, the first times per sender."""
-        told = self._told[msg.agent] = self._told.get(msg.agent, 0) + 1
-        if told <= TOLD_PER_SENDER:
+        end = tell_again(self._told, msg.agent)
+        if end is not None:
             sender = "the world" if isinstance(msg, Observation) else f"agent {msg.agent}"
             log.warning("refused a message of %s (bad_payload), episode %d tick %d: %s%s",
-                        sender, msg.episode, msg.tick, why,
-                        "; more of these are counted, not logged"
-                        if told == TOLD_PER_SENDER else "")
+                        sender, msg.episode, msg.tick, why, end)
 
     def _set_info(self, msg: Info) -> None:
         if self.info is not None:

@@ -2,14 +2,20 @@
 
 from __future__ import annotations
 
-import functools
 from typing import Any
 
 import msgpack
 from pydantic import ValidationError
 
 from comms.errors import MalformedMessage
-from comms.messages import KINDS, MESSAGE_ADAPTER, SCHEMA_VERSION, Message, Tagged
+from comms.messages import (
+    KINDS,
+    MESSAGE_ADAPTER,
+    SCHEMA_VERSION,
+    Message,
+    Tagged,
+    field_defaults,
+)
 from comms.payload import to_wire
 
 #: Payloads larger than this are refused before decoding.
@@ -26,20 +32,12 @@ def encode(message: Message) -> bytes:
     return packed
 
 
-@functools.cache
-def _defaults(model: type[Tagged]) -> tuple[tuple[str, Any], ...]:
-    """Each field of ``model`` in order, with its default (shared: :func:`pack` only reads
-    it)."""
-    return tuple((name, info.get_default(call_default_factory=True))
-                 for name, info in model.model_fields.items())
-
-
 def pack(model: type[Tagged], **fields: Any) -> bytes:
     """``encode(model(**fields))`` byte for byte, without building the model: the hot path
     of every tick's observations, shares and actions, whose payloads the receiver
     validates."""
     wire: dict[str, Any] = {}
-    for name, default in _defaults(model):
+    for name, default in field_defaults(model)[0].items():
         value = fields.get(name, default)
         if name in ("data", "report") or (name == "forecast" and value is not None):
             value = to_wire(value)

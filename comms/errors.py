@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import logging
 from collections import Counter
+from collections.abc import Hashable
 
 
 class DecoynetError(Exception):
@@ -89,6 +90,15 @@ class TransportError(CommsError):
 #: How many refusals of a payload's content a process logs per sender and reason, with
 #: what was wrong (the rest are counted).
 TOLD_PER_SENDER = 3
+
+
+def tell_again(told: Counter[Hashable], about: Hashable) -> str | None:
+    """Count one more refusal ``about`` (a sender, or a sender and reason): None once it
+    has been logged :data:`TOLD_PER_SENDER` times, else what to end its line with."""
+    told[about] += 1
+    if told[about] > TOLD_PER_SENDER:
+        return None
+    return "; more of these are counted, not logged" if told[about] == TOLD_PER_SENDER else ""
 
 
 def count_malformed(counts: Counter[str], exc: MalformedMessage, log: logging.Logger) -> None:

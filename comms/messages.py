@@ -41,13 +41,16 @@ M = TypeVar("M", bound=BaseModel)
 
 
 @functools.cache
-def _defaults(model: type[BaseModel]) -> tuple[dict[str, Any], tuple[tuple[str, Any], ...]]:
-    """``model``'s fields with their plain defaults (in field order), and the fields whose
-    default is made by a factory, with it."""
+def field_defaults(model: type[BaseModel]
+                   ) -> tuple[dict[str, Any], tuple[tuple[str, Callable[[], Any]], ...]]:
+    """``model``'s fields in order with their defaults (a factory's made once, shared: to
+    be read, never changed; None for a required field), and the fields whose default a
+    factory makes, with it."""
     plain: dict[str, Any] = {}
     made: list[tuple[str, Callable[[], Any]]] = []
     for name, info in model.model_fields.items():
-        plain[name] = None if info.default is PydanticUndefined else info.default
+        default = info.get_default(call_default_factory=True)
+        plain[name] = None if default is PydanticUndefined else default
         if info.default_factory is not None:
             made.append((name, info.default_factory))  # type: ignore[arg-type]
     return plain, tuple(made)
@@ -57,7 +60,7 @@ def construct(model: type[M], **values: Any) -> M:
     """``model.model_construct(**values)`` at a tenth of its cost, for values that are
     trusted (made by the runtime, or checked already): the runtime makes one per peer and
     tick."""
-    plain, made = _defaults(model)
+    plain, made = field_defaults(model)
     fields = {**plain, **values}
     for name, factory in made:
         if name not in values:

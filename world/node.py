@@ -15,17 +15,18 @@ import gc
 import logging
 import time
 from collections import Counter
+from collections.abc import Hashable
 from dataclasses import dataclass, field
 from typing import Any
 
 from comms.codec import decode, encode, pack
 from comms.errors import (
-    TOLD_PER_SENDER,
     Blame,
     DecoynetError,
     MalformedMessage,
     ScenarioFailed,
     count_malformed,
+    tell_again,
 )
 from comms.keys import Keys
 from comms.messages import (
@@ -208,7 +209,7 @@ class WorldNode:
         self._present: set[int] = set()
         self._obs: list[bytes] = []  # this tick's observations, to send again if asked
         self._asked: set[tuple[int, int]] = set()  # (episode, tick) asked again
-        self._told: dict[tuple[int, str], int] = {}  # refusals logged, by sender, reason
+        self._told: Counter[Hashable] = Counter()  # refusals logged, by sender, reason
         self._all_left = asyncio.Event()
         self._someone_back = asyncio.Event()
         self._link_report = asyncio.Event()
@@ -399,13 +400,11 @@ class WorldNode:
         """Count a refused action; say why the first times per sender and reason, and keep
         the first example of each reason for ``world.json``."""
         self.report.rejected[reason] += 1
-        told = self._told[(msg.agent, reason)] = self._told.get((msg.agent, reason), 0) + 1
         example = f"agent {msg.agent}, episode {msg.episode} tick {msg.tick}: {why}"
         self.report.rejected_examples.setdefault(reason, example)
-        if told <= TOLD_PER_SENDER:
-            log.warning("refused an action (%s) of %s%s", reason, example,
-                        "; more of these are counted, not logged"
-                        if told == TOLD_PER_SENDER else "")
+        end = tell_again(self._told, (msg.agent, reason))
+        if end is not None:
+            log.warning("refused an action (%s) of %s%s", reason, example, end)
 
     async def _collect(self, episode: int, tick: int, deadline: float,
                        resend: bool) -> dict[int, Action]:
