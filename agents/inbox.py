@@ -20,7 +20,7 @@ from numpy.typing import NDArray
 
 from agents.protocol import Heard
 from comms.links import UnreliableLinks, Verdict
-from comms.messages import LINK_COUNTS, Relayed, Share, construct
+from comms.messages import LINK_COUNTS, Relayed, Share
 from comms.params import NetworkParams
 from comms.payload import Payload, same
 from comms.topology import in_range
@@ -216,8 +216,7 @@ class Inbox:
         """The freshest shares of the others, to forward when the run relays."""
         if not self.network.relay:
             return ()
-        return tuple(construct(Relayed, tick=k.tick, agent=j, data=k.data,
-                               said_ahead=k.said_ahead)
+        return tuple(Relayed(tick=k.tick, agent=j, data=k.data, said_ahead=k.said_ahead)
                      for j, k in self.heard_latest(tick))
 
     def heard_latest(self, tick: int) -> list[tuple[int, Kept]]:

@@ -39,7 +39,7 @@ import numpy as np
 from agents.inbox import Inbox
 from agents.protocol import Agent, Call, Decision, act_together
 from agents.seeding import run_seeds
-from comms.codec import decode, encode, pack
+from comms.codec import decode, encode
 from comms.errors import (
     Blame,
     DecoynetError,
@@ -62,7 +62,6 @@ from comms.messages import (
     Share,
     Shutdown,
     Start,
-    construct,
 )
 from comms.params import NetworkParams
 from comms.payload import Payload, Schema, check, from_wire, same, to_wire
@@ -252,10 +251,10 @@ class AgentProcess:
                 continue
             said = me.said.get(msg.tick)
             if said is not None:
-                self.t.publish(self.keys.state(me.id), pack(
-                    Share, schema_name=schema.name, schema_version=schema.version,
+                self.t.publish(self.keys.state(me.id), encode(Share(
+                    schema_name=schema.name, schema_version=schema.version,
                     episode=me.episode, agent=me.id, tick=msg.tick, data=said[0],
-                    relayed=said[1], said_ahead=said[2]), remote_only=True)
+                    relayed=said[1], said_ahead=said[2])), remote_only=True)
             if me.id in msg.agents and me.acted is not None and me.acted[0] == msg.tick:
                 self.t.publish(self.keys.action(me.id), me.acted[1], remote_only=True)
 
@@ -451,8 +450,8 @@ class AgentProcess:
         other processes, directly to the agents hosted here (the same links and faults
         apply to both). A forecast travels with the action instead (:meth:`_send`)."""
         me.said[tick] = (data, relayed, False)
-        self.t.publish(self.keys.state(me.id), pack(Share, **_tag(me, obs), tick=tick,
-                                                    data=data, relayed=relayed),
+        self.t.publish(self.keys.state(me.id), encode(Share(**_tag(me, obs), tick=tick,
+                                                            data=data, relayed=relayed)),
                        remote_only=True)
         self._share_here(me, obs, tick, data, relayed, forecast=False)
 
@@ -461,7 +460,7 @@ class AgentProcess:
         """Hand a hosted agent's share for ``tick`` (said ahead: ``forecast``) to the
         other agents hosted here."""
         if len(self.ids) > 1:
-            share = construct(Share, **_tag(me, obs), tick=tick, data=data,
+            share = Share(**_tag(me, obs), tick=tick, data=data,
                               relayed=relayed, said_ahead=forecast)
             if self._arrive(share):
                 self._wake_waiters()
@@ -661,11 +660,11 @@ class AgentProcess:
         """The action to the world, with the forecast for the peers (they have it while the
         world steps); the agents hosted here get the forecast directly."""
         relayed = box.relayable(obs.tick) if decision.forecast is not None else ()
-        action = pack(
-            Action, **_tag(me, obs), tick=obs.tick, data=decision.action,
+        action = encode(Action(
+            **_tag(me, obs), tick=obs.tick, data=decision.action,
             report=decision.report, stale_peers=missing,
             heard=box.used(obs.tick), joined=me.joined, checkpoint_tick=me.checkpoint_tick,
-            link_events=box.take_events(obs.tick), forecast=decision.forecast, relayed=relayed)
+            link_events=box.take_events(obs.tick), forecast=decision.forecast, relayed=relayed))
         self.t.publish(self.keys.action(me.id), action, remote_only=True)
         me.acted, me.forecast = (obs.tick, action), None
         me.joined, me.checkpoint_tick = False, -1

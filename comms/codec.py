@@ -2,21 +2,16 @@
 
 from __future__ import annotations
 
+import re
 from typing import Any
 
 import msgpack
-from pydantic import ValidationError
+import msgspec
+import numpy as np
 
 from comms.errors import MalformedMessage
-from comms.messages import (
-    KINDS,
-    MESSAGE_ADAPTER,
-    SCHEMA_VERSION,
-    Message,
-    Tagged,
-    field_defaults,
-)
-from comms.payload import to_wire
+from comms.messages import KINDS, SCHEMA_VERSION, Action, Message, Share, Tagged
+from comms.payload import array_to_wire, from_wire
 
 #: Payloads larger than this are refused before decoding.
 MAX_PAYLOAD_BYTES = 1 << 20
@@ -26,27 +21,25 @@ DECODED_KEPT = 256
 _decoded: dict[bytes, Message] = {}
 
 
+def _wire_value(value: Any) -> Any:
+    """A payload's NumPy value as msgpack takes it (an array as dtype, shape and bytes)."""
+    if isinstance(value, np.ndarray):
+        return array_to_wire(value)
+    if isinstance(value, np.generic):
+        return value.item()
+    raise TypeError(f"{type(value).__name__} cannot travel in a message")
+
+
+_ENCODER = msgspec.msgpack.Encoder(enc_hook=_wire_value)
+_DECODER = msgspec.msgpack.Decoder(Message)
+_AT = re.compile(r"^(.*?)(?: - at `\$\.?(.*)`)?$", re.DOTALL)
+_set = msgspec.structs.force_setattr
+
+
 def encode(message: Message) -> bytes:
-    """A message as msgpack bytes."""
-    packed: bytes = msgpack.packb(message.model_dump(mode="python"), use_bin_type=True)
-    return packed
-
-
-def pack(model: type[Tagged], **fields: Any) -> bytes:
-    """``encode(model(**fields))`` byte for byte, without building the model: the hot path
-    of every tick's observations, shares and actions, whose payloads the receiver
-    validates."""
-    wire: dict[str, Any] = {}
-    for name, default in field_defaults(model)[0].items():
-        value = fields.get(name, default)
-        if name in ("data", "report") or (name == "forecast" and value is not None):
-            value = to_wire(value)
-        elif name == "relayed":
-            value = [{"tick": r.tick, "agent": r.agent, "data": to_wire(r.data),
-                      "said_ahead": r.said_ahead} for r in value]
-        wire[name] = value
-    packed: bytes = msgpack.packb(wire, use_bin_type=True)
-    return packed
+    """A message as msgpack bytes (the hot path of every tick: a struct made in process
+    is trusted, and its receivers check it)."""
+    return _ENCODER.encode(message)
 
 
 def decode(payload: bytes, key: str = "") -> Message:
@@ -66,22 +59,46 @@ def decode(payload: bytes, key: str = "") -> Message:
     if len(payload) > MAX_PAYLOAD_BYTES:
         raise MalformedMessage(key, "oversized", f"{len(payload)} bytes")
     try:
-        data: Any = msgpack.unpackb(payload, raw=False, strict_map_key=True)
-    except Exception as exc:  # msgpack raises several unrelated types
-        raise MalformedMessage(key, "msgpack", str(exc)) from exc
-    if not isinstance(data, dict):
-        raise MalformedMessage(key, "not_a_map", type(data).__name__)
-    if data.get("kind") not in KINDS:
-        raise MalformedMessage(key, "kind", repr(data.get("kind"))[:80])
-    if data.get("v") != SCHEMA_VERSION:
-        raise MalformedMessage(key, "version", repr(data.get("v"))[:80])
-    try:
-        message = MESSAGE_ADAPTER.validate_python(data)
-    except ValidationError as exc:
-        first = exc.errors()[0]
-        where = ".".join(str(p) for p in first["loc"])
-        raise MalformedMessage(key, "schema", f"{where}: {first['msg']}") from exc
+        message = _DECODER.decode(payload)
+    except msgspec.DecodeError as exc:
+        raise _refused(payload, key, exc) from exc
+    if isinstance(message, Tagged):
+        try:
+            _payloads_from_wire(message)
+        except ValueError as exc:
+            raise MalformedMessage(key, "schema", f"data: {exc}") from exc
     if len(_decoded) >= DECODED_KEPT:
         _decoded.clear()
     _decoded[payload] = message
     return message
+
+
+def _payloads_from_wire(message: Tagged) -> None:
+    """The payloads of a decoded message as :func:`~comms.payload.from_wire` makes them
+    (checked, arrays as NumPy arrays); raises ValueError."""
+    _set(message, "data", from_wire(message.data))
+    if isinstance(message, Action):
+        _set(message, "report", from_wire(message.report))
+        if message.forecast is not None:
+            _set(message, "forecast", from_wire(message.forecast))
+    if isinstance(message, Action | Share):
+        for r in message.relayed:
+            _set(r, "data", from_wire(r.data))
+
+
+def _refused(payload: bytes, key: str, exc: msgspec.DecodeError) -> MalformedMessage:
+    """Why ``payload`` did not decode, by the first rule of the envelope it breaks (a
+    refusal's path only: the bytes are read again as plain msgpack)."""
+    try:
+        data: Any = msgpack.unpackb(payload, raw=False, strict_map_key=True)
+    except Exception as plain:  # msgpack raises several unrelated types
+        return MalformedMessage(key, "msgpack", str(plain))
+    if not isinstance(data, dict):
+        return MalformedMessage(key, "not_a_map", type(data).__name__)
+    if data.get("kind") not in KINDS:
+        return MalformedMessage(key, "kind", repr(data.get("kind"))[:80])
+    if data.get("v") != SCHEMA_VERSION:
+        return MalformedMessage(key, "version", repr(data.get("v"))[:80])
+    match = _AT.match(str(exc))
+    what, where = (match.group(1), match.group(2)) if match else (str(exc), None)
+    return MalformedMessage(key, "schema", f"{where}: {what}" if where else what)

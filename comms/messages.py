@@ -1,146 +1,113 @@
-"""The messages of a run: one frozen pydantic model per kind, msgpack on the wire.
+"""The messages of a run: one frozen, typed struct per kind, msgpack on the wire.
 
-Every message is a msgpack map with ``kind`` (a string naming the model) and ``v`` (the
+Every message is a msgpack map with ``kind`` (a string naming the struct) and ``v`` (the
 envelope's version, 4). The runtime's own messages (``info``, ``start``, ``end``,
 ``shutdown``, ``links``) are fixed; the scenario's data travels in the ``obs``, ``state``
 and ``action`` messages as :mod:`~comms.payload` maps of named arrays and scalars, tagged
 with the scenario's schema name and version (``schema_name``, ``schema_version``), so that the
 runtime carries any scenario and any msgpack client can read them. A breaking change of a
-model is a new version, never an edit in place.
+struct is a new version, never an edit in place.
+
+The structs are :mod:`msgspec`'s: :mod:`comms.codec` decodes and checks every field of a
+message in one pass in C (types, ranges, no unknown fields, no NaN or infinity), and
+making one in process checks nothing (the runtime makes what it sends). A payload's own
+fields are checked by :func:`comms.payload.from_wire` as the codec decodes them, and
+against the scenario's schema by the receiver.
 """
 
 from __future__ import annotations
 
-import functools
-from collections.abc import Callable
-from typing import Annotated, Any, Literal, TypeVar
+import sys
+from typing import Annotated, Any, ClassVar, Literal
 
-from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, PlainSerializer, TypeAdapter
-from pydantic_core import PydanticUndefined
+from msgspec import Meta, Struct
 
-from comms import payload
+from comms.payload import Payload
 
 SCHEMA_VERSION = 4
 MAX_AGENTS = 4096
 
-#: A scenario's payload: validated on receipt, arrays as dtype/shape/bytes on the wire.
-Data = Annotated[
-    payload.Payload, BeforeValidator(payload.from_wire), PlainSerializer(payload.to_wire)
-]
-AgentId = Annotated[int, Field(ge=0, lt=MAX_AGENTS)]
-Tick = Annotated[int, Field(ge=0, le=10_000_000)]
-Count = Annotated[int, Field(ge=0)]
-SchemaName = Annotated[str, Field(pattern=r"^[A-Za-z0-9_.:-]{1,128}$")]
+_FLOAT_MAX = sys.float_info.max
+AgentId = Annotated[int, Meta(ge=0, lt=MAX_AGENTS)]
+Tick = Annotated[int, Meta(ge=0, le=10_000_000)]
+Count = Annotated[int, Meta(ge=0)]
+Natural = Annotated[int, Meta(ge=0)]
+SchemaName = Annotated[str, Meta(pattern=r"^[A-Za-z0-9_.:-]{1,128}$")]
+#: A float field of a message: finite (neither NaN nor an infinity), and at least 0.
+Amount = Annotated[float, Meta(ge=0.0, le=_FLOAT_MAX)]
+Positive = Annotated[float, Meta(gt=0.0, le=_FLOAT_MAX)]
 
 #: What a decoy counts of one incoming link per episode: the columns of a
 #: :class:`LinkReport` row after the sender, and of ``links_*`` in every results table.
 LINK_COUNTS: tuple[str, ...] = ("sent", "delivered", "dropped", "duplicated", "delayed")
 
 
-M = TypeVar("M", bound=BaseModel)
-
-
-@functools.cache
-def field_defaults(model: type[BaseModel]
-                   ) -> tuple[dict[str, Any], tuple[tuple[str, Callable[[], Any]], ...]]:
-    """``model``'s fields in order with their defaults (a factory's made once, shared: to
-    be read, never changed; None for a required field), and the fields whose default a
-    factory makes, with it."""
-    plain: dict[str, Any] = {}
-    made: list[tuple[str, Callable[[], Any]]] = []
-    for name, info in model.model_fields.items():
-        default = info.get_default(call_default_factory=True)
-        plain[name] = None if default is PydanticUndefined else default
-        if info.default_factory is not None:
-            made.append((name, info.default_factory))  # type: ignore[arg-type]
-    return plain, tuple(made)
-
-
-def construct(model: type[M], **values: Any) -> M:
-    """``model.model_construct(**values)`` at a tenth of its cost, for values that are
-    trusted (made by the runtime, or checked already): the runtime makes one per peer and
-    tick."""
-    plain, made = field_defaults(model)
-    fields = {**plain, **values}
-    for name, factory in made:
-        if name not in values:
-            fields[name] = factory()
-    obj = object.__new__(model)
-    object.__setattr__(obj, "__dict__", fields)
-    object.__setattr__(obj, "__pydantic_fields_set__", set(values))
-    object.__setattr__(obj, "__pydantic_extra__", None)
-    object.__setattr__(obj, "__pydantic_private__", None)
-    return obj
-
-
-class _Message(BaseModel):
-    # No field takes a NaN or an infinity (a payload's floats are checked by its codec).
-    model_config = ConfigDict(frozen=True, extra="forbid", arbitrary_types_allowed=True,
-                              allow_inf_nan=False)
+class _Message(Struct, frozen=True, kw_only=True, forbid_unknown_fields=True,
+               tag_field="kind"):
+    #: The message's kind, as on the wire.
+    kind: ClassVar[str]
 
     v: Literal[4] = 4
 
 
-class Tagged(_Message):
+class Tagged(_Message, frozen=True, kw_only=True):
     """A message that carries scenario data, tagged with the scenario's schema."""
 
     schema_name: SchemaName
-    schema_version: Annotated[int, Field(ge=0)]
-    episode: Annotated[int, Field(ge=0)]
+    schema_version: Annotated[int, Meta(ge=0)]
+    episode: Natural
     tick: Tick
     agent: AgentId
-    data: Data
+    data: Payload
 
 
-class Info(_Message):
+class Info(_Message, frozen=True, kw_only=True, tag="info"):
     """The run's configuration, published by the world whenever a decoy appears."""
 
-    kind: Literal["info"] = "info"
+    kind: ClassVar[str] = "info"
     run: str
     scenario: str
     schema_name: SchemaName
-    schema_version: Annotated[int, Field(ge=0)]
-    n_agents: Annotated[int, Field(ge=1, le=MAX_AGENTS)]
-    episodes: Annotated[int, Field(ge=1)]
-    seed: Annotated[int, Field(ge=0)]
+    schema_version: Natural
+    n_agents: Annotated[int, Meta(ge=1, le=MAX_AGENTS)]
+    episodes: Annotated[int, Meta(ge=1)]
+    seed: Natural
     world: dict[str, Any]
     learner: dict[str, Any]
     realtime: bool = False
-    speed: Annotated[float, Field(gt=0.0)] = 1.0
-    dt_s: Annotated[float, Field(gt=0.0)] = 0.1
-    peer_deadline_s: Annotated[float, Field(gt=0.0)] = 1.0
-    network: dict[str, Any] = Field(default_factory=dict)
+    speed: Positive = 1.0
+    dt_s: Positive = 0.1
+    peer_deadline_s: Positive = 1.0
+    network: dict[str, Any] = {}
     rejoin: Literal["checkpoint", "fresh"] = "checkpoint"
-    checkpoint_every: Annotated[int, Field(ge=1)] = 10
+    checkpoint_every: Annotated[int, Meta(ge=1)] = 10
 
 
-class Start(_Message):
+class Start(_Message, frozen=True, kw_only=True, tag="start"):
     """Episode ``episode`` begins; its randomness is spawned from ``seed``."""
 
-    kind: Literal["start"] = "start"
-    episode: Annotated[int, Field(ge=0)]
-    seed: Annotated[int, Field(ge=0)]
+    kind: ClassVar[str] = "start"
+    episode: Natural
+    seed: Natural
 
 
-class Observation(Tagged):
+class Observation(Tagged, frozen=True, kw_only=True, tag="obs"):
     """What agent ``agent`` senses at ``tick`` (only what it senses), from the world."""
 
-    kind: Literal["obs"] = "obs"
+    kind: ClassVar[str] = "obs"
 
 
-class Relayed(BaseModel):
+class Relayed(Struct, frozen=True, kw_only=True, forbid_unknown_fields=True):
     """Another agent's shared data at ``tick``, as a third agent forwards it (``said_ahead``:
     the data is the forecast that agent said a tick ahead)."""
 
-    model_config = ConfigDict(frozen=True, extra="forbid", arbitrary_types_allowed=True)
-
     tick: Tick
     agent: AgentId
-    data: Data
+    data: Payload
     said_ahead: bool = False
 
 
-class Share(Tagged):
+class Share(Tagged, frozen=True, kw_only=True, tag="state"):
     """What agent ``agent`` shares with its peers for ``tick``.
 
     ``relayed`` holds the freshest shares the sender holds of other agents (multi-hop
@@ -149,12 +116,12 @@ class Share(Tagged):
     process).
     """
 
-    kind: Literal["state"] = "state"
+    kind: ClassVar[str] = "state"
     relayed: tuple[Relayed, ...] = ()
     said_ahead: bool = False
 
 
-class Action(Tagged):
+class Action(Tagged, frozen=True, kw_only=True, tag="action"):
     """Agent ``agent``'s action for ``tick`` (``data``) and what it reports of its
     learning (``report``), with what it acted on: how many expected shares were missing,
     ``heard``: each peer's share it used, as ``(peer, tick of that share, whether it was
@@ -167,27 +134,27 @@ class Action(Tagged):
     its peers, who subscribe to its actions: one message per agent and tick carries both.
     """
 
-    kind: Literal["action"] = "action"
-    report: Data = Field(default_factory=dict)
+    kind: ClassVar[str] = "action"
+    report: Payload = {}
     stale_peers: Count = 0
     heard: tuple[tuple[AgentId, Tick, bool], ...] = ()
     joined: bool = False
-    checkpoint_tick: Annotated[int, Field(ge=-1)] = -1
+    checkpoint_tick: Annotated[int, Meta(ge=-1)] = -1
     link_events: tuple[tuple[int, int, str, int], ...] = ()
-    forecast: Data | None = None
+    forecast: Payload | None = None
     relayed: tuple[Relayed, ...] = ()
 
     def forecast_share(self) -> Share | None:
         """The share for ``tick + 1`` this action carries, if any."""
         if self.forecast is None:
             return None
-        return construct(
-            Share, schema_name=self.schema_name, schema_version=self.schema_version,
+        return Share(
+            schema_name=self.schema_name, schema_version=self.schema_version,
             episode=self.episode, agent=self.agent, tick=self.tick + 1, data=self.forecast,
             relayed=self.relayed, said_ahead=True)
 
 
-class LinkReport(_Message):
+class LinkReport(_Message, frozen=True, kw_only=True, tag="links"):
     """Agent ``agent``'s counts of its incoming links for one episode.
 
     ``rows``: the sender, then :data:`LINK_COUNTS`, per link. The process-wide figures
@@ -198,24 +165,24 @@ class LinkReport(_Message):
     others carry zeros.
     """
 
-    kind: Literal["links"] = "links"
-    episode: Annotated[int, Field(ge=0)]
+    kind: ClassVar[str] = "links"
+    episode: Natural
     agent: AgentId
     rows: tuple[tuple[int, Count, Count, Count, Count, Count], ...]
-    rejected: dict[str, Count] = Field(default_factory=dict)
+    rejected: dict[str, Count] = {}
     published: Count = 0
     published_bytes: Count = 0
     received: Count = 0
-    peak_rss_mib: Annotated[float, Field(ge=0.0)] = 0.0
-    rss_mib: Annotated[float, Field(ge=0.0)] = 0.0
-    cpu_s: Annotated[float, Field(ge=0.0)] = 0.0
+    peak_rss_mib: Amount = 0.0
+    rss_mib: Amount = 0.0
+    cpu_s: Amount = 0.0
 
 
-class Progress(_Message):
+class Progress(_Message, frozen=True, kw_only=True, tag="progress"):
     """Episode ``episode`` has reached ``tick``: said every few seconds of a long episode."""
 
-    kind: Literal["progress"] = "progress"
-    episode: Annotated[int, Field(ge=0)]
+    kind: ClassVar[str] = "progress"
+    episode: Natural
     tick: Tick
 
 
@@ -224,46 +191,43 @@ class Progress(_Message):
 TIMING_REASONS: frozenset[str] = frozenset(("stale", "future_tick", "early"))
 
 
-class EpisodeEnd(_Message):
+class EpisodeEnd(_Message, frozen=True, kw_only=True, tag="end"):
     """Episode ``episode`` ended after ``ticks`` ticks (0 … ticks − 1), with its health: the
     actions that missed their tick of the ``actions`` expected, and the largest real-time
     tick jitter."""
 
-    kind: Literal["end"] = "end"
-    episode: Annotated[int, Field(ge=0)]
+    kind: ClassVar[str] = "end"
+    episode: Natural
     ticks: Tick
     late_actions: Count = 0
     actions: Count = 0
-    max_tick_jitter_ms: float = 0.0
+    max_tick_jitter_ms: Amount = 0.0
 
 
-class Resend(_Message):
+class Resend(_Message, frozen=True, kw_only=True, tag="resend"):
     """Lock-step: the world has waited ``resend_after_s`` for the actions of ``agents`` at
     ``tick``; each agent sends again what it sent for that tick (its action, if it acted,
     and its share), so that a message lost on the way costs a delay, not a different run.
     """
 
-    kind: Literal["resend"] = "resend"
-    episode: Annotated[int, Field(ge=0)]
+    kind: ClassVar[str] = "resend"
+    episode: Natural
     tick: Tick
     agents: tuple[AgentId, ...]
 
 
-class Shutdown(_Message):
+class Shutdown(_Message, frozen=True, kw_only=True, tag="shutdown"):
     """The run is over (``complete`` false when it was interrupted)."""
 
-    kind: Literal["shutdown"] = "shutdown"
+    kind: ClassVar[str] = "shutdown"
     complete: bool = True
     reason: str = ""
 
 
-Message = Annotated[
-    Info | Start | Observation | Share | Action | EpisodeEnd | Resend | Progress | Shutdown
-    | LinkReport,
-    Field(discriminator="kind"),
-]
-MESSAGE_ADAPTER: TypeAdapter[Message] = TypeAdapter(Message)
-KINDS: frozenset[str] = frozenset(
-    ("info", "start", "obs", "state", "action", "end", "resend", "progress", "shutdown",
-     "links")
-)
+#: Every message of a run (the codec decodes to one of them by its ``kind``).
+Message = (Info | Start | Observation | Share | Action | EpisodeEnd | Resend | Progress
+           | Shutdown | LinkReport)
+#: The kinds of message, as on the wire.
+KINDS: frozenset[str] = frozenset(m.kind for m in (
+    Info, Start, Observation, Share, Action, EpisodeEnd, Resend, Progress, Shutdown,
+    LinkReport))

@@ -54,7 +54,8 @@ def _array_from_wire(value: Mapping[str, Any]) -> np.ndarray:
     return arr if len(shape) == 1 else arr.reshape(shape)
 
 
-def _array_to_wire(arr: np.ndarray) -> dict[str, Any]:
+def array_to_wire(arr: np.ndarray) -> dict[str, Any]:
+    """An array as the wire has it: dtype (little-endian), shape and raw bytes."""
     a = np.ascontiguousarray(arr)
     if a.dtype.byteorder == ">":
         a = a.astype(a.dtype.newbyteorder("<"))
@@ -103,7 +104,7 @@ def to_wire(payload: Payload) -> dict[str, Any]:
         if t is float or t is int or t is bool or t is str:
             out[name] = v
         elif t is np.ndarray:
-            out[name] = _array_to_wire(v)
+            out[name] = array_to_wire(v)
         elif isinstance(v, np.generic):
             out[name] = v.item()
         else:

@@ -100,8 +100,9 @@ def _message_sizes(n_agents: int) -> tuple[int, int]:
 
     world = HoneypotWorld(WorldParams(n_agents=n_agents))
     obs = world.observe(0)
-    tag = {"schema_name": world.schema.name, "schema_version": world.schema.version,
-           "episode": 0, "tick": 100, "agent": 0}
+    tag: dict[str, Any] = {"schema_name": world.schema.name,
+                           "schema_version": world.schema.version, "episode": 0,
+                           "tick": 100, "agent": 0}
     share = {k: obs[k] for k in ("ft", "heading", "attacker", "gamma", "los")}
     return (len(encode(Observation(**tag, data=obs))),
             len(encode(Action(**tag, data={"heading": 3}, report={
@@ -238,19 +239,20 @@ def idle_penalty(gaps_s: tuple[float, ...] = (0.0, 0.01, 0.1), pieces: int = 30
     step, record and end test) back to back and after each of ``gaps_s`` of sleep: the
     thread's CPU per piece. What a real-time tick pays for beginning on cold caches, with
     no runtime in the way."""
-    from comms.codec import decode, pack
+    from comms.codec import decode, encode
     from comms.messages import Observation
     from experiments.scenarios import resolve
 
     cfg = ExperimentConfig()
     world = resolve(cfg.scenario).world(cfg.world)
-    tag = {"schema_name": world.schema.name, "schema_version": world.schema.version,
-           "episode": 0}
+    tag: dict[str, Any] = {"schema_name": world.schema.name,
+                           "schema_version": world.schema.version, "episode": 0}
     heading = {"heading": cfg.world.n_headings // 4}
 
     def piece() -> None:
         for i in range(cfg.world.n_agents):
-            decode(pack(Observation, **tag, tick=world.tick, agent=i, data=world.observe(i)))
+            decode(encode(Observation(**tag, tick=world.tick, agent=i,
+                                      data=world.observe(i))))
         world.step([heading] * cfg.world.n_agents)
         world.record()
         if world.done():
@@ -298,7 +300,7 @@ def links_cost(ticks: int = 600, repeats: int = 3) -> dict[str, Any]:
             t0 = time.perf_counter()
             box.advance(tick)
             for j in range(1, n):
-                box.arrive(Share.model_construct(
+                box.arrive(Share(
                     schema_name="bench", schema_version=1, episode=0, tick=tick, agent=j,
                     data=data, relayed=()))
             box.missing(tick, box.expected(tick))

@@ -276,7 +276,7 @@ class Replay:
         if (i, tick) in ep.checkpoints:
             ep.saved[(i, tick)] = _through_a_checkpoint(self.members[i].agent.save())
         schema = self.world.schema
-        action = Action.model_construct(
+        action = Action(
             schema_name=schema.name, schema_version=schema.version, episode=ep.index,
             tick=tick, agent=i, data=wired(decision.action), report=wired(decision.report),
             stale_peers=d.stale_peers, heard=d.heard, link_events=())

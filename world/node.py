@@ -19,7 +19,7 @@ from collections.abc import Hashable
 from dataclasses import dataclass, field
 from typing import Any
 
-from comms.codec import decode, encode, pack
+from comms.codec import decode, encode
 from comms.errors import (
     Blame,
     DecoynetError,
@@ -463,8 +463,8 @@ class WorldNode:
         w, name, version = self.world, self.schema.name, self.schema.version
         with self._in["observe"]:
             sensed = [w.observe(i) for i in range(self.n_agents)]
-        self._obs = [pack(Observation, schema_name=name, schema_version=version,
-                          episode=episode, tick=w.tick, agent=i, data=data)
+        self._obs = [encode(Observation(schema_name=name, schema_version=version,
+                                       episode=episode, tick=w.tick, agent=i, data=data))
                      for i, data in enumerate(sensed)]
         for i, payload in enumerate(self._obs):
             self.t.publish(self.keys.obs(i), payload)

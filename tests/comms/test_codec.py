@@ -25,7 +25,6 @@ from comms.messages import (
     Share,
     Shutdown,
     Start,
-    construct,
 )
 
 finite = st.floats(-1e9, 1e9, allow_nan=False, allow_infinity=False)
@@ -82,7 +81,7 @@ def _same(a: object, b: object) -> bool:
 def test_round_trip(msg: Any) -> None:
     back = decode(encode(msg))
     assert type(back) is type(msg)
-    for name in type(msg).model_fields:
+    for name in type(msg).__struct_fields__:
         assert _same(getattr(msg, name), getattr(back, name)), name
 
 
@@ -102,7 +101,7 @@ def test_wire_format_is_plain_msgpack() -> None:
 def _obs_dict(**data: object) -> dict[str, object]:
     m = Observation(schema_name="honeypot", schema_version=1, episode=0, tick=1, agent=0,
                     data={"ship": np.zeros(2), "gamma": 0.0})
-    d = dict(m.model_dump(mode="python"))
+    d = dict(msgpack.unpackb(encode(m)))
     d["data"] = {**d["data"], **data}
     return d
 
@@ -157,25 +156,8 @@ def test_the_same_bytes_decode_to_the_same_message_once() -> None:
         decode(wire[:-1])
 
 
-@pytest.mark.parametrize(("model", "values"), [
-    (Share, {"schema_name": "s", "schema_version": 1, "episode": 2, "tick": 3, "agent": 1,
-             "data": {"x": 1.0}, "relayed": (), "said_ahead": True}),
-    (Relayed, {"tick": 3, "agent": 2, "data": {"x": 1.0}}),
-    (Action, {"schema_name": "s", "schema_version": 1, "episode": 0, "tick": 5, "agent": 0,
-              "data": {"a": 1}}),  # report and the rest at their defaults
-])
-def test_construct_makes_what_model_construct_makes(model: Any, values: dict[str, Any]
-                                                    ) -> None:
-    made, reference = construct(model, **values), model.model_construct(**values)
-    assert made == reference and made.model_fields_set == reference.model_fields_set
-    if isinstance(made, Share | Action):
-        assert encode(made) == encode(reference)
-    if model is Action:  # a default made by a factory is made anew each time
-        assert made.report == {} and made.report is not construct(model, **values).report
-
-
 def test_no_field_of_a_message_takes_an_infinity() -> None:
-    wire = LinkReport(episode=0, agent=1, rows=()).model_dump()
-    for bad in (math.inf, math.nan):
-        with pytest.raises(MalformedMessage, match=r"rss_mib: Input should be a finite number"):
+    wire = msgpack.unpackb(encode(LinkReport(episode=0, agent=1, rows=())))
+    for bad in (math.inf, -math.inf, math.nan):
+        with pytest.raises(MalformedMessage, match=r"rss_mib: Expected `float`"):
             decode(msgpack.packb({**wire, "rss_mib": bad}))

@@ -7,9 +7,11 @@ import math
 import random
 from contextlib import AsyncExitStack
 from pathlib import Path
+from typing import Any
 
 import msgpack
 import numpy as np
+from msgspec.structs import replace
 
 from comms.codec import MAX_PAYLOAD_BYTES, encode
 from comms.keys import Keys
@@ -24,12 +26,13 @@ from tests.nodes import honeypot_action, run_nodes, zenoh_team
 def _garbage(keys: Keys, rng: random.Random) -> list[tuple[str, bytes]]:
     """Random bytes and crafted invalid messages, for every key of the run."""
     v2 = {"dtype": "<f8", "shape": [2], "data": np.zeros(2).tobytes()}
-    tag = {"schema_name": "honeypot", "schema_version": 1, "episode": 0, "tick": 1}
+    tag: dict[str, Any] = {"schema_name": "honeypot", "schema_version": 1, "episode": 0,
+                           "tick": 1}
     own = {"ft": np.zeros(2), "heading": 9, "attacker": np.ones(2), "gamma": 0.0, "los": 0.0}
     obs = Observation(**tag, agent=1, data={**own, "ship": np.zeros(2),
                                             "honeypot": np.zeros(2)})
     state = Share(**tag, agent=2, data={**own, "position": np.zeros(2)})
-    wire = obs.model_dump()
+    wire = msgpack.unpackb(encode(obs))
     crafted = [
         msgpack.packb({"kind": "obs", "v": SCHEMA_VERSION}),  # missing fields
         msgpack.packb({**wire, "data": {**wire["data"], "gamma": math.nan}}),  # NaN
@@ -42,13 +45,13 @@ def _garbage(keys: Keys, rng: random.Random) -> list[tuple[str, bytes]]:
         msgpack.packb({"kind": "teleport", "v": SCHEMA_VERSION}),  # unknown kind
         b"\x00" * (MAX_PAYLOAD_BYTES + 10),  # oversized
         # Well-formed messages whose payload the scenario refuses.
-        encode(obs.model_copy(update={"schema_name": "another"})),
-        encode(obs.model_copy(update={"data": {**obs.data, "heading": 400}})),
-        encode(state.model_copy(update={"data": {"ft": np.zeros(2)}})),
+        encode(replace(obs, schema_name="another")),
+        encode(replace(obs, data={**obs.data, "heading": 400})),
+        encode(replace(state, data={"ft": np.zeros(2)})),
         encode(honeypot_action(0, 2, 1, 999)),
         # What it acted on, impossible: a peer the run lacks, a share from its future.
-        encode(honeypot_action(0, 2, 1, 3).model_copy(update={"heard": ((7, 1, False),)})),
-        encode(honeypot_action(0, 2, 1, 3).model_copy(update={"heard": ((2, 9, True),)})),
+        encode(replace(honeypot_action(0, 2, 1, 3), heard=((7, 1, False),))),
+        encode(replace(honeypot_action(0, 2, 1, 3), heard=((2, 9, True),))),
     ]
     n = 4
     every_key = [keys.info, keys.control, *(keys.obs(i) for i in range(n)),
