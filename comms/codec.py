@@ -33,7 +33,6 @@ def _wire_value(value: Any) -> Any:
 _ENCODER = msgspec.msgpack.Encoder(enc_hook=_wire_value)
 _DECODER = msgspec.msgpack.Decoder(Message)
 _AT = re.compile(r"^(.*?)(?: - at `\$\.?(.*)`)?$", re.DOTALL)
-_set = msgspec.structs.force_setattr
 
 
 def encode(message: Message) -> bytes:
@@ -74,16 +73,16 @@ def decode(payload: bytes, key: str = "") -> Message:
 
 
 def _payloads_from_wire(message: Tagged) -> None:
-    """The payloads of a decoded message as :func:`~comms.payload.from_wire` makes them
-    (checked, arrays as NumPy arrays); raises ValueError."""
-    _set(message, "data", from_wire(message.data))
+    """The payloads of a decoded message checked, their arrays made NumPy arrays, in place
+    (:func:`~comms.payload.from_wire`); raises ValueError."""
+    from_wire(message.data, in_place=True)
     if isinstance(message, Action):
-        _set(message, "report", from_wire(message.report))
+        from_wire(message.report, in_place=True)
         if message.forecast is not None:
-            _set(message, "forecast", from_wire(message.forecast))
+            from_wire(message.forecast, in_place=True)
     if isinstance(message, Action | Share):
         for r in message.relayed:
-            _set(r, "data", from_wire(r.data))
+            from_wire(r.data, in_place=True)
 
 
 def _refused(payload: bytes, key: str, exc: msgspec.DecodeError) -> MalformedMessage:

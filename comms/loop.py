@@ -1,12 +1,14 @@
-"""The event loop every decoynet process runs on: asyncio's own, or uvloop.
+"""The event loop every decoynet process runs on: uvloop, or asyncio's own.
 
 Each message a process receives crosses from a Zenoh thread into the event loop. uvloop's
-cross-thread wake-up is cheaper than the standard loop's self-pipe (the round trip through
-the bridge drops by about a fifth here), but its clock and timers move in whole
-milliseconds, which costs real-time runs their sub-millisecond tick accuracy; asyncio's loop
-is the default. The choice is one environment variable, ``DECOYNET_EVENT_LOOP``
-(``asyncio`` or ``uvloop``), set by ``decoynet --event-loop`` and inherited by every child
-process a launcher starts.
+cross-thread wake-up and its loop are cheaper than the standard loop's (a lock-step run of
+the null scenario ticks about 15 % faster on it here), but its clock and timers move in
+whole milliseconds, which would cost a real-time world its sub-millisecond tick accuracy.
+So every process runs on uvloop where it is installed, except the world of a real-time run
+(and a run in one process in real time), which keeps asyncio's finer clock. One
+environment variable, ``DECOYNET_EVENT_LOOP`` (``asyncio`` or ``uvloop``), set by
+``decoynet --event-loop`` and inherited by every child process a launcher starts, puts
+every process on the loop it names instead.
 """
 
 from __future__ import annotations
@@ -31,11 +33,12 @@ def available() -> tuple[EventLoop, ...]:
     return ("asyncio",)
 
 
-def chosen() -> EventLoop:
-    """The loop named by ``DECOYNET_EVENT_LOOP``, else asyncio's."""
+def chosen(paces_real_time: bool = False) -> EventLoop:
+    """The loop named by ``DECOYNET_EVENT_LOOP``; else uvloop where installed, but
+    asyncio's for a process that paces real-time ticks (``paces_real_time``)."""
     name = os.environ.get(ENV, "")
     if not name:
-        return available()[0]
+        return "asyncio" if paces_real_time else available()[-1]
     if name not in get_args(EventLoop):
         raise UsageError(f"{ENV}={name!r}: expected one of {', '.join(get_args(EventLoop))}")
     if name not in available():

@@ -71,28 +71,29 @@ def _check_name(name: Any) -> None:
         _KNOWN_NAMES.add(name)
 
 
-def from_wire(value: Any) -> Payload:
-    """A payload decoded from its msgpack map, validated; raises ValueError."""
+def from_wire(value: Any, in_place: bool = False) -> Payload:
+    """A payload decoded from its msgpack map, validated; raises ValueError. With
+    ``in_place``, the map itself becomes the payload (for a map just decoded, that nothing
+    else holds: the codec's)."""
     if type(value) is not dict:
         raise ValueError(f"a payload is a map, got {type(value).__name__}")
-    out: Payload = {}
+    out: Payload = value if in_place else {}
     for name, v in value.items():
         if name not in _KNOWN_NAMES:
             _check_name(name)
         t = type(v)
-        if t is dict:
-            try:
-                out[name] = _array_from_wire(v)
-            except ValueError as exc:
-                raise ValueError(f"{name}: {exc}") from exc
-        elif t is float:
+        if t is float:
             if not math.isfinite(v):
                 raise ValueError(f"{name}: NaN or infinity")
-            out[name] = v
-        elif t is int or t is bool or t is str or t is np.ndarray:
-            out[name] = v  # an ndarray: built in this process, not from the wire
-        else:
+        elif t is dict:
+            try:
+                v = _array_from_wire(v)
+            except ValueError as exc:
+                raise ValueError(f"{name}: {exc}") from exc
+        elif not (t is int or t is bool or t is str or t is np.ndarray):
             raise ValueError(f"{name}: {t.__name__} is not an array or a scalar")
+        if not in_place or t is dict:  # an ndarray: built in this process, not the wire's
+            out[name] = v
     return out
 
 

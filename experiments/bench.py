@@ -627,7 +627,8 @@ def realtime_reference(floor: dict[str, Any], bare: dict[str, Any], ticks: int =
     out: dict[str, Any] = {"period_s": period_s, "ticks": ticks}
     for name, lock in (("floor", floor), ("bare", bare)):
         paced = event_loop.run(tick_floor(4, ticks=ticks, warmup=20, bare=name == "bare",
-                                          period_s=period_s))
+                                          period_s=period_s),
+                               loop=event_loop.chosen(paces_real_time=True))
         out[name] = {"cpu_ms_per_tick": paced["cpu_ms_per_tick"],
                      "world_cpu_ms_per_tick": paced["world_cpu_ms_per_tick"],
                      "agent_cpu_ms_per_tick": paced["agent_cpu_ms_per_tick"],

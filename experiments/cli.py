@@ -217,9 +217,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("-v", "--verbose", action="count", default=0, help="more logging")
     parser.add_argument("--event-loop", choices=get_args(EventLoop), default=None,
-                        help="event loop of this process and its children (default asyncio, or "
-                        "$DECOYNET_EVENT_LOOP; uvloop: a faster message bridge, coarser "
-                        "real-time timers)")
+                        help="event loop of this process and its children (default uvloop, but "
+                        "asyncio for a world that paces real time; or $DECOYNET_EVENT_LOOP; "
+                        "uvloop: a faster message bridge, coarser timers)")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     p = sub.add_parser("run", help="run the world and N decoy processes over Zenoh",
@@ -524,7 +524,8 @@ def _cmd_world(args: argparse.Namespace) -> int:
     cfg = _config_from(args)
     _check_outputs(out=args.out)
     result = event_loop.run(until_signal(world_process(cfg, args.run_id, _session_from(args),
-                                                    args.out)))
+                                                    args.out)),
+                            loop=event_loop.chosen(paces_real_time=cfg.runtime.realtime))
     if args.out is not None:
         print(f"run directory: {args.out}", file=sys.stderr)
         _print_metrics(result.episodes, cfg)
@@ -585,7 +586,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
            else launch(cfg, opts))
     failed: ChildFailed | None = None
     try:
-        result = event_loop.run(until_signal(job), loop=LAUNCHER_LOOP)
+        result = event_loop.run(until_signal(job), loop=event_loop.chosen(
+            paces_real_time=cfg.runtime.realtime) if args.inprocess else LAUNCHER_LOOP)
     except KeyboardInterrupt:
         print(f"interrupted: what was recorded is in {out} (marked incomplete)",
               file=sys.stderr)

@@ -13,9 +13,18 @@ async def _loop_type() -> str:
     return type(asyncio.get_running_loop()).__module__
 
 
-def test_asyncio_is_the_default(monkeypatch: pytest.MonkeyPatch) -> None:
+def test_uvloop_is_the_default_but_where_real_time_is_paced(
+        monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.delenv(loop.ENV, raising=False)
-    assert loop.chosen() == "asyncio"
+    default = loop.available()[-1]
+    assert loop.chosen() == default
+    assert loop.run(_loop_type()).startswith(default)
+    assert loop.chosen(paces_real_time=True) == "asyncio"
+
+
+def test_the_variable_names_every_process_s_loop(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv(loop.ENV, "asyncio")
+    assert loop.chosen() == "asyncio" == loop.chosen(paces_real_time=True)
     assert loop.run(_loop_type()).startswith("asyncio")
 
 
