@@ -1,7 +1,7 @@
 """The messages of a run: one frozen, typed struct per kind, msgpack on the wire.
 
 Every message is a msgpack map with ``kind`` (a string naming the struct) and ``v`` (the
-envelope's version, 4). The runtime's own messages (``info``, ``start``, ``end``,
+envelope's version, 5). The runtime's own messages (``info``, ``start``, ``end``,
 ``shutdown``, ``links``) are fixed; the scenario's data travels in the ``obs``, ``state``
 and ``action`` messages as :mod:`~comms.payload` maps of named arrays and scalars, tagged
 with the scenario's schema name and version (``schema_name``, ``schema_version``), so that the
@@ -24,7 +24,7 @@ from msgspec import Meta, Struct
 
 from comms.payload import Payload
 
-SCHEMA_VERSION = 4
+SCHEMA_VERSION = 5  # 5: progress carries the world's refusals so far
 MAX_AGENTS = 4096
 
 _FLOAT_MAX = sys.float_info.max
@@ -47,7 +47,7 @@ class _Message(Struct, frozen=True, kw_only=True, forbid_unknown_fields=True,
     #: The message's kind, as on the wire.
     kind: ClassVar[str]
 
-    v: Literal[4] = 4
+    v: Literal[5] = 5
 
 
 class Tagged(_Message, frozen=True, kw_only=True):
@@ -179,11 +179,17 @@ class LinkReport(_Message, frozen=True, kw_only=True, tag="links"):
 
 
 class Progress(_Message, frozen=True, kw_only=True, tag="progress"):
-    """Episode ``episode`` has reached ``tick``: said every few seconds of a long episode."""
+    """Episode ``episode`` has reached ``tick``: said every few seconds of a long episode,
+    and soon after the world refuses an action for a reason it had not said yet. With the
+    actions the world refused in the run so far, by reason (``rejected``), and an example
+    of each reason: the agent, the episode and tick, the field, its value and the rule
+    (``rejected_examples``)."""
 
     kind: ClassVar[str] = "progress"
     episode: Natural
     tick: Tick
+    rejected: dict[str, Count] = {}
+    rejected_examples: dict[str, Annotated[str, Meta(max_length=400)]] = {}
 
 
 #: Why a well-formed message is dropped only for its timing (it came too late or too

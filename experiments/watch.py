@@ -5,7 +5,10 @@ tick with the rate and an ETA, and per agent its latest report (for the honeypot
 reward and its largest average regret), the age in ticks of what it last heard of each
 other agent, its late actions so far and the loss so far on each of its incoming links;
 the scenario may add lines (the honeypot: miss distances and separation; a matrix game:
-the CCE gap of the play so far). Piped, it prints the same as one line per refresh.
+the CCE gap of the play so far), and what the run refused so far: the world's refusals of
+actions by reason, with an example of each (the field, its value and the rule), as the
+world says them (soon after a new reason), and the agents' at each episode's end. Piped,
+it prints the same as one line per refresh.
 """
 
 from __future__ import annotations
@@ -20,7 +23,15 @@ from typing import Any
 from comms.codec import decode
 from comms.errors import MalformedMessage
 from comms.keys import PREFIX
-from comms.messages import Action, EpisodeEnd, Info, Observation, Shutdown
+from comms.messages import (
+    Action,
+    EpisodeEnd,
+    Info,
+    LinkReport,
+    Observation,
+    Progress,
+    Shutdown,
+)
 from comms.payload import Payload
 from comms.session import SessionConfig
 from comms.zenoh_transport import ZenohTransport
@@ -29,6 +40,9 @@ from experiments.scenarios import Scenario, ScenarioError, resolve
 #: Link events that lost the message (the others delayed or duplicated it).
 LOST = frozenset(("dropped", "dropped_burst", "link_down", "agent_down", "partitioned",
                   "out_of_range"))
+
+#: The messages a view folds in.
+Watched = Observation | Action | Info | EpisodeEnd | Progress | LinkReport
 
 
 @dataclass
@@ -49,11 +63,20 @@ class RunView:
     joint: dict[int, dict[int, Payload]] = field(default_factory=dict)  # tick → actions
     clock: tuple[float, int] | None = None  # (wall time, tick) when first seen
     played: int | None = None  # ticks of the last episode that ended
+    refused: dict[str, int] = field(default_factory=dict)  # the world's, by reason
+    examples: dict[str, str] = field(default_factory=dict)  # reason → an example
+    refused_by_agents: Counter[str] = field(default_factory=Counter)
 
-    def take(self, msg: Observation | Action | Info | EpisodeEnd) -> None:
+    def take(self, msg: Watched) -> None:
         """Fold one message into the view."""
         if isinstance(msg, Info):
             self.info = msg
+            return
+        if isinstance(msg, Progress):
+            self.refused, self.examples = msg.rejected, msg.rejected_examples
+            return
+        if isinstance(msg, LinkReport):
+            self.refused_by_agents.update(msg.rejected)
             return
         if isinstance(msg, EpisodeEnd):
             self.played = msg.ticks
@@ -127,9 +150,22 @@ class RunView:
                 lines.append(plugin.joint_status(world, rounds))
         return lines
 
+    def refusals(self) -> list[str]:
+        """What the run refused so far: the world's refusals by reason (with an example),
+        the agents'."""
+        lines = [f"the world refused {n} action(s): {reason}" + (
+            f" (e.g. {self.examples[reason]})" if reason in self.examples else "")
+            for reason, n in sorted(self.refused.items())]
+        if self.refused_by_agents:
+            lines.append("the agents refused (by the last episode's end): " + ", ".join(
+                f"{reason} {n}" for reason, n in sorted(self.refused_by_agents.items())))
+        return lines
+
     def line(self) -> str:
-        """One line: episode, tick, the scenario's lines, each agent's report."""
-        parts = [f"{self.run} ep {self.episode} tick {self.tick:5d}", *self.extra()]
+        """One line: episode, tick, the scenario's lines, what was refused, each agent's
+        report."""
+        parts = [f"{self.run} ep {self.episode} tick {self.tick:5d}", *self.extra(),
+                 *self.refusals()]
         for i in sorted(self.reports):
             values = " ".join(f"{k}={_short(v)}" for k, v in self.reports[i].items())
             parts.append(f"agent {i}: {values}")
@@ -142,7 +178,8 @@ class RunView:
         pace = self.pace()
         title = f"run {self.run}: episode {self.episode}, tick {self.tick}" + (
             f" ({pace})" if pace else "")
-        table = Table(title=title, caption="\n".join(self.extra()) or None)
+        table = Table(title=title,
+                      caption="\n".join([*self.extra(), *self.refusals()]) or None)
         keys = sorted({k for r in self.reports.values() for k in r})
         for name in ("agent", *keys, "ages of the others' states", "late",
                      "loss so far on its links"):
@@ -172,7 +209,7 @@ async def watch(endpoint: str, run: str, every_s: float, duration_s: float | Non
     live = sys.stdout.isatty()
     async with ZenohTransport.open(session) as t:
         world = t.subscribe(f"{PREFIX}/{run}/world/**")
-        actions = t.subscribe(f"{PREFIX}/{run}/agent/*/action")
+        actions = t.subscribe(f"{PREFIX}/{run}/agent/*/action", f"{PREFIX}/{run}/agent/*/links")
         views: dict[str, RunView] = {}
         print(f"watching {endpoint} (run {run})", file=sys.stderr)
         if not live:
@@ -202,7 +239,7 @@ async def _follow(views: dict[str, RunView], subs: tuple[Any, ...], every_s: flo
                 except MalformedMessage:
                     continue
                 run_id = d.key.split("/")[2]
-                if isinstance(msg, Observation | Action | Info | EpisodeEnd):
+                if isinstance(msg, Watched):
                     views.setdefault(run_id, RunView(run_id)).take(msg)
                 elif isinstance(msg, Shutdown):
                     show()

@@ -65,6 +65,8 @@ clock = time.perf_counter
 
 #: How often, in seconds, the world says how far a long episode has come.
 PROGRESS_EVERY_S = 2.0
+#: How soon, in seconds, it says so after refusing an action for a reason not said yet.
+REFUSAL_NEWS_S = 0.25
 
 #: How often a world that waits for its decoys says which it waits for.
 READY_REMINDER_S = 5.0
@@ -210,6 +212,7 @@ class WorldNode:
         self._obs: list[bytes] = []  # this tick's observations, to send again if asked
         self._asked: set[tuple[int, int]] = set()  # (episode, tick) asked again
         self._told: Counter[Hashable] = Counter()  # refusals logged, by sender, reason
+        self._refusal_news = False  # a reason of refusal not yet said in a progress
         self._all_left = asyncio.Event()
         self._someone_back = asyncio.Event()
         self._link_report = asyncio.Event()
@@ -396,12 +399,24 @@ class WorldNode:
             return "bad_heard", f"heard {list(msg.heard)} at tick {msg.tick}"
         return None
 
+    def _say_progress(self, episode: int, tick: int) -> None:
+        """Say how far the run has come, with what it refused so far, for the launcher and
+        watchers (and the run's configuration again, for watchers that came late)."""
+        rep = self.report
+        self.t.publish(self.keys.control, encode(Progress(
+            episode=episode, tick=tick, rejected=dict(rep.rejected),
+            rejected_examples={r: e[:400] for r, e in rep.rejected_examples.items()})))
+        self.t.publish(self.keys.info, self.info)
+        self._refusal_news = False
+
     def _refuse(self, msg: Action, reason: str, why: str) -> None:
         """Count a refused action; say why the first times per sender and reason, and keep
         the first example of each reason for ``world.json``."""
         self.report.rejected[reason] += 1
         example = f"agent {msg.agent}, episode {msg.episode} tick {msg.tick}: {why}"
-        self.report.rejected_examples.setdefault(reason, example)
+        if reason not in self.report.rejected_examples:
+            self.report.rejected_examples[reason] = example
+            self._refusal_news = True
         end = tell_again(self._told, (msg.agent, reason))
         if end is not None:
             log.warning("refused an action (%s) of %s%s", reason, example, end)
@@ -501,10 +516,10 @@ class WorldNode:
                 self.report.tick_jitter_ms.append(jitter)
                 rep.max_tick_jitter_ms = max(rep.max_tick_jitter_ms, jitter)
             self._observe(episode)
-            if clock() >= said_at + PROGRESS_EVERY_S:
+            if clock() >= said_at + (REFUSAL_NEWS_S if self._refusal_news
+                                     else PROGRESS_EVERY_S):
                 said_at = clock()
-                self.t.publish(self.keys.control, encode(Progress(episode=episode, tick=tick)))
-                self.t.publish(self.keys.info, self.info)  # for watchers that came late
+                self._say_progress(episode, tick)
             got = await self._actions_for(episode, tick, period)
             late = [i not in got for i in range(n)]
             for i in range(n):

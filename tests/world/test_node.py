@@ -377,3 +377,51 @@ def test_an_episode_is_reported_once_per_agent(run_id: str) -> None:
         world._on_links(Delivery(key, report))
     assert world.report.by_pair["0->1"]["sent"] == 5 and world.report.decoy_published == 9
     assert world.report.rejected["duplicate"] == 2
+
+
+async def test_a_refusal_is_said_while_the_run_goes_on(tmp_path: Path, run_id: str) -> None:
+    """The world says a new reason of refusal soon after (its progress carries what it
+    refused so far, with an example), and a watcher's view shows it before the episode
+    ends: an author sees why an action was dropped as it happens."""
+    from comms.codec import decode
+    from comms.messages import Action, Progress
+    from experiments.watch import RunView
+
+    ticks = 3000
+    cfg = ExperimentConfig.model_validate({"scenario": "null", "world": {"ticks": ticks}})
+    hub, keys = MemoryHub(), Keys(run_id)
+    rogue, listener = MemoryTransport(hub), MemoryTransport(hub)
+    control = listener.subscribe(keys.control)
+    world = world_node(cfg, run_id, MemoryTransport(hub), tmp_path)
+    procs = [AgentProcess(MemoryTransport(hub), run_id, [i], make_agent) for i in range(4)]
+    said: list[Progress] = []
+
+    async def forge_once_then_listen() -> None:
+        while not world._now_tick:  # the run is under way
+            await asyncio.sleep(0.01)
+        rogue.publish(keys.action(1), encode(Action(
+            schema_name="null", schema_version=1, episode=0, tick=world._now_tick, agent=1,
+            data={"a": 5})))
+        async for d in control:
+            msg = decode(d.payload, d.key)
+            if isinstance(msg, Progress) and msg.rejected:
+                said.append(msg)
+                return
+
+    async with asyncio.timeout(120), asyncio.TaskGroup() as tg:
+        for p in procs:
+            tg.create_task(p.serve())
+        listening = tg.create_task(forge_once_then_listen())
+        tg.create_task(world.serve())
+    if world.trace is not None:
+        world.trace.close()
+    assert listening.done() and said
+    first = said[0]
+    assert first.tick < ticks - 1  # said while the episode went on
+    assert first.rejected["bad_payload"] == 1
+    view = RunView(run_id)
+    view.take(first)
+    [line] = view.refusals()
+    assert re.fullmatch(r"the world refused 1 action\(s\): bad_payload \(e\.g\. agent 1, "
+                        r"episode 0 tick \d+: action a = 5: not below 2 \(its range is "
+                        r"\[low, high\) = \[0, 2\)\)\)", line), line
