@@ -74,7 +74,7 @@ class Inbox:
         """A message from the network, received ``waited_ms`` ago; True if it was delivered
         now.
 
-        A message is counted (and its link events logged) once this decoy reaches its
+        A message is counted (and its link events logged) once this agent reaches its
         tick: a state sent ahead for a tick the episode never has is not counted, so the
         counts never depend on how late in an episode's last tick a message arrived. In
         real time a latency runs from the message's receipt, however late it is taken in.
@@ -236,7 +236,7 @@ class Inbox:
         return out
 
     def forget(self, before: int) -> None:
-        """Drop bookkeeping older than tick ``before`` (keeping each decoy's latest)."""
+        """Drop bookkeeping older than tick ``before`` (keeping each agent's latest)."""
         if self.impairment is not None:
             self.impairment.forget(before)
         self.arrived = {a for a in self.arrived if a[1] >= before}

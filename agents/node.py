@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
-import gc
 import logging
 import os
 import time
@@ -137,6 +136,10 @@ class AgentProcess:
         make_agent: builds an agent from the run's configuration.
         checkpoint_dir: where each agent's learning state is saved, and resumed from on a
             rejoin (None: no checkpoints).
+
+    Attributes:
+        set_up: set once the run's configuration came and the hosted agents are made:
+            what the setup made lives as long as the run.
     """
 
     def __init__(self, transport: Transport, run: str, ids: Sequence[int],
@@ -162,7 +165,7 @@ class AgentProcess:
         self._sent = (0, 0, 0)  # published, their bytes, peer messages received
         self._cpu_mark = process_cpu_s()
         self._present: set[int] = set()
-        self._info_ready = asyncio.Event()
+        self._info_ready = self.set_up = asyncio.Event()
         self._acting: list[tuple[Agent, Call, asyncio.Future[Decision]]] = []
         self._obs: dict[int, asyncio.Queue[Observation]] = {i: asyncio.Queue() for i in self.ids}
         self._done = asyncio.Event()
@@ -189,7 +192,7 @@ class AgentProcess:
         present = set(await self.t.present_tokens(self.keys.alive_agents))
         taken = [i for i in self.ids if self.keys.alive_agent(i) in present]
         if taken:
-            raise BadAssignment(f"decoys {taken} already run in run {self.keys.run} "
+            raise BadAssignment(f"agents {taken} already run in run {self.keys.run} "
                                 f"(another process holds their tokens): give each process "
                                 f"its own --id")
         worlds = self.t.watch_tokens(Keys.any_world())
@@ -303,7 +306,6 @@ class AgentProcess:
         self.info = msg
         self._peers = self.t.subscribe(*self._peer_keys(msg.n_agents))
         self._info_ready.set()
-        gc.freeze()  # the setup lives for the whole run: a full collection never scans it
 
     def _peer_keys(self, n: int) -> list[str]:
         """The keys on which the hosted agents' peers send: in a static topology only those
@@ -511,14 +513,14 @@ class AgentProcess:
                 return
             if self.info is None and others:
                 raise WrongRun(f"no world of run {self.keys.run!r} here; the world reached "
-                               f"serves run(s) {sorted(others)}: give the decoys that "
+                               f"serves run(s) {sorted(others)}: give the agents that "
                                f"world's --run-id")
             if self.info is None:
-                log.warning("decoys %s of run %s wait for the world (nothing heard of it yet)",
+                log.warning("agents %s of run %s wait for the world (nothing heard of it yet)",
                             self.ids, self.keys.run)
             else:
                 missing = sorted(set(range(self.info.n_agents)) - self._present)
-                log.warning("decoys %s of run %s wait for decoys %s to join", self.ids,
+                log.warning("agents %s of run %s wait for agents %s to join", self.ids,
                             self.keys.run, missing)
 
     async def _wait_peers(self, box: Inbox, tick: int) -> int:

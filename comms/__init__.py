@@ -1,3 +1,3 @@
-"""Messages, keys and transports between the world and the decoys."""
+"""Messages, keys and transports between the world and the agents."""
 
 __all__: list[str] = []

@@ -9,12 +9,12 @@ key                                         message                             
 ``decoynet/v1/<run>/world/info``            :class:`~comms.messages.Info`       world
 ``decoynet/v1/<run>/world/control``         ``Start``, ``EpisodeEnd``,          world
                                             ``Shutdown``
-``decoynet/v1/<run>/world/obs/<i>``         ``Observation`` for decoy i         world
-``decoynet/v1/<run>/agent/<i>/state``       ``AgentState`` of decoy i           decoy i
-``decoynet/v1/<run>/agent/<i>/action``      ``Action`` of decoy i               decoy i
+``decoynet/v1/<run>/world/obs/<i>``         ``Observation`` for agent i         world
+``decoynet/v1/<run>/agent/<i>/state``       ``AgentState`` of agent i           agent i
+``decoynet/v1/<run>/agent/<i>/action``      ``Action`` of agent i               agent i
 ``decoynet/v1/<run>/alive/world``           liveliness token                    world
-``decoynet/v1/<run>/alive/agent/<i>``       liveliness token: subscribed        decoy i
-``decoynet/v1/<run>/ready/agent/<i>``       liveliness token: saw its peers     decoy i
+``decoynet/v1/<run>/alive/agent/<i>``       liveliness token: subscribed        agent i
+``decoynet/v1/<run>/ready/agent/<i>``       liveliness token: saw its peers     agent i
 ==========================================  ==================================  ===========
 """
 
@@ -115,7 +115,7 @@ class Keys:
 
     @staticmethod
     def any_world() -> str:
-        """The world token of every run (to tell a decoy of one run that it reached
+        """The world token of every run (to tell an agent of one run that it reached
         another's world)."""
         return f"{PREFIX}/*/alive/world"
 

@@ -65,7 +65,7 @@ class LinkParams(BaseModel):
 
 
 class LinkOverride(BaseModel):
-    """Settings for the links ``src → dst`` (``None``: every decoy on that side)."""
+    """Settings for the links ``src → dst`` (``None``: every agent on that side)."""
 
     model_config = ConfigDict(frozen=True, extra="forbid")
 
@@ -89,9 +89,9 @@ class LinkEventSpec(BaseModel):
     at_s: float | None = Field(None, ge=0.0)
     src: int | None = Field(None, ge=0, description="link_*: sender (None: any)")
     dst: int | None = Field(None, ge=0, description="link_*: receiver (None: any)")
-    agent: int | None = Field(None, ge=0, description="agent_*: the decoy")
+    agent: int | None = Field(None, ge=0, description="agent_*: the agent")
     groups: dict[str, list[int]] = Field(
-        default_factory=dict, description="partition: named groups of decoys"
+        default_factory=dict, description="partition: named groups of agents"
     )
     params: dict[str, Any] = Field(default_factory=dict, description="set: new link settings")
 

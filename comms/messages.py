@@ -37,7 +37,7 @@ SchemaName = Annotated[str, Meta(pattern=r"^[A-Za-z0-9_.:-]{1,128}$")]
 Amount = Annotated[float, Meta(ge=0.0, le=_FLOAT_MAX)]
 Positive = Annotated[float, Meta(gt=0.0, le=_FLOAT_MAX)]
 
-#: What a decoy counts of one incoming link per episode: the columns of a
+#: What an agent counts of one incoming link per episode: the columns of a
 #: :class:`LinkReport` row after the sender, and of ``links_*`` in every results table.
 LINK_COUNTS: tuple[str, ...] = ("sent", "delivered", "dropped", "duplicated", "delayed")
 
@@ -62,7 +62,7 @@ class Tagged(_Message, frozen=True, kw_only=True):
 
 
 class Info(_Message, frozen=True, kw_only=True, tag="info"):
-    """The run's configuration, published by the world whenever a decoy appears."""
+    """The run's configuration, published by the world whenever an agent appears."""
 
     kind: ClassVar[str] = "info"
     run: str

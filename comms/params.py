@@ -13,15 +13,15 @@ from comms.topology import TopologyParams
 
 
 class RuntimeParams(BaseModel):
-    """How the world and the decoys pace a networked run.
+    """How the world and the agents pace a networked run.
 
-    In lock-step mode (the default) the world publishes tick t, waits for every decoy's
-    action for tick t up to ``action_deadline_s``, then steps; a decoy waits for the other
-    decoys' states for tick t up to ``peer_deadline_s``; every ``resend_after_s`` of that
-    wait the world republishes the observations of the decoys it waits for and asks every
-    decoy to send again what it sent for tick t (a lost message is recovered, and counted).
+    In lock-step mode (the default) the world publishes tick t, waits for every agent's
+    action for tick t up to ``action_deadline_s``, then steps; an agent waits for the other
+    agents' states for tick t up to ``peer_deadline_s``; every ``resend_after_s`` of that
+    wait the world republishes the observations of the agents it waits for and asks every
+    agent to send again what it sent for tick t (a lost message is recovered, and counted).
     In real-time mode the world ticks every ``Δt / speed`` seconds of wall clock whatever
-    the decoys do.
+    the agents do.
     """
 
     model_config = ConfigDict(frozen=True, extra="forbid")
@@ -32,20 +32,20 @@ class RuntimeParams(BaseModel):
         1.0, gt=0.0, le=3600.0, description="lock-step: how long the world waits for actions"
     )
     peer_deadline_s: float = Field(
-        1.0, gt=0.0, le=3600.0, description="how long a decoy waits for the others' states"
+        1.0, gt=0.0, le=3600.0, description="how long an agent waits for the others' states"
     )
     leave_timeout_s: float = Field(
-        5.0, gt=0.0, description="how long the world waits for the decoys to leave at the end"
+        5.0, gt=0.0, description="how long the world waits for the agents to leave at the end"
     )
     rejoin: Literal["checkpoint", "fresh"] = Field(
-        "checkpoint", description="a restarted decoy resumes its saved regrets, or starts anew"
+        "checkpoint", description="a restarted agent resumes its saved regrets, or starts anew"
     )
-    checkpoint_every: int = Field(10, ge=1, description="ticks between a decoy's checkpoints")
+    checkpoint_every: int = Field(10, ge=1, description="ticks between an agent's checkpoints")
     resend_after_s: float = Field(
         0.25, gt=0.0, le=3600.0, description="lock-step: how long the world waits for an "
-        "action before it asks the decoys to send again what a lost message carried")
+        "action before it asks the agents to send again what a lost message carried")
     ready_timeout_s: float = Field(
-        60.0, gt=0.0, description="how long the world waits for every decoy to be ready"
+        60.0, gt=0.0, description="how long the world waits for every agent to be ready"
     )
     agent_errors: Literal["stop", "continue"] = Field(
         "stop", description="an agent process that dies of an error in the scenario's code "

@@ -1,5 +1,5 @@
 """Credentials for a secured run: a CA, one certificate per role, Zenoh configs with mTLS
-and access control, so that decoy i may publish only on its own keys and the world only
+and access control, so that agent i may publish only on its own keys and the world only
 on the world's, and a process without a certificate of the run's CA cannot join.
 
 ``decoynet secure init DIR --run-id R --agents N`` writes::
@@ -10,7 +10,7 @@ on the world's, and a process without a certificate of the run's CA cannot join.
 
 A role's certificate common name is the role; Zenoh matches it to the access-control
 subjects. Every process applies the same rules to what it receives: a put or a token is
-accepted from decoy i only on ``agent/i/**``, ``alive/agent/i`` and ``ready/agent/i``;
+accepted from agent i only on ``agent/i/**``, ``alive/agent/i`` and ``ready/agent/i``;
 from the world only on ``world/**`` and ``alive/world``; the world's session, the run's
 router, forwards what it accepted (as the ``router`` role, the launcher's, may); the
 watcher may only subscribe.
@@ -31,7 +31,7 @@ ROLES_FIXED = ("world", "router", "watcher")
 
 
 def roles(n_agents: int) -> list[str]:
-    """Every role of a run with ``n_agents`` decoys."""
+    """Every role of a run with ``n_agents`` agents."""
     return [*ROLES_FIXED, *(f"agent-{i}" for i in range(n_agents))]
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import re
 from pathlib import Path
 from typing import Annotated, Literal
@@ -16,6 +17,20 @@ _ENDPOINT = re.compile(r"^(tcp|udp|tls|quic|ws|unixsock-stream)/\S+$")
 #: The largest message a session accepts, in bytes: by default the codec's own limit, far
 #: above the largest message a run sends (the run's configuration, a few kB).
 MessageLimit = Annotated[int, Field(ge=4096, le=MAX_PAYLOAD_BYTES)]
+
+#: Zenoh's runtime on one thread, which hands its work to the application's: a process of
+#: decoynet handles a few small messages per tick, and every hand-off between threads, or
+#: between the two cores of a small machine, costs more than the message itself.
+ONE_THREAD_RUNTIME = ("(rx:(handover:app),acc:(handover:app),tx:(handover:app),"
+                      "net:(handover:app),app:(worker_threads:1))")
+
+
+def use_one_thread_runtime() -> None:
+    """Run Zenoh's runtime on one thread in this process and the processes it starts
+    (:data:`ONE_THREAD_RUNTIME`; an explicit ``ZENOH_RUNTIME`` wins). For a process's
+    entry point, before ``zenoh`` is imported: Zenoh reads it once."""
+    os.environ.setdefault("ZENOH_RUNTIME", ONE_THREAD_RUNTIME)
+
 
 #: How a process joins the Zenoh network.
 Mode = Literal["peer", "client", "router"]

@@ -1,6 +1,6 @@
 """Communication topologies of the agent-to-agent network, as adjacency matrices.
 
-``adjacency(...)[i, j]`` is True when decoy i's messages reach decoy j (the directed link
+``adjacency(...)[i, j]`` is True when agent i's messages reach agent j (the directed link
 i → j). The paper assumes the complete undirected graph (its Remark 3); every other
 topology here is ours. Range-limited links are decided per tick from positions by
 :func:`in_range`.
@@ -31,9 +31,9 @@ class TopologyParams(BaseModel):
 
     Attributes:
         name: ``complete`` (the paper's), ``ring``, ``line``, ``star`` (hub 0), ``grid``
-            (rows × columns, row-major), ``k_regular`` (each decoy linked to its ``k``
+            (rows × columns, row-major), ``k_regular`` (each agent linked to its ``k``
             nearest indices on a ring), ``erdos_renyi`` (G(n, p), seeded), ``range``
-            (links between decoys within ``radius_m`` of each other, recomputed every
+            (links between agents within ``radius_m`` of each other, recomputed every
             tick), or ``file`` (an edge list).
         directed: for the random and file graphs, whether edges are one-way.
     """
@@ -42,7 +42,7 @@ class TopologyParams(BaseModel):
 
     name: TopologyName = "complete"
     directed: bool = False
-    k: int = Field(2, ge=1, description="k_regular: neighbours per decoy (even: k/2 a side)")
+    k: int = Field(2, ge=1, description="k_regular: neighbours per agent (even: k/2 a side)")
     p: float = Field(0.5, ge=0.0, le=1.0, description="erdos_renyi: edge probability")
     seed: int | None = Field(None, description="erdos_renyi: graph seed (None: the run's)")
     columns: int | None = Field(None, ge=1, description="grid: columns (None: ≈√N)")
@@ -57,7 +57,7 @@ class TopologyParams(BaseModel):
         return self
 
     def inlined(self) -> TopologyParams:
-        """This topology with an edge-list file read in, for decoys on other machines."""
+        """This topology with an edge-list file read in, for agents on other machines."""
         if self.name != "file" or self.edges is not None or self.file is None:
             return self
         try:
@@ -77,7 +77,7 @@ def _symmetric(adj: Adjacency) -> Adjacency:
 
 
 def builtin(params: TopologyParams, n: int, seed: int = 0) -> Adjacency:
-    """The adjacency of a built-in topology for ``n`` decoys (``range``: all links)."""
+    """The adjacency of a built-in topology for ``n`` agents (``range``: all links)."""
     adj = np.zeros((n, n), dtype=bool)
     idx = np.arange(n)
     name = params.name
@@ -168,7 +168,7 @@ def parse_edge_list(
 def adjacency(
     params: TopologyParams, n: int, seed: int = 0
 ) -> tuple[Adjacency, dict[tuple[int, int], dict[str, Any]]]:
-    """The adjacency of ``params`` for ``n`` decoys, and per-link settings from a file."""
+    """The adjacency of ``params`` for ``n`` agents, and per-link settings from a file."""
     if params.name == "file":
         inline = params.inlined()
         assert inline.edges is not None
@@ -177,5 +177,5 @@ def adjacency(
 
 
 def in_range(a: NDArray[np.float64], b: NDArray[np.float64], radius_m: float) -> bool:
-    """Whether two decoy positions are within ``radius_m``."""
+    """Whether two agent positions are within ``radius_m``."""
     return bool(math.hypot(float(a[0] - b[0]), float(a[1] - b[1])) <= radius_m)

@@ -152,7 +152,7 @@ class Token(Protocol):
 
 
 class Transport(Protocol):
-    """What the world and the decoys need from a network."""
+    """What the world and the agents need from a network."""
 
     published: int
     published_bytes: int

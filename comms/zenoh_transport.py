@@ -6,10 +6,9 @@ link). Publishers are declared once per key and reused; every subscriber, token 
 session itself are undeclared on every exit path, since a callable subscriber left alive
 at interpreter exit hangs the process.
 
-Zenoh's own runtime runs on one thread that also calls the callbacks
-(:data:`ONE_THREAD_RUNTIME`, unless ``ZENOH_RUNTIME`` is already set): a process of
-decoynet handles a few small messages per tick, and every hand-off between threads, or
-between the two cores of a small machine, costs more than the message itself.
+decoynet's processes run Zenoh's own runtime on one thread that also calls the callbacks
+(:func:`comms.session.use_one_thread_runtime`, at their entry points, before this module
+is imported); a library user's process keeps Zenoh's default.
 """
 
 from __future__ import annotations
@@ -18,23 +17,16 @@ import asyncio
 import contextlib
 import json
 import logging
-import os
 import re
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 from typing import Any
 
+import zenoh
+
 from comms.errors import TransportError
 from comms.session import SessionConfig
 from comms.transport import DEFAULT_QUEUE, Delivery, Subscription
-
-#: Zenoh's runtime on one thread, which hands its work to the application's (read before
-#: ``zenoh`` is imported; an explicit ``ZENOH_RUNTIME`` wins).
-ONE_THREAD_RUNTIME = ("(rx:(handover:app),acc:(handover:app),tx:(handover:app),"
-                      "net:(handover:app),app:(worker_threads:1))")
-os.environ.setdefault("ZENOH_RUNTIME", ONE_THREAD_RUNTIME)
-
-import zenoh  # noqa: E402  (after the runtime's setting)
 
 log = logging.getLogger(__name__)
 

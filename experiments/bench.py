@@ -321,7 +321,7 @@ STATIC_TOPOLOGIES = ("complete", "ring", "line", "star", "grid", "k_regular", "e
 
 def _deliveries(result_world: dict[str, Any], ticks: int) -> dict[str, float]:
     traffic = result_world.get("traffic", {})
-    return {"peer": traffic.get("decoys_received", 0) / ticks,
+    return {"peer": traffic.get("agents_received", 0) / ticks,
             "world": (traffic.get("world_published", 0)
                       + traffic.get("world_received", 0)) / ticks}
 
@@ -439,18 +439,18 @@ async def launched(cfg: ExperimentConfig, agents_per_process: int = 1) -> dict[s
     ep = result.world["episodes"][0]
     ticks = ep["ticks"]
     traffic = result.world.get("traffic", {})
-    msgs = traffic.get("world_published", 0) + traffic.get("decoys_published", 0)
-    size = traffic.get("world_published_bytes", 0) + traffic.get("decoys_published_bytes", 0)
+    msgs = traffic.get("world_published", 0) + traffic.get("agents_published", 0)
+    size = traffic.get("world_published_bytes", 0) + traffic.get("agents_published_bytes", 0)
     out = {"n_agents": n_agents, "agents_per_process": agents_per_process, "ticks": ticks,
            "wall_s": ep["wall_s"], "ticks_per_s": ticks / ep["wall_s"],
            "tick_ms": 1e3 * ep["wall_s"] / ticks, "late_actions": ep["late_actions"],
            "msgs_per_tick": msgs / ticks, "bytes_per_tick": size / ticks,
            "peak_rss_mib": max(traffic.get("world_peak_rss_mib", 0.0),
-                               traffic.get("decoy_peak_rss_mib", 0.0)),
+                               traffic.get("agent_peak_rss_mib", 0.0)),
            "world_cpu_ms_per_tick": 1e3 * traffic.get("world_cpu_s", 0.0) / ticks,
-           "agent_cpu_ms_per_tick": 1e3 * traffic.get("decoys_cpu_s", 0.0) / ticks / n_agents,
+           "agent_cpu_ms_per_tick": 1e3 * traffic.get("agents_cpu_s", 0.0) / ticks / n_agents,
            "cpu_ms_per_tick": 1e3 * (traffic.get("world_cpu_s", 0.0)
-                                     + traffic.get("decoys_cpu_s", 0.0)) / ticks}
+                                     + traffic.get("agents_cpu_s", 0.0)) / ticks}
     if cfg.runtime.realtime:
         jitter = np.asarray(result.world.get("tick_jitter_ms", [0.0]))
         out.update(speedup=cfg.runtime.speed, jitter_p50_ms=float(np.percentile(jitter, 50)),

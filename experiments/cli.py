@@ -10,21 +10,27 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, get_args
 
-from comms import loop as event_loop
-from comms.errors import DecoynetError, ScenarioFailed
-from comms.loop import EventLoop
-from comms.session import Mode
-from comms.topology import TopologyName
-from experiments.config import (
+from comms.session import use_one_thread_runtime
+
+# The command line is a process's entry point: its Zenoh runtime is set here, before zenoh
+# is first imported, and every process it starts inherits it.
+use_one_thread_runtime()
+
+from comms import loop as event_loop  # noqa: E402
+from comms.errors import DecoynetError, ScenarioFailed  # noqa: E402
+from comms.loop import EventLoop  # noqa: E402
+from comms.session import Mode  # noqa: E402
+from comms.topology import TopologyName  # noqa: E402
+from experiments.config import (  # noqa: E402
     PAPER_SCHEMES,
     SCHEMES,
     ExperimentConfig,
     load_config,
     scheme_of,
 )
-from experiments.errors import ExperimentError
-from experiments.executors import ExecutorName
-from experiments.processes import SCENARIO_EXIT, ChildFailed, RestartPolicy
+from experiments.errors import ExperimentError  # noqa: E402
+from experiments.executors import ExecutorName  # noqa: E402
+from experiments.processes import SCENARIO_EXIT, ChildFailed, RestartPolicy  # noqa: E402
 
 log = logging.getLogger(__name__)
 
@@ -544,8 +550,10 @@ def _cmd_agent(args: argparse.Namespace) -> int:
 
 def _print_metrics(episodes: list[dict[str, Any]], cfg: ExperimentConfig) -> None:
     """One line per episode with the scenario's metrics, then its notes."""
-    names = list(cfg.plugin.metric_names) or (list(episodes[0]) if episodes else [])
-    print(f"{'episode':>7} " + " ".join(f"{n:>20}" for n in names))
+    names = [n for n in cfg.plugin.metric_names or (episodes[0] if episodes else ())
+             if n != "episode"]
+    if episodes:
+        print(f"{'episode':>7} " + " ".join(f"{n:>20}" for n in names))
     for k, e in enumerate(episodes):
         print(f"{k:>7} " + " ".join(f"{_fmt(e.get(n)):>20}" for n in names))
     notes = cfg.plugin.notes

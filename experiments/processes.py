@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import gc
 import json
 import logging
 import os
@@ -64,12 +65,12 @@ log = logging.getLogger(__name__)
 
 #: The launcher runs on asyncio's own loop: it puts its children in one process group,
 #: which uvloop's subprocess API cannot do. It is off every tick's path (the world and the
-#: decoys exchange their messages directly), so its loop costs a run nothing.
+#: agents exchange their messages directly), so its loop costs a run nothing.
 LAUNCHER_LOOP: EventLoop = "asyncio"
 T = TypeVar("T")
 
 
-#: What the launcher does when a decoy process fails.
+#: What the launcher does when an agent process fails.
 RestartPolicy = Literal["never", "on-failure"]
 
 #: The exit status of a command whose scenario's own code raised (decoynet's own clear
@@ -182,6 +183,23 @@ def make_agent(info: Info, agent: int) -> Agent:
         return plugin.agent(world, learner, agent)
 
 
+async def frozen_once_set_up(set_up: asyncio.Event, serving: Awaitable[T]) -> T:
+    """Await ``serving``; once ``set_up`` is set, freeze what this process made so far out
+    of the garbage collector's sight (it lives for the whole run: a full collection then
+    never pauses a tick for long). For a process's entry point only: the freeze is the
+    whole process's."""
+
+    async def freeze() -> None:
+        await set_up.wait()
+        gc.freeze()
+
+    freezer = asyncio.ensure_future(freeze())
+    try:
+        return await serving
+    finally:
+        freezer.cancel()
+
+
 async def world_process(
     cfg: ExperimentConfig, run: str, session: SessionConfig, out: Path | None
 ) -> LaunchResult:
@@ -199,7 +217,7 @@ async def world_process(
     try:
         async with ZenohTransport.open(session) as transport:
             node = world_node(cfg, run, transport, out)
-            report = await node.serve()
+            report = await frozen_once_set_up(node.set_up, node.serve())
             status = "complete" if report.complete else "incomplete"
     except (asyncio.CancelledError, KeyboardInterrupt):
         status = "interrupted"
@@ -222,7 +240,8 @@ async def agent_process(run: str, ids: Sequence[int], session: SessionConfig,
                         checkpoint_dir: Path | None = None) -> dict[str, Any]:
     """``decoynet agent``: host agents ``ids`` until the world shuts the run down."""
     async with ZenohTransport.open(session) as transport:
-        stats = await AgentProcess(transport, run, ids, make_agent, checkpoint_dir).serve()
+        agents = AgentProcess(transport, run, ids, make_agent, checkpoint_dir)
+        stats = await frozen_once_set_up(agents.set_up, agents.serve())
     return {"rejected": dict(stats.rejected), "stale_peer_ticks": stats.stale_peer_ticks,
             "episodes": stats.episodes, "acts_together": dict(stats.acts_together)}
 
@@ -275,7 +294,7 @@ def _tail(path: Path, lines: int = 15) -> str:
 
 
 async def launch(cfg: ExperimentConfig, opts: LaunchOptions) -> LaunchResult:
-    """Run ``cfg`` as a world process and decoy processes over Zenoh on this machine."""
+    """Run ``cfg`` as a world process and agent processes over Zenoh on this machine."""
     run_id = opts.run_id or new_run_id()
     out = opts.out
     proto = "tls" if opts.secure else "tcp"
@@ -290,7 +309,7 @@ async def launch(cfg: ExperimentConfig, opts: LaunchOptions) -> LaunchResult:
     n = cfg.n_agents
     k = max(1, opts.agents_per_process)
     if opts.secure is not None and k > 1:
-        raise ExperimentError("--secure gives each decoy its own certificate: use one decoy "
+        raise ExperimentError("--secure gives each agent its own certificate: use one agent "
                               "per process (--agents-per-process 1)")
     # Short tries: the launcher never waits long for a session that is no longer needed.
     follower = SessionConfig(mode="client", connect=(endpoint,), connect_timeout_s=1.0)
@@ -321,7 +340,7 @@ async def launch(cfg: ExperimentConfig, opts: LaunchOptions) -> LaunchResult:
             await children.spawn(role)
         progress = None
         if opts.on_progress:
-            opts.on_progress(f"run {run_id}: world + {len(groups)} decoy process(es) on "
+            opts.on_progress(f"run {run_id}: world + {len(groups)} agent process(es) on "
                              f"{endpoint}")
             progress = asyncio.create_task(
                 _report_progress(follower, run_id, cfg.episodes, opts.on_progress),
@@ -440,15 +459,15 @@ class _Children:
                    {"launcher": os.getpid(), **{r: p.pid for r, p in self.procs.items()}})
 
     async def supervise(self) -> None:
-        """Wait for the world; restart or record failed decoys; a failed world is fatal."""
+        """Wait for the world; restart or record failed agents; a failed world is fatal."""
         waits = {asyncio.ensure_future(p.wait()): role for role, p in self.procs.items()}
         world_done = False
         while waits:
             timeout = self.opts.child_grace_s if world_done else None
             done, _ = await asyncio.wait(waits, timeout=timeout,
                                          return_when=asyncio.FIRST_COMPLETED)
-            if not done:  # the world finished but some decoys linger
-                log.warning("decoy processes still running %.1f s after the world ended",
+            if not done:  # the world finished but some agents linger
+                log.warning("agent processes still running %.1f s after the world ended",
                             self.opts.child_grace_s)
                 break
             for fut in done:
@@ -457,7 +476,7 @@ class _Children:
                     if rc == SCENARIO_EXIT:
                         self.stopped = _cause(self.log(role))
                     if rc != 0:
-                        # The decoys notice by themselves and stop with their own error;
+                        # The agents notice by themselves and stop with their own error;
                         # give them the time to before the launcher stops them.
                         if waits:
                             await asyncio.wait(waits, timeout=self.opts.child_grace_s)
@@ -532,13 +551,13 @@ async def _print_progress(control: Subscription, episodes: int,
 
 
 def health_warning(late: int, actions: int) -> str | None:
-    """A warning when more than 1 % of the actions were late: the decoys then played on
+    """A warning when more than 1 % of the actions were late: the agents then played on
     a network other than the one configured."""
     if actions == 0 or late <= 0.01 * actions:
         return None
     return (f"  warning: {late} of {actions} actions ({100 * late / actions:.0f} %) missed "
-            f"their tick: the decoys did not keep up, so the network they saw is not the one "
-            f"configured (slow the run down: a lower --speed, lock-step, or fewer decoys per "
+            f"their tick: the agents did not keep up, so the network they saw is not the one "
+            f"configured (slow the run down: a lower --speed, lock-step, or fewer agents per "
             f"core)")
 
 
@@ -566,15 +585,17 @@ def _collect(cfg: ExperimentConfig, result: LaunchResult, out: Path) -> LaunchRe
         return result
     measure = cfg.plugin.metrics
     # Only the episodes played to their end: a run stopped in the middle of one leaves
-    # its first ticks in the trace, but they are no episode of the scenario.
-    ended = sum(bool(e.get("complete")) for e in result.world.get("episodes", []))
+    # its first ticks in the trace, but they are no episode of the scenario. A scenario
+    # without metrics gets what the world knows of each: its ticks, late actions and time.
+    played = [e for e in result.world.get("episodes", []) if e.get("complete")]
     try:
-        measured = [] if measure is None else measure(cfg.world, cfg.learner, trace_path,
-                                                      cfg.seed)
+        measured = ([{k: e[k] for k in ("episode", "ticks", "late_actions", "wall_s")}
+                     for e in played] if measure is None
+                    else measure(cfg.world, cfg.learner, trace_path, cfg.seed))
     except ValueError as exc:
         log.warning("no metrics: %s", exc)
         return result
-    result.episodes = measured[:ended]
+    result.episodes = measured[:len(played)]
     write_json(out / "metrics.json", run_json(cfg, result))
     return result
 

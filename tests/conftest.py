@@ -7,6 +7,11 @@ import socket
 
 import pytest
 
+from comms.session import use_one_thread_runtime
+
+# The test process runs Zenoh as decoynet's own processes do (their entry point sets it).
+use_one_thread_runtime()
+
 
 def _free_port() -> int:
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
-import gc
 import logging
 import time
 from collections import Counter
@@ -68,12 +67,12 @@ PROGRESS_EVERY_S = 2.0
 #: How soon, in seconds, it says so after refusing an action for a reason not said yet.
 REFUSAL_NEWS_S = 0.25
 
-#: How often a world that waits for its decoys says which it waits for.
+#: How often a world that waits for its agents says which it waits for.
 READY_REMINDER_S = 5.0
 
 
 class NotReady(DecoynetError, TimeoutError):
-    """Not every decoy became ready in time."""
+    """Not every agent became ready in time."""
 
 
 class TeamGone(DecoynetError, RuntimeError):
@@ -114,12 +113,12 @@ class WorldReport:
     by_pair: dict[str, dict[str, int]] = field(default_factory=dict)
     outages: list[dict[str, Any]] = field(default_factory=list)
     resends: list[dict[str, Any]] = field(default_factory=list)  # lock-step: asked again
-    rejected_by_decoys: Counter[str] = field(default_factory=Counter)
-    decoy_published: int = 0
-    decoy_published_bytes: int = 0
-    decoy_peak_rss_mib: float = 0.0
-    decoy_cpu_s: float = 0.0
-    decoy_received: int = 0
+    rejected_by_agents: Counter[str] = field(default_factory=Counter)
+    agent_published: int = 0
+    agent_published_bytes: int = 0
+    agent_peak_rss_mib: float = 0.0
+    agent_cpu_s: float = 0.0
+    agent_received: int = 0
     decoy_rss_mib: dict[str, list[float]] = field(default_factory=dict)  # by process
     world_received: int = 0
     world_published: int = 0
@@ -129,7 +128,7 @@ class WorldReport:
 
     def as_dict(self) -> dict[str, Any]:
         """A JSON-ready summary."""
-        refused = self.rejected + self.rejected_by_decoys
+        refused = self.rejected + self.rejected_by_agents
         return {
             "complete": self.complete,
             "stopped": self.stopped,
@@ -138,10 +137,10 @@ class WorldReport:
             "late_or_early": {k: v for k, v in refused.items() if k in TIMING_REASONS},
             "rejected_by_world": dict(self.rejected),
             "rejected_examples": self.rejected_examples,
-            "rejected_by_decoys": dict(self.rejected_by_decoys),
+            "rejected_by_agents": dict(self.rejected_by_agents),
             "outages": self.outages,
             "resends": self.resends,
-            # None, not zeros, when no decoy reported its links (an interrupted run).
+            # None, not zeros, when no agent reported its links (an interrupted run).
             "links": self.link_totals() if self.by_pair else None,
             "links_by_pair": self.by_pair,
             "tick_jitter_ms": self.tick_jitter_ms,
@@ -150,14 +149,14 @@ class WorldReport:
             "traffic": {
                 "world_published": self.world_published,
                 "world_published_bytes": self.world_published_bytes,
-                "decoys_published": self.decoy_published,
-                "decoys_published_bytes": self.decoy_published_bytes,
+                "agents_published": self.agent_published,
+                "agents_published_bytes": self.agent_published_bytes,
                 "world_peak_rss_mib": self.world_peak_rss_mib,
-                "decoy_peak_rss_mib": self.decoy_peak_rss_mib,
+                "agent_peak_rss_mib": self.agent_peak_rss_mib,
                 "world_cpu_s": sum(e.cpu_s for e in self.episodes),
-                "decoys_cpu_s": self.decoy_cpu_s,
+                "agents_cpu_s": self.agent_cpu_s,
                 "world_received": self.world_received,
-                "decoys_received": self.decoy_received,
+                "agents_received": self.agent_received,
             },
         }
 
@@ -166,13 +165,13 @@ class WorldReport:
         return {k: sum(v[k] for v in self.by_pair.values()) for k in LINK_COUNTS}
 
     def add_links(self, report: LinkReport) -> None:
-        """Add one decoy's counts of its incoming links, and what its process refused."""
-        self.rejected_by_decoys.update(report.rejected)
-        self.decoy_published += report.published
-        self.decoy_published_bytes += report.published_bytes
-        self.decoy_peak_rss_mib = max(self.decoy_peak_rss_mib, report.peak_rss_mib)
-        self.decoy_cpu_s += report.cpu_s
-        self.decoy_received += report.received
+        """Add one agent's counts of its incoming links, and what its process refused."""
+        self.rejected_by_agents.update(report.rejected)
+        self.agent_published += report.published
+        self.agent_published_bytes += report.published_bytes
+        self.agent_peak_rss_mib = max(self.agent_peak_rss_mib, report.peak_rss_mib)
+        self.agent_cpu_s += report.cpu_s
+        self.agent_received += report.received
         if report.rss_mib > 0.0:  # the first agent of each process reports its memory
             self.decoy_rss_mib.setdefault(f"agent-{report.agent}", []).append(report.rss_mib)
         for src, *counts in report.rows:
@@ -190,6 +189,10 @@ class WorldNode:
         info: the run's configuration, announced to every agent that appears.
         runtime: lock-step or real time, and the deadlines.
         trace: where each tick is recorded (None: nowhere).
+
+    Attributes:
+        set_up: set once every agent is ready, before the first episode: what the setup
+            made lives as long as the run.
     """
 
     def __init__(self, transport: Transport, world: World, info: Info,
@@ -214,6 +217,7 @@ class WorldNode:
         self._told: Counter[Hashable] = Counter()  # refusals logged, by sender, reason
         self._refusal_news = False  # a reason of refusal not yet said in a progress
         self._all_left = asyncio.Event()
+        self.set_up = asyncio.Event()
         self._someone_back = asyncio.Event()
         self._link_report = asyncio.Event()
         self._reported: dict[int, set[int]] = {}
@@ -224,7 +228,7 @@ class WorldNode:
     async def serve(self) -> WorldReport:
         """Run the handshake and every episode; publish the shutdown on every exit path.
 
-        After the shutdown the world waits (briefly) for the decoys to leave, so that none
+        After the shutdown the world waits (briefly) for the agents to leave, so that none
         of them sees the world go before it has heard that the run is over.
         """
         n = self.n_agents
@@ -238,9 +242,7 @@ class WorldNode:
             counter = tg.create_task(self._count_links(reports), name="world-links")
             try:
                 await self._wait_ready(ready, n)
-                # What the setup made lives for the whole run: out of the collector's
-                # sight, so that a full collection never pauses a tick for long.
-                gc.freeze()
+                self.set_up.set()
                 for e in range(self.n_episodes):
                     await self._episode(e)
                 self.report.complete = True
@@ -254,7 +256,7 @@ class WorldNode:
                                                    else "interrupted"),
                 )))
                 if self.report.complete:
-                    # Every decoy still here reports its links for the last episode before
+                    # Every agent still here reports its links for the last episode before
                     # it leaves; its report and its leaving travel separately, so wait for
                     # both.
                     last = self.n_episodes - 1
@@ -281,7 +283,7 @@ class WorldNode:
             if idx is None or idx >= self.n_agents:  # no agent of this run
                 continue
             if d.alive:
-                log.info("decoy token %s: announcing the run", d.key)
+                log.info("agent token %s: announcing the run", d.key)
                 self._present.add(idx)
                 self._all_left.clear()
                 self._someone_back.set()
@@ -294,7 +296,7 @@ class WorldNode:
                 if not self._present:
                     self._all_left.set()
                 if self._now_episode >= 0 and not self.report.complete:
-                    log.warning("decoy %d left at episode %d tick %d", idx,
+                    log.warning("agent %d left at episode %d tick %d", idx,
                                 self._now_episode, self._now_tick)
                     self.report.outages.append({
                         "agent": idx, "episode": self._now_episode,
@@ -323,13 +325,13 @@ class WorldNode:
             self._link_report.set()
 
     async def _wait_ready(self, ready: Subscription, n: int) -> None:
-        """Wait for every decoy's ready token; say every few seconds which are missing and
+        """Wait for every agent's ready token; say every few seconds which are missing and
         why, and name them when the wait times out."""
         seen: set[int] = set()
         deadline = clock() + self.runtime.ready_timeout_s
         while len(seen) < n:
             if clock() >= deadline:
-                raise NotReady(f"not every decoy was ready after "
+                raise NotReady(f"not every agent was ready after "
                                f"{self.runtime.ready_timeout_s} s: {self._why_not(seen, n)}")
             try:
                 async with asyncio.timeout(min(READY_REMINDER_S, deadline - clock())):
@@ -339,22 +341,22 @@ class WorldNode:
                         if idx is not None and idx < n:
                             (seen.add if d.alive else seen.discard)(idx)
             except TimeoutError:
-                log.warning("run %s waits for its decoys: %s", self.keys.run,
+                log.warning("run %s waits for its agents: %s", self.keys.run,
                             self._why_not(seen, n))
-        log.info("all %d decoys ready", n)
+        log.info("all %d agents ready", n)
 
     def _why_not(self, ready: set[int], n: int) -> str:
-        """Which decoys are not ready, and what the world last heard of each."""
+        """Which agents are not ready, and what the world last heard of each."""
         never = sorted(set(range(n)) - self._present - ready)
         waiting = sorted(self._present - ready)
         parts = []
         if never:
-            parts.append(f"decoys {never} never joined (no decoy with that --id has reached "
+            parts.append(f"agents {never} never joined (no agent with that --id has reached "
                          f"this world with run id {self.keys.run!r})")
         if waiting:
-            parts.append(f"decoys {waiting} joined but are not ready (each waits to see "
-                         f"every other decoy)")
-        return "; ".join(parts) or "every decoy is ready"
+            parts.append(f"agents {waiting} joined but are not ready (each waits to see "
+                         f"every other agent)")
+        return "; ".join(parts) or "every agent is ready"
 
     def _accept(self, payload: bytes, key: str, episode: int, tick: int) -> Action | None:
         try:
@@ -443,7 +445,7 @@ class WorldNode:
         everyone = set(range(self.n_agents))
         try:
             async with asyncio.timeout(max(0.0, until - clock())):
-                # Wait for the decoys that are present, not for those gone, woken once
+                # Wait for the agents that are present, not for those gone, woken once
                 # their actions are all in (if none went astray).
                 while not (self._present & everyone) <= got.keys():
                     await self._actions.wait(len((self._present & everyone) - got.keys()))
@@ -466,12 +468,12 @@ class WorldNode:
                     self._close_outage(msg.agent)
 
     def _close_outage(self, agent: int) -> None:
-        """A decoy that had left acts again: its outage ends at this tick."""
+        """An agent that had left acts again: its outage ends at this tick."""
         for outage in self.report.outages:
             if outage["agent"] == agent and outage["to_tick"] is None:
                 outage["to_tick"] = self._now_tick
                 outage["to_episode"] = self._now_episode
-                log.warning("decoy %d back at episode %d tick %d", agent, self._now_episode,
+                log.warning("agent %d back at episode %d tick %d", agent, self._now_episode,
                             self._now_tick)
 
     def _observe(self, episode: int) -> None:
@@ -486,7 +488,7 @@ class WorldNode:
 
     def _ask_again(self, episode: int, tick: int, missing: list[int]) -> None:
         """Lock-step: the actions of ``missing`` are overdue; send their observations again
-        and ask every decoy to send again what it sent for this tick (counted)."""
+        and ask every agent to send again what it sent for this tick (counted)."""
         log.info("episode %d tick %d: no action yet from %s; asking again", episode, tick,
                  missing)
         self.report.resends.append({"episode": episode, "tick": tick, "agents": missing})

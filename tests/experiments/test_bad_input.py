@@ -102,8 +102,8 @@ async def test_garbage_everywhere_changes_nothing(tmp_path: Path, free_endpoint:
     for reason in ("msgpack", "schema", "kind", "version", "wrong_kind", "wrong_key"):
         assert world[reason] > 0, reason
     # Oversized payloads are dropped by Zenoh at the world's session, before Python.
-    assert world["oversized"] == 0 and report.rejected_by_decoys["oversized"] == 0
+    assert world["oversized"] == 0 and report.rejected_by_agents["oversized"] == 0
     assert world["bad_payload"] > 0 and world["bad_heard"] > 0
-    decoys = report.rejected_by_decoys
+    decoys = report.rejected_by_agents
     for reason in ("msgpack", "schema", "wrong_key", "wrong_schema", "bad_payload"):
         assert decoys[reason] > 0, reason

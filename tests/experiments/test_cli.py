@@ -213,3 +213,17 @@ def test_an_edge_list_is_checked_before_any_process_starts(
     assert main(["run", "--inprocess", "--scenario", "null", "--set", "world.ticks=20",
                  "--edges", str(edges), "--out", str(out)]) == 0
     assert 'name = "file"' in (out / "config.toml").read_text()
+
+
+def test_a_scenario_without_metrics_gets_an_entry_per_episode(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out, doc = tmp_path / "run", tmp_path / "run.json"
+    assert main(["run", "--inprocess", "--scenario", "null", "--episodes", "2", "--set",
+                 "world.ticks=30", "--out", str(out), "--json", str(doc)]) == 0
+    episodes = json.loads(doc.read_text())["episodes"]
+    assert [(e["episode"], e["ticks"], e["late_actions"]) for e in episodes] == [
+        (0, 30, 0), (1, 30, 0)]
+    assert all(e["wall_s"] > 0 for e in episodes)
+    header = [x for x in capsys.readouterr().out.splitlines() if x.lstrip().startswith(
+        "episode")]
+    assert header and header[0].split() == ["episode", "ticks", "late_actions", "wall_s"]

@@ -219,7 +219,7 @@ async def test_world_gives_up_when_decoys_never_come(run_id: str) -> None:
     world = world_node(cfg, run_id, MemoryTransport(MemoryHub()), None)
     with pytest.raises(ExceptionGroup) as exc:
         await world.serve()
-    assert exc.group_contains(NotReady, match=r"decoys \[0, 1, 2, 3\] never joined")
+    assert exc.group_contains(NotReady, match=r"agents \[0, 1, 2, 3\] never joined")
 
 
 async def test_lockstep_over_real_zenoh_sessions(tmp_path: Path, free_endpoint: str,
@@ -364,7 +364,7 @@ async def test_a_damaged_checkpoint_is_reported_and_its_agent_rejoins_fresh(
     await asyncio.gather(others, again)
     assert world.trace is not None
     world.trace.close()
-    assert report.complete and report.rejected_by_decoys["damaged_checkpoint"] == 1
+    assert report.complete and report.rejected_by_agents["damaged_checkpoint"] == 1
     assert f"its checkpoint {saved / 'agent-3.ckpt'} cannot be read" in caplog.text
     assert not (saved / "agent-3.tmp").exists()  # every checkpoint renamed into place
 
@@ -375,7 +375,7 @@ def test_an_episode_is_reported_once_per_agent(run_id: str) -> None:
     key = Keys(run_id).link_report(1)
     for _ in range(3):  # the agent's report, and two copies of it (a replay)
         world._on_links(Delivery(key, report))
-    assert world.report.by_pair["0->1"]["sent"] == 5 and world.report.decoy_published == 9
+    assert world.report.by_pair["0->1"]["sent"] == 5 and world.report.agent_published == 9
     assert world.report.rejected["duplicate"] == 2
 
 
