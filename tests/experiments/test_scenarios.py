@@ -151,6 +151,11 @@ async def test_every_built_in_game_runs_and_its_gap_falls(tmp_path: Path, game: 
     assert episode["cce_gap"] >= 0.0
 
 
+def _results(episodes: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """A run's episodes but for their wall time (a scenario without metrics has it)."""
+    return [{k: v for k, v in e.items() if k != "wall_s"} for e in episodes]
+
+
 @pytest.mark.slow
 @pytest.mark.timeout(180)
 @pytest.mark.parametrize("scenario", [
@@ -169,7 +174,7 @@ async def test_a_faulty_network_over_processes_equals_one_process(
     in_memory = await run_in_memory(cfg, tmp_path / "memory")
     assert over_zenoh.complete and in_memory.complete
     _same_trace(tmp_path / "zenoh", tmp_path / "memory")
-    assert over_zenoh.episodes == in_memory.episodes
+    assert _results(over_zenoh.episodes) == _results(in_memory.episodes)
     assert over_zenoh.world["links"]["dropped"] > 0
     assert over_zenoh.world["links"] == in_memory.world["links"]
     # Every record the same, the link events' ticks included.
