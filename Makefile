@@ -12,8 +12,8 @@ $(STAMP): pyproject.toml
 	$(PY) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
 	$(BIN)/pip install --quiet -e '.[dev,dask,pettingzoo]'
-	$(BIN)/python -m agents.compiled  # compile the learner's kernels once, not in every process
-	$(BIN)/python -m world.compiled  # and the world's step
+	$(BIN)/python -m experiments.scenarios.honeypot.learner_kernels  # compile the learner's kernels once, not in every process
+	$(BIN)/python -m experiments.scenarios.honeypot.world_kernels  # and the world's step
 	touch $(STAMP)
 
 # The paper scenario as world + 4 decoy processes over Zenoh on loopback, then Table 1.

@@ -6,7 +6,8 @@ number of ticks later), duplicated or reordered. The inbox keeps, for each other
 the freshest share delivered (and its age), and knows, in lock-step, exactly which
 messages are due at each tick, so that an agent waits for those and no others. Under a
 range-limited topology a share is heard only within ``radius_m`` of the sender: both
-shares then carry a ``position`` field.
+shares then carry the field the scenario locates an agent by (``position_field``,
+:attr:`~experiments.scenarios.Scenario.position`).
 """
 
 from __future__ import annotations
@@ -63,6 +64,7 @@ class Inbox:
     tick: int = -1
     own_position: NDArray[np.float64] | None = None
     hold: Callable[[float, Share, int], None] | None = None
+    position_field: str = "position"
 
     def _count(self, src: int) -> LinkCount:
         c = self.counts.get(src)
@@ -106,7 +108,7 @@ class Inbox:
     def _in_range(self, msg: Share) -> bool:
         """Whether the sender was within the radius (a share without a position, or before
         this agent has one, always is)."""
-        theirs, mine = msg.data.get("position"), self.own_position
+        theirs, mine = msg.data.get(self.position_field), self.own_position
         if theirs is None or mine is None:
             return True
         return bool(in_range(theirs, mine, self.network.topology.radius_m))

@@ -331,7 +331,8 @@ class AgentProcess:
                 impairment = UnreliableLinks(self.network.faults, adj, settings, seed,
                                              info.dt_s)
             box = Inbox(me=i, n=info.n_agents, network=self.network, impairment=impairment,
-                        hold=self._hold if info.realtime else None)
+                        hold=self._hold if info.realtime else None,
+                        position_field=info.position_field)
             self._inboxes[(i, episode)] = box
         return box
 
@@ -652,7 +653,7 @@ class AgentProcess:
         """Share what ``me`` senses at this tick, unless its forecast already said it."""
         with self._in["share"]:
             data = me.agent.share(obs.tick, obs.data)
-        box.own_position = data.get("position")
+        box.own_position = data.get(box.position_field)
         told = me.forecast
         if told is None or told[0] != obs.tick or not same(told[1], data):
             self._share(me, obs, obs.tick, data, box.relayable(obs.tick))

@@ -62,7 +62,9 @@ class Tagged(_Message, frozen=True, kw_only=True):
 
 
 class Info(_Message, frozen=True, kw_only=True, tag="info"):
-    """The run's configuration, published by the world whenever an agent appears."""
+    """The run's configuration, published by the world whenever an agent appears
+    (``position_field``: the share field that locates an agent, for a range-limited
+    topology; empty when the scenario has none)."""
 
     kind: ClassVar[str] = "info"
     run: str
@@ -81,6 +83,7 @@ class Info(_Message, frozen=True, kw_only=True, tag="info"):
     network: dict[str, Any] = {}
     rejoin: Literal["checkpoint", "fresh"] = "checkpoint"
     checkpoint_every: Annotated[int, Meta(ge=1)] = 10
+    position_field: Annotated[str, Meta(max_length=64)] = ""
 
 
 class Start(_Message, frozen=True, kw_only=True, tag="start"):

@@ -1,16 +1,10 @@
-"""Experiments: configs, the in-process runner, Table 1, figures and the CLI."""
+"""Running experiments with decoynet: the configuration (:class:`ExperimentConfig`), the
+scenario plug-in (:class:`Scenario`; the built-in scenarios live in
+:mod:`experiments.scenarios`), the launcher of a run's processes, sweeps, replays, the
+watcher, the nemesis and the command line."""
 
-from experiments.config import SCHEMES, ExperimentConfig, load_config
-from experiments.inprocess import Trace, run_inprocess
-from experiments.metrics import EpisodeMetrics, episode_metrics, summarise
+from experiments.config import ExperimentConfig, load_config
+from experiments.scenarios import NoParams, Scenario, ScenarioError, resolve
 
-__all__ = [
-    "SCHEMES",
-    "EpisodeMetrics",
-    "ExperimentConfig",
-    "Trace",
-    "episode_metrics",
-    "load_config",
-    "run_inprocess",
-    "summarise",
-]
+__all__ = ["ExperimentConfig", "NoParams", "Scenario", "ScenarioError", "load_config",
+           "resolve"]

@@ -11,10 +11,11 @@ from typing import Any
 import numpy as np
 
 from comms import loop as event_loop
-from experiments.config import SCHEMES, ExperimentConfig
-from experiments.inprocess import run_inprocess
+from experiments.config import ExperimentConfig
 from experiments.processes import LAUNCHER_LOOP
-from experiments.table import compute_table
+from experiments.scenarios.honeypot.batch import run_inprocess
+from experiments.scenarios.honeypot.schemes import SCHEMES
+from experiments.scenarios.honeypot.table import compute_table
 
 
 def machine() -> dict[str, Any]:
@@ -95,8 +96,8 @@ def _message_sizes(n_agents: int) -> tuple[int, int]:
     share) in the paper scenario."""
     from comms.codec import encode
     from comms.messages import Action, Observation
-    from world.honeypot import HoneypotWorld
-    from world.params import WorldParams
+    from experiments.scenarios.honeypot.world import HoneypotWorld
+    from experiments.scenarios.honeypot.world_params import WorldParams
 
     world = HoneypotWorld(WorldParams(n_agents=n_agents))
     obs = world.observe(0)
@@ -459,8 +460,8 @@ async def launched(cfg: ExperimentConfig, agents_per_process: int = 1) -> dict[s
 
 
 def null_config(ticks: int) -> ExperimentConfig:
-    """The null scenario (:mod:`experiments.null`, no work at all) for ``ticks`` ticks, with
-    the paper's four agents."""
+    """The null scenario (:mod:`experiments.scenarios.null`, no work at all) for ``ticks``
+    ticks, with the paper's four agents."""
     return ExperimentConfig.model_validate({"scenario": "null", "world": {"ticks": ticks}})
 
 

@@ -21,13 +21,7 @@ from comms.errors import DecoynetError, ScenarioFailed  # noqa: E402
 from comms.loop import EventLoop  # noqa: E402
 from comms.session import Mode  # noqa: E402
 from comms.topology import TopologyName  # noqa: E402
-from experiments.config import (  # noqa: E402
-    PAPER_SCHEMES,
-    SCHEMES,
-    ExperimentConfig,
-    load_config,
-    scheme_of,
-)
+from experiments.config import ExperimentConfig, load_config  # noqa: E402
 from experiments.errors import ExperimentError  # noqa: E402
 from experiments.executors import ExecutorName  # noqa: E402
 from experiments.processes import SCENARIO_EXIT, ChildFailed, RestartPolicy  # noqa: E402
@@ -346,9 +340,10 @@ def build_parser() -> argparse.ArgumentParser:
     _add_config_args(p)
     p.add_argument("--seeds", type=_positive, default=100, help="number of seeds (default 100)")
     p.add_argument("--first-seed", type=int, default=0, help="first seed (default 0)")
-    p.add_argument("--scheme", action="append", choices=list(SCHEMES),
-                   help="run only this scheme (repeatable); default the paper's three "
-                   "(rm_rho_adaptive, beyond the paper, when named)")
+    p.add_argument("--scheme", action="append", metavar="NAME",
+                   help="run only this scheme (repeatable): non_cooperative, "
+                   "rm_rho_1_over_t, rm_rho_0.95 (default: these, the paper's three), or "
+                   "rm_rho_adaptive (beyond the paper)")
     p.add_argument("--json", type=Path, metavar="PATH", help="write the table as JSON")
     p.add_argument("--plot", type=Path, metavar="FILE.png",
                    help="draw each metric per scheme beside the paper's")
@@ -359,8 +354,8 @@ def build_parser() -> argparse.ArgumentParser:
                        "range gate, miss distance, reward and regret plots.")
     _add_config_args(p)
     p.add_argument("--seed", type=int, default=0, help="seed of the episode (default 0)")
-    p.add_argument("--scheme", choices=list(SCHEMES), default="rm_rho_0.95",
-                   help="learning scheme (default rm_rho_0.95)")
+    p.add_argument("--scheme", default="rm_rho_0.95", metavar="NAME",
+                   help="learning scheme, one of the table's (default rm_rho_0.95)")
     p.add_argument("--from", dest="run_dir", type=Path, metavar="RUNDIR",
                    help="draw a finished run's figures from its trace.csv and config.toml, "
                    "without simulating")
@@ -421,7 +416,8 @@ def _check_outputs(out: Path | None = None, json: Path | None = None,
 
 def _cmd_table(args: argparse.Namespace) -> int:
     from experiments.records import write_json
-    from experiments.table import compute_table, format_table, plot_table
+    from experiments.scenarios.honeypot.schemes import PAPER_SCHEMES
+    from experiments.scenarios.honeypot.table import compute_table, format_table, plot_table
 
     cfg = _config_from(args)
     _check_outputs(json=args.json, plot=args.plot)
@@ -442,8 +438,9 @@ def _cmd_table(args: argparse.Namespace) -> int:
 
 
 def _cmd_figures(args: argparse.Namespace) -> int:
-    from experiments.figures import write_figures
-    from experiments.inprocess import run_inprocess
+    from experiments.scenarios.honeypot.batch import run_inprocess
+    from experiments.scenarios.honeypot.figures import write_figures
+    from experiments.scenarios.honeypot.schemes import scheme_of
 
     _check_outputs(out=args.out)
     if args.run_dir is not None:
@@ -460,7 +457,7 @@ def _cmd_figures(args: argparse.Namespace) -> int:
 def _recorded(run_dir: Path, episode: int) -> tuple[ExperimentConfig, Any, int]:
     """A finished honeypot run's configuration, trace and the trace's index of
     ``episode``."""
-    from experiments.records import read_trace
+    from experiments.scenarios.honeypot.records import read_trace
 
     cfg = load_config(run_dir / "config.toml")
     if cfg.scenario != "honeypot":

@@ -26,47 +26,10 @@ from typing import Any, Literal, get_args, get_origin
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 from pydantic_core import InitErrorDetails
 
-from agents.params import LearnerParams
 from comms.params import NetworkParams, RuntimeParams
 from comms.topology import EdgeListError, adjacency
 from experiments.errors import ConfigError
 from experiments.scenarios import Scenario, ScenarioError, resolve
-from world.params import WorldParams
-
-#: The three schemes of Table 1, as overrides of the learner parameters.
-SCHEMES: dict[str, dict[str, Any]] = {
-    "non_cooperative": {"reward": "non_cooperative", "rho": None, "rho_adaptive": False},
-    "rm_rho_1_over_t": {"reward": "cooperative", "rho": None, "rho_adaptive": False},
-    "rm_rho_0.95": {"reward": "cooperative", "rho": 0.95, "rho_adaptive": False},
-    # Beyond the paper: ρ chosen online from the regrets (agents.decoy._adaptive_rho).
-    "rm_rho_adaptive": {"reward": "cooperative", "rho": None, "rho_adaptive": True},
-}
-#: The schemes of the paper's Table 1 (``decoynet table`` runs these unless told).
-PAPER_SCHEMES: tuple[str, ...] = ("non_cooperative", "rm_rho_1_over_t", "rm_rho_0.95")
-
-def scheme_of(learner: Any) -> str:
-    """The name of Table 1's scheme ``learner`` is, or ``"custom learner"``."""
-    for name, fields in SCHEMES.items():
-        if all(getattr(learner, k, object()) == v for k, v in fields.items()):
-            return name
-    return "custom learner"
-
-
-#: The paper's Table 1: (reached, time mean, time std, miss mean, miss std, sep mean, sep std).
-PAPER_TABLE1: dict[str, dict[str, float | None]] = {
-    "non_cooperative": {
-        "time_mean": None, "time_std": None, "miss_mean": 843.5, "miss_std": 2.1,
-        "sep_mean": 481.6, "sep_std": 1.7,
-    },
-    "rm_rho_1_over_t": {
-        "time_mean": 44.5, "time_std": 0.8, "miss_mean": 461.9, "miss_std": 6.5,
-        "sep_mean": 81.3, "sep_std": 2.8,
-    },
-    "rm_rho_0.95": {
-        "time_mean": 42.7, "time_std": 0.7, "miss_mean": 470.6, "miss_std": 8.3,
-        "sep_mean": 98.3, "sep_std": 2.1,
-    },
-}
 
 
 class ExperimentConfig(BaseModel):
@@ -84,8 +47,8 @@ class ExperimentConfig(BaseModel):
         "package.module:attribute naming your own")
     seed: int = Field(0, ge=0, description="root seed of the run")
     episodes: int = Field(1, ge=1, le=100_000, description="episodes, seeds seed … seed+K−1")
-    world: Any = Field(default_factory=WorldParams, description="the scenario's world")
-    learner: Any = Field(default_factory=LearnerParams, description="the scenario's learners")
+    world: Any = Field(None, description="the scenario's world (its [world] table)")
+    learner: Any = Field(None, description="the scenario's learners (its [learner] table)")
     runtime: RuntimeParams = Field(default_factory=RuntimeParams)
     network: NetworkParams = Field(default_factory=NetworkParams)
 
@@ -124,6 +87,10 @@ class ExperimentConfig(BaseModel):
         """An edge list (or a grid) that names agents the world lacks is refused here, not
         in a decoy process minutes later."""
         topology = self.network.topology
+        if topology.name == "range" and self.plugin.position is None:
+            raise ValueError(f"network.topology: a range-limited topology needs a share "
+                             f"field that locates an agent, and scenario "
+                             f"{self.scenario!r} declares none (Scenario.position)")
         try:
             adjacency(topology.inlined(), self.n_agents, self.seed)
         except (EdgeListError, OSError) as exc:
@@ -141,11 +108,16 @@ class ExperimentConfig(BaseModel):
         return int(self.world.n_agents)
 
     def with_scheme(self, scheme: str) -> ExperimentConfig:
-        """This config with the learner overridden by one of Table 1's schemes."""
-        if scheme not in SCHEMES:
-            raise ConfigError(f"unknown scheme {scheme!r}; choose one of {sorted(SCHEMES)}")
-        learner = self.learner.model_copy(update=SCHEMES[scheme])
-        return self.model_copy(update={"learner": LearnerParams(**learner.model_dump())})
+        """This config with the learner overridden by one of the scenario's schemes
+        (:attr:`~experiments.scenarios.Scenario.schemes`: the honeypot's are Table 1's)."""
+        plugin = self.plugin
+        if scheme not in plugin.schemes:
+            have = sorted(plugin.schemes) or "none"
+            raise ConfigError(f"unknown scheme {scheme!r} of scenario {self.scenario!r}; "
+                              f"its schemes: {have}")
+        learner = plugin.learner_params.model_validate(
+            {**self.learner.model_dump(), **plugin.schemes[scheme]})
+        return self.model_copy(update={"learner": learner})
 
 
 def _unknown_fields(model: type[BaseModel], value: Any, loc: tuple[str, ...]

@@ -22,8 +22,6 @@ from typing import Any
 
 import msgpack
 
-from agents.honeypot import HoneypotDecoy
-from agents.params import LearnerParams
 from agents.protocol import Heard
 from agents.seeding import run_seeds
 from comms import loop as event_loop
@@ -31,8 +29,10 @@ from comms.payload import Payload, from_wire, to_wire
 from comms.session import SessionConfig
 from comms.transport import process_cpu_s
 from comms.zenoh_transport import ZenohTransport
-from world.honeypot import HoneypotWorld
-from world.params import WorldParams
+from experiments.scenarios.honeypot.agent import HoneypotDecoy
+from experiments.scenarios.honeypot.learner_params import LearnerParams
+from experiments.scenarios.honeypot.world import HoneypotWorld
+from experiments.scenarios.honeypot.world_params import WorldParams
 
 
 class BareWorld:

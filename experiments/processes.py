@@ -155,7 +155,7 @@ def run_info(cfg: ExperimentConfig, run: str, world: World) -> Info:
         learner=cfg.learner.model_dump(mode="json"), realtime=rt.realtime, speed=rt.speed,
         dt_s=world.dt_s, peer_deadline_s=rt.peer_deadline_s,
         network=network.model_dump(mode="json"), rejoin=rt.rejoin,
-        checkpoint_every=rt.checkpoint_every)
+        checkpoint_every=rt.checkpoint_every, position_field=cfg.plugin.position or "")
 
 
 def world_node(cfg: ExperimentConfig, run: str, transport: Transport,

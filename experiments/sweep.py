@@ -21,8 +21,9 @@ A sweep file::
 Every cell of the grid (the product of the lists) runs as world + agent processes over
 Zenoh (``mode = "processes"``), as the same world and agents in one process over the
 in-memory transport (``"memory"``: the same network and faults, no Zenoh), or, on the
-paper's network, in process without messages (``"inprocess"``: the honeypot through its
-vectorised batch runner, any other scenario in lock-step, :func:`~experiments.replay.
+paper's network, in process without messages (``"inprocess"``: a scenario's batch runner where
+it has one, :attr:`~experiments.scenarios.Scenario.batch`, the honeypot's vectorised;
+any other in lock-step, :func:`~experiments.replay.
 play_lockstep`).
 Each finished cell appends its rows (one
 per episode) to ``results.csv`` with the hash of its resolved configuration, so that an
@@ -58,8 +59,6 @@ from experiments.config import (
 )
 from experiments.errors import ConfigError
 from experiments.executors import Executor, ExecutorName, executor
-from experiments.inprocess import run_inprocess
-from experiments.metrics import episode_metrics
 from experiments.processes import LAUNCHER_LOOP, LaunchOptions, launch, run_in_memory
 from experiments.records import csv_text, write_atomic
 from experiments.replay import play_lockstep
@@ -68,7 +67,8 @@ from experiments.scenarios import resolve
 #: Columns of results.csv that are neither a grid dimension nor a metric.
 BOOKKEEPING = ("cell", "config_hash", "seed", "late_actions", "wall_s")
 
-#: A grid key that is a scheme of Table 1 (:data:`~experiments.config.SCHEMES`), not a field.
+#: A grid key that is one of the scenario's schemes (:attr:`~experiments.scenarios.Scenario.
+#: schemes`: the honeypot's are Table 1's), not a field.
 SCHEME = "scheme"
 
 #: Joins the fields of a grid key that varies them together: ``"a+b" = [[a1, b1], ...]``.
@@ -87,8 +87,8 @@ class SweepSpec(BaseModel):
     mode: Mode = Field(
         "processes", description="world + agent processes over Zenoh; the same in one "
         "process over the in-memory transport (memory); or in process without messages, on "
-        "the paper's network only (inprocess: the honeypot's seeds in one vectorised batch, "
-        "other scenarios in lock-step)")
+        "the paper's network only (inprocess: the scenario's batch runner, the honeypot's "
+        "seeds in one vectorised batch; without one, lock-step)")
     executor: ExecutorName = Field(
         "local", description="run the cells one after another here, or as Dask tasks")
     scheduler: str | None = Field(
@@ -200,10 +200,10 @@ def run_cell(spec: SweepSpec, cell: dict[str, Any], out: Path) -> list[list[str]
     t0 = time.monotonic()
     links: dict[str, Any] = {}
     late: list[Any] = []
-    if spec.mode == "inprocess" and cfg.scenario == "honeypot":
-        seeds = list(range(spec.first_seed, spec.first_seed + spec.seeds))
-        episodes = [e.as_dict() for e in episode_metrics(
-            cfg.world, run_inprocess(cfg.world, cfg.learner, seeds))]
+    batch = cfg.plugin.batch
+    if spec.mode == "inprocess" and batch is not None:
+        episodes = batch(cfg.world, cfg.learner,
+                         list(range(spec.first_seed, spec.first_seed + spec.seeds)))
     elif spec.mode == "inprocess":
         with tempfile.TemporaryDirectory() as tmp:
             episodes = play_lockstep(cfg, Path(tmp))
@@ -337,11 +337,6 @@ def _short(cell: dict[str, Any]) -> str:
     return " ".join(f"{k.rsplit('.', 1)[-1]}={v}" for k, v in cell.items())
 
 
-#: Titles of the honeypot's metrics in the plots (other metrics go by their names).
-TITLES = {"reached": "success rate", "time_to_honeypot_s": "time to honeypot (s)",
-          "worst_case_miss_m": "worst-case miss (m)", "max_separation_m": "max separation (m)"}
-
-
 def plot_sweep(spec: SweepSpec, results: Path, out: Path) -> list[Path]:
     """The scenario's first four metrics that vary, against each grid dimension (PNG)."""
     import matplotlib as mpl
@@ -356,10 +351,11 @@ def plot_sweep(spec: SweepSpec, results: Path, out: Path) -> list[Path]:
         return []
     dims = [d for d in spec.dimensions if all(f in rows[0] for f in d)]
     varying = [m for m in spec.metrics if m in rows[0] and len({r[m] for r in rows}) > 1]
-    panels = [(m, TITLES.get(m, m)) for m in varying[:4]]
+    scenario = spec.base.get("scenario", "honeypot")
+    titles = resolve(scenario).metric_titles
+    panels = [(m, titles.get(m, m)) for m in varying[:4]]
     if not panels:
         return []
-    scenario = spec.base.get("scenario", "honeypot")
     paths = []
     for dim in dims:
         others = [d for d in dims if d != dim]

@@ -13,9 +13,9 @@ from comms.session import SessionConfig
 from comms.transport import Transport
 from comms.zenoh_transport import ZenohTransport
 from experiments.config import ExperimentConfig
-from experiments.inprocess import Trace
 from experiments.processes import make_agent, world_node
-from experiments.records import read_trace
+from experiments.scenarios.honeypot.batch import Trace
+from experiments.scenarios.honeypot.records import read_trace
 from world.node import WorldReport
 
 

@@ -1,7 +1,9 @@
-"""The Honeypot Ambush world: pure, vectorised dynamics and geometry (no I/O)."""
+"""The world side of decoynet's runtime: the :class:`World` protocol every scenario's
+world follows, and the world process that serves one (:mod:`world.node`: the handshake,
+the ticks, lock-step or real time, the deadlines) and records it (:mod:`world.recorder`).
+No scenario lives here: the built-in ones are in :mod:`experiments.scenarios`."""
 
-from world.dynamics import Propagation, WorldState, initial, propagate, step
 from world.errors import WorldError
-from world.params import WorldParams
+from world.protocol import World
 
-__all__ = ["Propagation", "WorldError", "WorldParams", "WorldState", "initial", "propagate", "step"]
+__all__ = ["World", "WorldError"]

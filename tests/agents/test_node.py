@@ -17,7 +17,7 @@ from comms.memory import MemoryHub, MemoryTransport
 from comms.messages import Info
 from comms.payload import same
 from experiments.processes import make_agent
-from world.params import WorldParams
+from experiments.scenarios.honeypot.world_params import WorldParams
 
 
 def _info(run: str, n: int = 4) -> bytes:

@@ -161,7 +161,7 @@ def test_conditional_regret_matching_reaches_a_correlated_equilibrium() -> None:
     equilibrium that is far from a correlated one; conditional regret matching (Hart &
     Mas-Colell 2000) comes much closer to a correlated equilibrium."""
     from agents.regret import ConditionalRegretMatcher
-    from world.games import BUILTIN, cce_gap, ce_gap, joint_distribution
+    from experiments.scenarios.matrix.games import BUILTIN, cce_gap, ce_gap, joint_distribution
 
     game = BUILTIN["shapley"]
 

@@ -17,9 +17,9 @@ from comms.session import SessionConfig
 from comms.transport import Subscription
 from comms.zenoh_transport import ZenohTransport
 from experiments.config import ExperimentConfig
-from experiments.inprocess import run_inprocess
 from experiments.processes import LaunchOptions, free_port, launch
-from experiments.records import read_trace
+from experiments.scenarios.honeypot.batch import run_inprocess
+from experiments.scenarios.honeypot.records import read_trace
 from tests.nodes import honeypot_action
 
 

@@ -19,7 +19,7 @@ from comms.messages import SCHEMA_VERSION, Observation, Share
 from comms.session import SessionConfig
 from comms.zenoh_transport import ZenohTransport
 from experiments.config import ExperimentConfig
-from experiments.inprocess import run_inprocess
+from experiments.scenarios.honeypot.batch import run_inprocess
 from tests.nodes import honeypot_action, run_nodes, zenoh_team
 
 

@@ -37,11 +37,11 @@ async def test_the_bare_tick_runs_the_science_and_keeps_its_pace() -> None:
 
 def test_the_bare_tick_decides_as_the_decoys_of_a_run() -> None:
     """A bare decoy's action is its learner's, on the forecasts its peers said."""
-    from agents.honeypot import HoneypotDecoy
-    from agents.params import LearnerParams
     from agents.seeding import run_seeds
     from experiments.echo import BareDecoy, BareWorld
-    from world.params import WorldParams
+    from experiments.scenarios.honeypot.agent import HoneypotDecoy
+    from experiments.scenarios.honeypot.learner_params import LearnerParams
+    from experiments.scenarios.honeypot.world_params import WorldParams
 
     world, bare = BareWorld(2), [BareDecoy(i, 2) for i in range(2)]
     alone = [HoneypotDecoy(WorldParams(n_agents=2), LearnerParams(), i) for i in range(2)]

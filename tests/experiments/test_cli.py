@@ -191,7 +191,7 @@ def test_figures_from_a_run_directory_draw_what_was_recorded(
 
 
 def test_the_table_is_the_same_from_one_worker_or_several() -> None:
-    from experiments.table import compute_table
+    from experiments.scenarios.honeypot.table import compute_table
 
     cfg = load_config(None)
     one = compute_table(cfg, list(range(6)), ["rm_rho_0.95"], workers=1)

@@ -11,9 +11,9 @@ import pytest
 
 from comms.memory import MemoryHub, MemoryTransport
 from experiments.config import ExperimentConfig
-from experiments.inprocess import Trace
 from experiments.processes import LaunchOptions, launch
-from experiments.records import read_trace
+from experiments.scenarios.honeypot.batch import Trace
+from experiments.scenarios.honeypot.records import read_trace
 from tests.nodes import run_nodes
 from world.node import WorldReport
 

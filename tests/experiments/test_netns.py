@@ -17,8 +17,9 @@ import numpy as np
 import pytest
 
 from experiments.config import ExperimentConfig
-from experiments.inprocess import run_inprocess
-from experiments.records import read_trace, write_atomic
+from experiments.records import write_atomic
+from experiments.scenarios.honeypot.batch import run_inprocess
+from experiments.scenarios.honeypot.records import read_trace
 from experiments.toml_out import to_toml
 
 

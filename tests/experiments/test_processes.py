@@ -17,10 +17,10 @@ import pytest
 
 from comms.loop import ENV, EventLoop, available
 from experiments.config import ExperimentConfig
-from experiments.inprocess import run_inprocess
 from experiments.processes import LaunchOptions, launch
-from experiments.records import read_trace
 from experiments.replay import replay
+from experiments.scenarios.honeypot.batch import run_inprocess
+from experiments.scenarios.honeypot.records import read_trace
 
 
 def _alive(pid: int) -> bool:

@@ -15,10 +15,10 @@ from comms.payload import Field
 from experiments.cli import main
 from experiments.config import ExperimentConfig, load_config
 from experiments.errors import ConfigError
-from experiments.null import SCENARIO as NULL
-from experiments.null import SCHEMA as NULL_SCHEMA
-from experiments.null import NullAgent, NullWorld
 from experiments.processes import LaunchOptions, launch, run_in_memory
+from experiments.scenarios.null import SCENARIO as NULL
+from experiments.scenarios.null import SCHEMA as NULL_SCHEMA
+from experiments.scenarios.null import NullAgent, NullWorld
 from world.recorder import ColumnClash
 
 pettingzoo = pytest.importorskip("pettingzoo")
@@ -202,7 +202,7 @@ def test_run_inprocess_honours_the_network_and_writes_the_run_directory(
 def test_the_honeypot_is_a_pettingzoo_parallel_env() -> None:
     from pettingzoo.test import parallel_api_test, parallel_seed_test
 
-    from experiments.pettingzoo import parallel_env
+    from experiments.scenarios.pettingzoo.scenario import parallel_env
 
     parallel_api_test(parallel_env(max_time_s=20.0), num_cycles=250)
     parallel_seed_test(lambda: parallel_env(max_time_s=5.0), num_cycles=100)

@@ -7,7 +7,7 @@ import re
 import time
 
 from comms.messages import EpisodeEnd, Info, Observation
-from experiments.null import SCENARIO as NULL
+from experiments.scenarios.null import SCENARIO as NULL
 from experiments.watch import RunView
 
 #: The null scenario with a status line, as a plug-in outside the built-in names.

@@ -22,8 +22,8 @@ from comms.messages import LinkReport
 from comms.payload import Payload
 from comms.transport import Delivery
 from experiments.config import ExperimentConfig
-from experiments.inprocess import run_inprocess
 from experiments.processes import make_agent, world_node
+from experiments.scenarios.honeypot.batch import run_inprocess
 from tests.nodes import honeypot_action, run_nodes, zenoh_team
 from world.node import NotReady, TeamGone, WorldNode
 
@@ -161,7 +161,7 @@ async def test_realtime_world_steps_once_every_action_is_in(
         tmp_path: Path, run_id: str, monkeypatch: pytest.MonkeyPatch) -> None:
     """In real time the world steps as soon as every decoy's action is in, not at the end
     of the tick's period (decoys on the in-memory transport answer within milliseconds)."""
-    from world.honeypot import HoneypotWorld
+    from experiments.scenarios.honeypot.world import HoneypotWorld
     from world.node import clock
 
     cfg = ExperimentConfig.model_validate({"world": {"max_time_s": 1.0},

@@ -1,0 +1,700 @@
+"""Algorithm 1 compiled: :mod:`decoy` operation for operation, as a handful of
+calls instead of some three hundred small NumPy ones.
+
+A decoy process learns for one episode and the agents it hosts, on arrays of ``K``
+headings: NumPy's cost per call, not the arithmetic, is what its tick pays, and it pays it
+again on caches that the other processes of a small machine have evicted. These kernels
+(numba, compiled once per machine and cached on disk) take one row per agent of each
+episode, ``R = B·M`` rows of ``K`` headings, loop over them in machine code and do every
+floating-point operation of the NumPy learner in the same order, so that their results
+equal it bit for bit (tested under every learner and world switch, one decoy and batches).
+The arc tangents stay NumPy calls on arrays laid out as the NumPy learner lays them out:
+NumPy computes them with its own SIMD routines, which differ from the C library's in the
+last bit. A loop over agents and headings is the point here; everywhere else it is a bug.
+
+:func:`start`, :func:`resume`, :func:`learn` and :func:`choose` have the signatures and
+results of their twins in :mod:`decoy`, which stays the readable statement of the
+algorithm and the reference these are tested against. Decoy processes and the in-process
+runner use these.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any, get_args
+
+import numpy as np
+
+from agents.regret import F64
+from experiments.scenarios.honeypot import dynamics as dyn
+from experiments.scenarios.honeypot.decoy import I64, DecoyMemory, StepReport, initial_policy
+from experiments.scenarios.honeypot.geometry import MissModel
+from experiments.scenarios.honeypot.learner_params import LearnerParams
+from experiments.scenarios.honeypot.world_kernels import jit, wrap
+from experiments.scenarios.honeypot.world_params import WorldParams
+
+_MISS_MODELS: tuple[str, ...] = get_args(MissModel)
+_VELOCITY_LINE, _LOS_LINE = _MISS_MODELS.index("velocity_line"), _MISS_MODELS.index("los_line")
+_RHO_CONSTANT, _RHO_GLOBAL, _RHO_PER_HEADING = 0, 1, 2  # how ρ is chosen
+
+
+@jit
+def _maximum(a: float, b: float) -> float:
+    """``np.maximum`` of two floats (the first on a tie, NaN first)."""
+    return a if a >= b or a != a else b
+
+
+@jit
+def _minimum(a: float, b: float) -> float:
+    """``np.minimum`` of two floats."""
+    return a if a <= b or a != a else b
+
+
+@jit
+def _line_miss(tx: float, ty: float, ox: float, oy: float, dx: float, dy: float) -> float:
+    """:func:`experiments.scenarios.honeypot.geometry.line_miss` of one path."""
+    rx, ry = tx - ox, ty - oy
+    if rx * dx + ry * dy > 0.0:
+        return abs(rx * dy - ry * dx)
+    return math.hypot(rx, ry)
+
+
+@jit
+def _miss(model: int, sx: float, sy: float, svx: float, svy: float, ax: float, ay: float,
+          gamma: float, speed: float, fx: float, fy: float) -> float:
+    """:func:`experiments.scenarios.honeypot.geometry.miss_distance` of one attacker."""
+    if model == _VELOCITY_LINE:
+        return _line_miss(sx, sy, ax, ay, math.cos(gamma), math.sin(gamma))
+    if model == _LOS_LINE:
+        lx, ly = fx - ax, fy - ay
+        length = math.hypot(lx, ly)
+        return _line_miss(sx, sy, ax, ay, lx / length, ly / length)
+    rx, ry = sx - ax, sy - ay
+    wx, wy = svx - speed * math.cos(gamma), svy - speed * math.sin(gamma)
+    ww = wx * wx + wy * wy
+    tau = -(rx * wx + ry * wy) / ww if ww > 0.0 else 0.0
+    tau = _maximum(tau, 0.0)
+    return math.hypot(rx + tau * wx, ry + tau * wy)
+
+
+@jit
+def _block_sum(a: Any, lo: int, n: int) -> float:
+    """NumPy's sum of at most 128 items: eight running sums, then the rest in turn."""
+    total: float = 0.0
+    if n < 8:
+        for i in range(lo, lo + n):
+            total += a[i]
+        return total
+    r = np.empty(8)
+    for j in range(8):
+        r[j] = a[lo + j]
+    i = 8
+    while i < n - n % 8:
+        for j in range(8):
+            r[j] += a[lo + i + j]
+        i += 8
+    total = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]))
+    while i < n:
+        total += a[lo + i]
+        i += 1
+    return total
+
+
+@jit
+def _pairwise_sum(a: Any) -> float:
+    """NumPy's pairwise sum of a vector: its order of additions, so its rounding. Above
+    128 items it adds the sums of two halves (the first a multiple of 8), here walked with
+    a stack (a recursive kernel does not load from numba's cache)."""
+    depth = 64
+    lo = np.zeros(depth, dtype=np.int64)
+    size = np.zeros(depth, dtype=np.int64)
+    stage = np.zeros(depth, dtype=np.int64)
+    values = np.empty(depth)
+    size[0], top, held = a.size, 0, 0
+    while top >= 0:
+        n = size[top]
+        if n <= 128:
+            values[held] = _block_sum(a, lo[top], n)
+            held, top = held + 1, top - 1
+            continue
+        half = n // 2 - (n // 2) % 8
+        if stage[top] == 2:  # both halves summed: combine them
+            values[held - 2] += values[held - 1]
+            held, top = held - 1, top - 1
+            continue
+        child_lo = lo[top] + (0 if stage[top] == 0 else half)
+        child_size = half if stage[top] == 0 else n - half
+        stage[top] += 1
+        top += 1
+        lo[top], size[top], stage[top] = child_lo, child_size, 0
+    total: float = values[0]
+    return total
+
+
+@jit
+def _payoffs(model: int, coop: bool, w1: float, w2: float, speed: float, ship_speed: float,
+             ship: Any, hp: Any, ft: Any, att: Any, gamma: Any, row_b: Any, row_i: Any,
+             lft: Any, latt: Any, lgamma: Any) -> Any:
+    """:func:`decoy.payoffs` ``(R, K)``: the state of ``B`` episodes, the look-ahead
+    of ``R`` agents (row r: agent ``row_i[r]`` of episode ``row_b[r]``)."""
+    rows, k_count = lgamma.shape
+    b_count, n = gamma.shape
+    u = np.empty((rows, k_count))
+    d_all = np.empty((b_count, n))
+    for b in range(b_count):
+        for j in range(n):
+            d_all[b, j] = _miss(model, ship[b, 0], ship[b, 1], 0.0, ship_speed, att[b, j, 0],
+                                att[b, j, 1], gamma[b, j], speed, ft[b, j, 0], ft[b, j, 1])
+    for row in range(rows):
+        b, i = row_b[row], row_i[row]
+        others_min = np.inf
+        others_sep = 0.0
+        for j in range(n):
+            if j == i:
+                continue
+            others_min = min(others_min, d_all[b, j])
+            for q in range(n):
+                if q != i:
+                    others_sep = max(others_sep, math.hypot(ft[b, j, 0] - ft[b, q, 0],
+                                                            ft[b, j, 1] - ft[b, q, 1]))
+        for k in range(k_count):
+            ox, oy = lft[row, k, 0], lft[row, k, 1]
+            own = _miss(model, ship[b, 0], ship[b, 1], 0.0, ship_speed, latt[row, k, 0],
+                        latt[row, k, 1], lgamma[row, k], speed, ox, oy)
+            if not coop:
+                u[row, k] = own
+                continue
+            sq = 0.0
+            for j in range(n):
+                if j != i:
+                    dx, dy = ox - ft[b, j, 0], oy - ft[b, j, 1]
+                    sq = max(sq, dx * dx + dy * dy)
+            sep = _maximum(math.sqrt(sq), others_sep)
+            to_hp = math.hypot(ox - hp[b, 0], oy - hp[b, 1])
+            u[row, k] = _minimum(own, others_min) - w1 * sep - w2 * to_hp
+    return u
+
+
+@jit
+def _update(u: Any, played: Any, regret: Any, count: Any, aset: Any, track: Any,
+            spread: Any, on_aset: bool, t: Any, rho_kind: int, rho: float, adaptive: bool,
+            phi: float, decay_others: bool, plus: bool) -> Any:
+    """Eq. (3)–(4) of :func:`decoy.learn`: the instant regrets, the counts, ρ and the
+    new average regrets ``(R, K)``; each row's reward, ``u`` at the heading played."""
+    m_count, k_count = u.shape
+    r = np.empty_like(u)
+    count_new = np.empty_like(u)
+    regret_new = np.empty_like(u)
+    track_new, spread_new = track.copy(), spread.copy()
+    reward = np.empty(m_count)
+    rho_mk = np.empty(k_count)
+    e_abs = np.empty(k_count)
+    for m in range(m_count):
+        base = reward[m] = u[m, played[m]]
+        for k in range(k_count):
+            r[m, k] = u[m, k] - base
+            inside = aset[m, k] or not on_aset
+            count_new[m, k] = count[m, k] + (1.0 if inside else 0.0)
+            if rho_kind == _RHO_CONSTANT:
+                rho_mk[k] = rho
+            elif rho_kind == _RHO_GLOBAL:
+                rho_mk[k] = 1.0 / t[m]
+            else:
+                rho_mk[k] = 1.0 / _maximum(count_new[m, k], 1.0)
+        if adaptive:
+            for k in range(k_count):
+                inside = aset[m, k] or not on_aset
+                e = r[m, k] - regret[m, k] if inside else 0.0
+                track_new[m, k] = (1.0 - phi) * track[m, k] + phi * e
+                spread_new[m, k] = (1.0 - phi) * spread[m, k] + phi * abs(e)
+                e_abs[k] = abs(track_new[m, k])
+            total = _pairwise_sum(spread_new[m])
+            signal = _pairwise_sum(e_abs) / (total if total > 0.0 else 1.0)
+            for k in range(k_count):
+                rho_mk[k] = _maximum(rho_mk[k], signal)
+        for k in range(k_count):
+            inside = aset[m, k] or not on_aset
+            if decay_others and k == played[m]:
+                inside = False
+            avg = regret[m, k]
+            value = (1.0 - rho_mk[k]) * avg + rho_mk[k] * r[m, k] if inside else avg
+            regret_new[m, k] = _maximum(value, 0.0) if plus else value
+    return r, count_new, regret_new, track_new, spread_new, reward
+
+
+@jit
+def _ahead(ft: Any, att: Any, row_b: Any, row_i: Any, steps: Any) -> Any:
+    """The rows' FTs moved by every heading and their lines of sight from the attackers
+    (:func:`dynamics.propagate`, before its arc tangent) ``(R, K, 2)``."""
+    rows, k_count = row_b.size, steps.shape[1]
+    ft_new = np.empty((rows, k_count, 2))
+    rel = np.empty((rows, k_count, 2))
+    for row in range(rows):
+        b, i = row_b[row], row_i[row]
+        for k in range(k_count):
+            for c in range(2):
+                ft_new[row, k, c] = ft[b, i, c] + steps[i, k, c]
+                rel[row, k, c] = ft_new[row, k, c] - att[b, i, c]
+    return ft_new, rel
+
+
+@jit
+def _fov_terms(ship: Any, att: Any, gamma: Any, ft: Any, velocity: bool) -> Any:
+    """The cross and dot products of :func:`geometry.in_fov` for every attacker
+    ``(B, N)``."""
+    b_count, n = gamma.shape
+    cross, dot = np.empty((b_count, n)), np.empty((b_count, n))
+    for b in range(b_count):
+        for j in range(n):
+            if velocity:
+                bx, by = math.cos(gamma[b, j]), math.sin(gamma[b, j])
+            else:
+                bx, by = ft[b, j, 0] - att[b, j, 0], ft[b, j, 1] - att[b, j, 1]
+            rx, ry = ship[b, 0] - att[b, j, 0], ship[b, 1] - att[b, j, 1]
+            cross[b, j] = bx * ry - by * rx
+            dot[b, j] = bx * rx + by * ry
+    return cross, dot
+
+
+@jit
+def _policy(ship: Any, ship_step: float, att: Any, gamma: Any, los: Any, row_b: Any, row_i: Any,
+            ft_new: Any, los_new: Any, off_axis: Any, half_angle: float, regret: Any,
+            count: Any, instant: Any, has_instant: bool, nav: float, reach: float,
+            windows: Any, heading: Any, one_sided: bool, gate_m: float, on_aset: bool,
+            instant_test: bool) -> Any:
+    """:func:`decoy._next_policy` after the arc tangents (``off_axis``, the HVA's
+    angle off each attacker's boresight ``(B, N)``), ``(R, K)``: the attackers one step
+    ahead, the range gate, the action set, the fallback, the weights and each row's largest
+    average regret on its action set."""
+    rows, k_count = los_new.shape
+    att_new = np.empty((rows, k_count, 2))
+    gamma_new = np.empty((rows, k_count))
+    gate = np.empty((rows, k_count))
+    aset = np.empty((rows, k_count), dtype=np.bool_)
+    weights = np.empty((rows, k_count))
+    regret_out, count_out = regret.copy(), count.copy()
+    fell_back = np.empty(rows, dtype=np.bool_)
+    max_regret = np.empty(rows)
+    turn = np.empty(k_count, dtype=np.bool_)
+    for row in range(rows):
+        b, i = row_b[row], row_i[row]
+        sx, sy = ship[b, 0] + 0.0, ship[b, 1] + ship_step
+        fov = abs(off_axis[b, i]) <= half_angle
+        some = False
+        for k in range(k_count):
+            g = gamma[b, i] + nav * wrap(los_new[row, k] - los[b, i])
+            gamma_new[row, k] = g
+            ax, ay = att[b, i, 0] + reach * math.cos(g), att[b, i, 1] + reach * math.sin(g)
+            att_new[row, k, 0], att_new[row, k, 1] = ax, ay
+            gate[row, k] = (math.hypot(ax - ft_new[row, k, 0], ay - ft_new[row, k, 1])
+                            - math.hypot(ax - sx, ay - sy))
+            diff = (k - heading[b, i]) % k_count
+            turn[k] = min(diff, k_count - diff) <= windows[i]
+            d = gate[row, k] if one_sided else abs(gate[row, k])
+            aset[row, k] = turn[k] and (d <= gate_m or not fov)
+            some |= aset[row, k]
+        fallback, best = 0, np.inf
+        for k in range(k_count):
+            if (aset[row, k] if some else turn[k]) and abs(gate[row, k]) < best:
+                fallback, best = k, abs(gate[row, k])
+        positive, instant_max, max_regret[row] = False, 0.0, -np.inf
+        for k in range(k_count):
+            if not some:
+                aset[row, k] = k == fallback
+            if on_aset and not aset[row, k]:
+                regret_out[row, k], count_out[row, k] = 0.0, 0.0
+            if aset[row, k]:
+                max_regret[row] = max(max_regret[row], regret_out[row, k])
+            weights[row, k] = _maximum(regret_out[row, k], 0.0) if aset[row, k] else 0.0
+            positive |= weights[row, k] > 0.0
+            if has_instant:
+                instant_max = max(instant_max, instant[row, k] if aset[row, k] else 0.0)
+        if instant_test and has_instant:
+            positive &= instant_max > 0.0
+        if not positive:
+            for k in range(k_count):
+                weights[row, k] = 1.0 if k == fallback else 0.0
+        fell_back[row] = not positive
+    return (att_new, gamma_new, gate, aset, weights, regret_out, count_out, fell_back,
+            max_regret)
+
+
+@jit
+def _learn_ahead(model: int, coop: bool, w1: float, w2: float, speed: float,
+                 ship_speed: float, ship: Any, hp: Any, ft: Any, att: Any, gamma: Any,
+                 row_b: Any, row_i: Any, lft: Any, latt: Any, lgamma: Any, played: Any,
+                 regret: Any, count: Any, aset: Any, track: Any, spread: Any, on_aset: bool,
+                 t: Any, rho_kind: int, rho: float, adaptive: bool, phi: float,
+                 decay_others: bool, plus: bool, steps: Any, velocity: bool) -> Any:
+    """A learning step up to its arc tangents, in one call: :func:`_payoffs`,
+    :func:`_update`, then :func:`_ahead` and :func:`_fov_terms` on the state reached."""
+    u = _payoffs(model, coop, w1, w2, speed, ship_speed, ship, hp, ft, att, gamma, row_b,
+                 row_i, lft, latt, lgamma)
+    learnt = _update(u, played, regret, count, aset, track, spread, on_aset, t, rho_kind,
+                     rho, adaptive, phi, decay_others, plus)
+    return (learnt + _ahead(ft, att, row_b, row_i, steps)
+            + _fov_terms(ship, att, gamma, ft, velocity))
+
+
+@jit
+def _sample(weights: Any, u: Any) -> Any:
+    """:func:`agents.regret.sample` of each row ``(R,)``."""
+    m_count, k_count = weights.shape
+    out = np.empty(m_count, dtype=np.int64)
+    cdf = np.empty(k_count)
+    for m in range(m_count):
+        total = 0.0
+        for k in range(k_count):
+            total += weights[m, k]
+            cdf[k] = total
+        last_positive = k_count - 1
+        for k in range(k_count - 1, -1, -1):
+            if weights[m, k] > 0.0:
+                last_positive = k
+                break
+        threshold = u[m] * cdf[k_count - 1]
+        below = 0
+        for k in range(k_count):
+            below += cdf[k] <= threshold
+        out[m] = min(below, last_positive)
+    return out
+
+
+@dataclass(frozen=True, slots=True)
+class _Settings:
+    """The scalars of one learner and world, as the kernels take them."""
+
+    model: int
+    coop: bool
+    w1: float
+    w2: float
+    speed: float
+    ship_speed: float
+    on_aset: bool
+    rho_kind: int
+    rho: float
+    adaptive: bool
+    phi: float
+    decay_others: bool
+    plus: bool
+    nav: float
+    reach: float
+    ship_step: float
+    one_sided: bool
+    gate_m: float
+    instant_test: bool
+    velocity_boresight: bool
+    half_angle: float
+    steps: F64
+    windows: I64
+
+
+_SETTINGS: dict[tuple[int, int], tuple[LearnerParams, WorldParams, _Settings]] = {}
+
+
+def _settings(learner: LearnerParams, params: WorldParams) -> _Settings:
+    """The kernels' settings for ``learner`` and ``params``, made once per pair of objects
+    (found by identity: hashing two pydantic models on every call costs more than a
+    kernel's call)."""
+    hit = _SETTINGS.get((id(learner), id(params)))
+    if hit is not None and hit[0] is learner and hit[1] is params:
+        return hit[2]
+    made = _make_settings(learner, params)
+    if len(_SETTINGS) < 256:  # each entry keeps its objects alive: their ids stay theirs
+        _SETTINGS[(id(learner), id(params))] = (learner, params, made)
+    return made
+
+
+def _make_settings(learner: LearnerParams, params: WorldParams) -> _Settings:
+    if learner.rho is not None:
+        rho_kind, rho = _RHO_CONSTANT, learner.rho
+    else:
+        rho_kind = _RHO_GLOBAL if learner.rho_clock == "global" else _RHO_PER_HEADING
+        rho = 0.0
+    return _Settings(
+        model=_MISS_MODELS.index(learner.miss_model), coop=learner.reward == "cooperative",
+        w1=learner.w1, w2=learner.w2, speed=params.attacker_speed_mps,
+        ship_speed=params.ship_speed_mps, on_aset=learner.regret_domain == "action_set",
+        rho_kind=rho_kind, rho=rho, adaptive=learner.rho_adaptive, phi=learner.rho_smoothing,
+        decay_others=learner.decay == "others", plus=learner.variant == "rm_plus",
+        nav=params.nav_constant, reach=params.dt_s * params.attacker_speed_mps,
+        ship_step=params.dt_s * params.ship_speed_mps,
+        one_sided=params.gate_sides == "one_sided", gate_m=params.gate_m,
+        instant_test=learner.positive_test == "instant",
+        velocity_boresight=params.boresight == "velocity",
+        half_angle=math.radians(params.fov_half_angle_deg),
+        steps=np.ascontiguousarray(dyn.ft_steps(params)),
+        windows=np.ascontiguousarray(params.turn_windows, dtype=np.int64))
+
+
+@dataclass(frozen=True, slots=True)
+class _Rows:
+    """Which agent of which episode each row of the kernels is: ``b`` and ``i`` ``(R,)``,
+    episode-major."""
+
+    b: I64
+    i: I64
+
+    @classmethod
+    def grid(cls, batch: int, agents: I64) -> _Rows:
+        """Agents ``agents`` of each of ``batch`` episodes: a memory's rows."""
+        return _grid(batch, tuple(agents.tolist()))
+
+    @classmethod
+    def each(cls, memories: Sequence[DecoyMemory]) -> _Rows:
+        """The agents of each memory of one episode, memory j being episode j."""
+        return _each(tuple(tuple(m.agents.tolist()) for m in memories))
+
+
+@functools.lru_cache(maxsize=256)
+def _grid(batch: int, agents: tuple[int, ...]) -> _Rows:
+    ids = np.array(agents, dtype=np.int64)
+    return _Rows(np.repeat(np.arange(batch), ids.size), np.tile(ids, batch))
+
+
+@functools.lru_cache(maxsize=256)
+def _each(agents: tuple[tuple[int, ...], ...]) -> _Rows:
+    return _Rows(np.repeat(np.arange(len(agents)), [len(a) for a in agents]),
+                 np.array([i for a in agents for i in a], dtype=np.int64))
+
+
+_STATE = ("ship", "honeypot", "ft", "ft_heading", "attacker", "gamma", "los")
+
+
+def _contiguous(state: dyn.WorldState) -> dyn.WorldState:
+    """``state`` with C-contiguous arrays, the layout the kernels are compiled for (another
+    layout would compile them again, in the middle of a run)."""
+    if all(getattr(state, f).flags.c_contiguous for f in _STATE):
+        return state
+    return dyn.WorldState(tick=state.tick, **{
+        f: np.ascontiguousarray(getattr(state, f)) for f in _STATE})
+
+
+def _flat(a: np.ndarray) -> np.ndarray:
+    """``(B, M, ...)`` as rows ``(B·M, ...)``, C-contiguous (see :func:`_contiguous`)."""
+    return np.ascontiguousarray(a.reshape(-1, *a.shape[2:]))
+
+
+def _stacked(arrays: Sequence[np.ndarray]) -> np.ndarray:
+    """Rows ``(R, ...)`` of several memories' ``(1, M, ...)`` arrays."""
+    return np.concatenate([_flat(a) for a in arrays]) if len(arrays) > 1 else _flat(arrays[0])
+
+
+def _policy_rows(s: _Settings, state: dyn.WorldState, rows: _Rows, regret: F64, count: F64,
+                 instant: F64 | None, ahead: tuple[np.ndarray, ...] | None = None
+                 ) -> dict[str, np.ndarray]:
+    """:func:`decoy._next_policy` of each row (``state`` C-contiguous): the
+    look-ahead (``ft``, ``attacker``, ``gamma``, ``los``), ``gate``, ``action_set``,
+    ``weights``, ``regret``, ``count``, ``fallback`` and ``max_avg_regret``. ``ahead`` is
+    what :func:`_ahead` and :func:`_fov_terms` give, when a kernel has computed it."""
+    ft_new, rel, cross, dot = ahead or (
+        *_ahead(state.ft, state.attacker, rows.b, rows.i, s.steps),
+        *_fov_terms(state.ship, state.attacker, state.gamma, state.ft, s.velocity_boresight))
+    los_new = np.arctan2(rel[..., 1], rel[..., 0])
+    out = _policy(state.ship, s.ship_step, state.attacker, state.gamma, state.los, rows.b,
+                  rows.i, ft_new, los_new, np.arctan2(cross, dot), s.half_angle, regret,
+                  count, instant if instant is not None else regret, instant is not None,
+                  s.nav, s.reach, s.windows, state.ft_heading, s.one_sided, s.gate_m,
+                  s.on_aset, s.instant_test)
+    return {"ft": ft_new, "los": los_new, **dict(zip(_POLICY, out, strict=True))}
+
+
+#: What :func:`_policy` gives, in its order.
+_POLICY = ("attacker", "gamma", "gate", "action_set", "weights", "regret", "count",
+           "fallback", "max_avg_regret")
+
+
+def _learn_rows(s: _Settings, state: dyn.WorldState, rows: _Rows, played: I64, t: I64,
+                *memory: np.ndarray) -> dict[str, np.ndarray]:
+    """:func:`decoy.learn` of each row: ``memory`` holds the rows ``(R, K, ...)`` of
+    the look-ahead's FT, attacker and heading, then of :data:`_LEARNT`; ``t`` each row's
+    update count. What :func:`_policy_rows` gives, with the new ``track``, ``spread`` and
+    the ``reward``."""
+    ft, attacker, gamma, regret, count, aset, track, spread = memory
+    r, count, regret, track, spread, reward, *ahead = _learn_ahead(
+        s.model, s.coop, s.w1, s.w2, s.speed, s.ship_speed, state.ship, state.honeypot,
+        state.ft, state.attacker, state.gamma, rows.b, rows.i, ft, attacker, gamma, played,
+        regret, count, aset, track, spread, s.on_aset, t, s.rho_kind, s.rho, s.adaptive,
+        s.phi, s.decay_others, s.plus, s.steps, s.velocity_boresight)
+    out = _policy_rows(s, state, rows, regret, count, r, tuple(ahead))
+    out["track"], out["spread"], out["reward"] = track, spread, reward
+    return out
+
+
+#: What a learning step reads of a memory besides its look-ahead, in :func:`_learn_rows`'s
+#: order.
+_LEARNT = ("regret", "count", "action_set", "track", "spread")
+
+
+def _read(memory: DecoyMemory) -> list[np.ndarray]:
+    """The arrays of ``memory`` a learning step reads, in :func:`_learn_rows`'s order."""
+    look = memory.lookahead
+    return [look.ft, look.attacker, look.gamma, *(getattr(memory, f) for f in _LEARNT)]
+
+
+def _shaped(out: dict[str, np.ndarray], shape: tuple[int, int]) -> dict[str, np.ndarray]:
+    """Each of ``out``'s rows ``(R, ...)`` as ``(B, M, ...)``, ``shape`` being ``(B, M)``."""
+    if shape[0] == 1:  # one episode: a new leading axis, cheaper than a reshape
+        return {f: a[None] for f, a in out.items()}
+    return {f: a.reshape(shape + a.shape[1:]) for f, a in out.items()}
+
+
+def _memory(parts: dict[str, np.ndarray], agents: I64, t: int, rows: slice | None = None
+            ) -> DecoyMemory:
+    """A memory from ``parts`` (:func:`_shaped`), or from its ``rows`` of their agents."""
+    def part(f: str) -> np.ndarray:
+        return parts[f] if rows is None else parts[f][:, rows]
+
+    regret = part("regret")
+    zeros = np.zeros(regret.shape)
+    look = dyn.Propagation(ft=part("ft"), attacker=part("attacker"), gamma=part("gamma"),
+                           los=part("los"))
+    return DecoyMemory(
+        agents=agents, regret=regret, count=part("count"), t=t,
+        action_set=part("action_set"), weights=part("weights"), gate=part("gate"),
+        lookahead=look, track=part("track") if "track" in parts else zeros,
+        spread=part("spread") if "spread" in parts else zeros)
+
+
+def _report(parts: dict[str, np.ndarray], rows: slice | None = None) -> StepReport:
+    return StepReport(*(parts[f] if rows is None else parts[f][:, rows]
+                        for f in ("reward", "max_avg_regret", "fallback")))
+
+
+def resume(learner: LearnerParams, params: WorldParams, state: dyn.WorldState, agents: I64,
+           regret: F64, count: F64, t: int) -> DecoyMemory:
+    """:func:`experiments.scenarios.honeypot.decoy.resume`."""
+    agents = np.asarray(agents, dtype=np.int64)
+    shape = (state.batch, agents.size, params.n_headings)
+    out = _policy_rows(_settings(learner, params), _contiguous(state),
+                       _Rows.grid(state.batch, agents),
+                       _flat(np.array(regret, dtype=float)),  # a copy: a checkpoint's
+                       _flat(np.array(count, dtype=float)), None)  # arrays may be read-only
+    return _memory(_shaped(out, shape[:2]), agents, t)
+
+
+def start(learner: LearnerParams, params: WorldParams, state: dyn.WorldState, agents: I64,
+          initial_noise: F64 | None = None) -> DecoyMemory:
+    """:func:`experiments.scenarios.honeypot.decoy.start`."""
+    agents = np.asarray(agents, dtype=np.int64)
+    zeros = np.zeros((state.batch, agents.size, params.n_headings))
+    memory = resume(learner, params, state, agents, zeros, zeros, 0)
+    return initial_policy(learner, memory, initial_noise)
+
+
+def learn(learner: LearnerParams, params: WorldParams, memory: DecoyMemory, played: I64,
+          state_next: dyn.WorldState) -> tuple[DecoyMemory, StepReport]:
+    """:func:`decoy.learn`. The memory of one episode it returns is kept as its rows:
+    learning on it next reads them as they are."""
+    shape = memory.regret.shape
+    t = np.full(shape[0] * shape[1], memory.t + 1)
+    out = _learn_rows(_settings(learner, params), _contiguous(state_next),
+                      _Rows.grid(state_next.batch, memory.agents),
+                      _flat(np.asarray(played, dtype=np.int64)), t, *_block_rows([memory]))
+    parts = _shaped(out, shape[:2])
+    learned = _memory(parts, memory.agents, memory.t + 1)
+    if state_next.batch == 1:  # a decoy's (a batch of episodes pays its calls once)
+        _keep_block((learned,), out)
+    return learned, _report(parts)
+
+
+def learn_each(learner: LearnerParams, params: WorldParams, memories: Sequence[DecoyMemory],
+               played: I64, states: dyn.WorldState) -> list[tuple[DecoyMemory, StepReport]]:
+    """:func:`learn` for several memories of one episode each, memory j on episode j of
+    ``states`` (the decoys of one process, each on the team as it knows it), in one call
+    of each kernel; ``played`` ``(R,)`` is what each agent of each memory played, in their
+    order. The memories it returns stay rows of one block: learning on them next reads the
+    block as it is."""
+    if len(memories) == 1:
+        return [learn(learner, params, memories[0], played[None, :], states)]
+    rows = _Rows.each(memories)
+    t = np.array([m.t + 1 for m in memories])[rows.b]
+    out = _learn_rows(_settings(learner, params), _contiguous(states), rows,
+                      np.asarray(played, dtype=np.int64), t, *_block_rows(memories))
+    parts = _shaped(out, (1, rows.b.size))
+    results, first = [], 0
+    for m in memories:
+        mine = slice(first, first + m.agents.size)
+        first = mine.stop
+        results.append((_memory(parts, m.agents, m.t + 1, mine), _report(parts, mine)))
+    _keep_block(tuple(memory for memory, _ in results), out)
+    return results
+
+
+@dataclass(frozen=True, slots=True)
+class _Block:
+    """The rows a :func:`learn_each` call made, with the memories it cut them into."""
+
+    memories: tuple[DecoyMemory, ...]
+    rows: tuple[np.ndarray, ...]  # what a learning step reads, in _read's order
+    weights: F64
+
+
+_BLOCKS: dict[int, _Block] = {}  # by the id of the first memory (kept alive here)
+
+
+def _keep_block(memories: tuple[DecoyMemory, ...], out: dict[str, np.ndarray]) -> None:
+    if len(_BLOCKS) >= 64:  # blocks nobody learned on again (a decoy that started anew)
+        _BLOCKS.clear()
+    rows = tuple(out[f] for f in ("ft", "attacker", "gamma", *_LEARNT))
+    _BLOCKS[id(memories[0])] = _Block(memories, rows, out["weights"])
+
+
+def _block(memories: Sequence[DecoyMemory]) -> _Block | None:
+    """The block ``memories`` are the rows of, in order, if they are."""
+    block = _BLOCKS.get(id(memories[0]))
+    if block is None or len(block.memories) != len(memories) or not all(
+            a is b for a, b in zip(block.memories, memories, strict=True)):
+        return None
+    return block
+
+
+def _block_rows(memories: Sequence[DecoyMemory]) -> tuple[np.ndarray, ...]:
+    """The rows of ``memories`` for a learning step: their block's, or stacked anew."""
+    block = _block(memories)
+    if block is not None:
+        del _BLOCKS[id(memories[0])]
+        return block.rows
+    return tuple(_stacked(arrays) for arrays in zip(*map(_read, memories), strict=True))
+
+
+def choose_each(memories: Sequence[DecoyMemory], u: Sequence[F64]) -> list[I64]:
+    """:func:`choose` for each memory with its uniforms ``(B, M)``, in one call when the
+    memories are the rows of one block."""
+    block = _block(memories) if len(memories) > 1 else None
+    if block is None:
+        return [choose(m, x) for m, x in zip(memories, u, strict=True)]
+    rows = _sample(block.weights, np.concatenate([_flat(np.asarray(x, dtype=float))
+                                                  for x in u]))
+    out, first = [], 0
+    for m in memories:
+        shape = m.weights.shape[:2]
+        size = shape[0] * shape[1]
+        out.append(rows[first:first + size].reshape(shape))
+        first += size
+    return out
+
+
+def choose(memory: DecoyMemory, u: F64) -> I64:
+    """:func:`experiments.scenarios.honeypot.decoy.choose`."""
+    rows = _sample(_flat(memory.weights), _flat(np.asarray(u, dtype=float)))
+    result: I64 = rows.reshape(memory.weights.shape[:2])
+    return result
+
+
+@functools.cache
+def warm_up(learner: LearnerParams, params: WorldParams) -> None:
+    """Load (or compile) every kernel for this learner and world now, once per process: the
+    first call of a kernel costs about half a second, which a tick should not pay."""
+    state = dyn.initial(params, batch=1)
+    memory = start(learner, params, state, np.zeros(1, dtype=np.int64))
+    played = choose(memory, np.zeros((1, 1)))
+    headings = np.zeros((1, params.n_agents), dtype=np.int64)
+    learn(learner, params, memory, played, dyn.step(params, state, headings))
+
+
+if __name__ == "__main__":  # `python -m learner_kernels`: compile and cache the kernels now
+    warm_up(LearnerParams(), WorldParams())

@@ -1,0 +1,159 @@
+"""The compiled learner equals the NumPy learner bit for bit, under every switch."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pytest
+
+from agents.seeding import agent_draws, run_seeds
+from experiments.scenarios.honeypot import decoy
+from experiments.scenarios.honeypot import dynamics as dyn
+from experiments.scenarios.honeypot import learner_kernels as compiled
+from experiments.scenarios.honeypot.decoy import DecoyMemory
+from experiments.scenarios.honeypot.learner_params import LearnerParams
+from experiments.scenarios.honeypot.world_params import WorldParams
+
+MEMORY = ("regret", "count", "action_set", "weights", "gate", "track", "spread")
+LOOK = ("ft", "attacker", "gamma", "los")
+REPORT = ("reward", "max_avg_regret", "fallback")
+
+
+def _identical(a: np.ndarray, b: np.ndarray) -> bool:
+    """Equal in shape, type and every bit (the sign of a zero included)."""
+    return a.shape == b.shape and a.dtype == b.dtype and a.tobytes() == b.tobytes()
+
+
+def _assert_same(tick: int, a: DecoyMemory, b: DecoyMemory) -> None:
+    assert a.t == b.t
+    for name in MEMORY:
+        assert _identical(getattr(a, name), getattr(b, name)), (tick, name)
+    for name in LOOK:
+        assert _identical(getattr(a.lookahead, name), getattr(b.lookahead, name)), (tick, name)
+
+
+def _episode(world: WorldParams, learner: LearnerParams, seeds: list[int],
+             groups: list[tuple[int, ...]]) -> int:
+    """Play a batch of episodes (one per seed) with the NumPy learner, the compiled one
+    beside it on the same states (each group of decoys in one call); compare everything at
+    every tick."""
+    n, k = world.n_agents, world.n_headings
+    draws = [[agent_draws(s, k, world.max_ticks) for s in run_seeds(seed, n).agents]
+             for seed in seeds]
+    state = dyn.initial(world, batch=len(seeds))
+    pairs: dict[tuple[int, ...], tuple[DecoyMemory, DecoyMemory]] = {}
+    for g in groups:
+        noise = np.array([[d[i].initial_noise for i in g] for d in draws])
+        pairs[g] = (decoy.start(learner, world, state, np.array(g), noise),
+                    compiled.start(learner, world, state, np.array(g), noise))
+        _assert_same(0, *pairs[g])
+    for tick in range(world.max_ticks):
+        headings = np.zeros((len(seeds), n), dtype=np.int64)
+        for g, (a, b) in pairs.items():
+            u = np.array([[d[i].uniforms[tick] for i in g] for d in draws])
+            chosen = decoy.choose(a, u)
+            assert _identical(chosen, compiled.choose(b, u)), tick
+            headings[:, list(g)] = chosen
+        state = dyn.step(world, state, headings)
+        for g, (a, b) in pairs.items():
+            new_a, report_a = decoy.learn(learner, world, a, headings[:, list(g)], state)
+            new_b, report_b = compiled.learn(learner, world, b, headings[:, list(g)], state)
+            _assert_same(tick, new_a, new_b)
+            for name in REPORT:
+                assert _identical(getattr(report_a, name), getattr(report_b, name)), (tick, name)
+            pairs[g] = (new_a, new_b)
+        if dyn.attackers_passed(world, state).all():
+            break
+    return tick
+
+
+def _episode_each(world: WorldParams, learner: LearnerParams, seeds: list[int]) -> None:
+    """A batch of episodes with the NumPy learner, one decoy per call; beside it every decoy
+    of every episode as its own memory of one episode, all learning in one call of
+    :func:`compiled.learn_each` (the decoys of a process, each on the state it knows)."""
+    n, k = world.n_agents, world.n_headings
+    draws = [[agent_draws(s, k, world.max_ticks) for s in run_seeds(seed, n).agents]
+             for seed in seeds]
+    state = dyn.initial(world, batch=len(seeds))
+    ref = [decoy.start(learner, world, state, np.array([i]),
+                       np.array([[d[i].initial_noise] for d in draws])) for i in range(n)]
+    one = dyn.initial(world, batch=1)
+    mine = {(b, i): compiled.start(learner, world, one, np.array([i]),
+                                   np.array([[draws[b][i].initial_noise]]))
+            for b in range(len(seeds)) for i in range(n)}
+    for tick in range(world.max_ticks):
+        headings = np.concatenate(
+            [decoy.choose(ref[i], np.array([[d[i].uniforms[tick]] for d in draws]))
+             for i in range(n)], axis=1)
+        state = dyn.step(world, state, headings)
+        ref = [decoy.learn(learner, world, ref[i], headings[:, [i]], state)[0]
+               for i in range(n)]
+        keys = list(mine)
+        rows = [b for b, _ in keys]  # memory j learns on episode j of this batch
+        known = state.rows(rows)
+        learned = compiled.learn_each(learner, world, [mine[key] for key in keys],
+                                      np.array([headings[b, i] for b, i in keys]), known)
+        for (b, i), (memory, _) in zip(keys, learned, strict=True):
+            for name in MEMORY:
+                assert _identical(getattr(ref[i], name)[b:b + 1], getattr(memory, name)), (
+                    tick, b, i, name)
+            mine[b, i] = memory
+        if dyn.attackers_passed(world, state).all():
+            break
+
+
+SWITCHES: list[tuple[dict[str, Any], dict[str, Any]]] = [
+    ({}, {}), ({"scenario": "front"}, {}), ({"scenario": "curved"}, {}),
+    ({}, {"rho": 0.95}), ({}, {"reward": "non_cooperative"}),
+    ({}, {"reward": "non_cooperative", "noncoop_miss": "velocity_line"}),
+    ({}, {"variant": "rm_plus"}), ({}, {"rho_adaptive": True}), ({}, {"rho_clock": "global"}),
+    ({}, {"decay": "others"}), ({}, {"positive_test": "instant"}), ({}, {"regret_domain": "all"}),
+    ({}, {"initial_policy": "dirichlet"}), ({}, {"miss": "los_line"}),
+    ({}, {"miss": "closest_approach"}), ({"gate_sides": "one_sided"}, {}),
+    ({"fov_boresight": "line_of_sight"}, {}), ({"n_agents": 1}, {}), ({"n_agents": 6}, {}),
+    ({"turn_limits_deg": (10.0, 20.0, 30.0, 40.0), "speed_factors": (1.0, 0.9, 1.1, 1.0)},
+     {}),
+    ({"n_headings": 300, "max_time_s": 20.0}, {"rho_adaptive": True}),
+]
+
+
+@pytest.mark.parametrize(("world_fields", "learner_fields"), SWITCHES)
+def test_compiled_learner_equals_the_numpy_learner(world_fields: dict[str, Any],
+                                                   learner_fields: dict[str, Any]) -> None:
+    world = WorldParams.model_validate(world_fields)
+    learner = LearnerParams.model_validate(learner_fields)
+    n = world.n_agents
+    # One decoy of one episode per call (a decoy process), then the whole team of a batch
+    # of episodes in one call (decoys hosted together; the in-process runner).
+    ticks = _episode(world, learner, [3], [(i,) for i in range(n)])
+    assert ticks > 100 or world.max_ticks < 300
+    _episode(world, learner, [4, 5, 6], [tuple(range(n))])
+    _episode_each(world, learner, [7, 8])
+
+
+def test_every_path_runs_on_the_kernels_warm_up_loaded() -> None:
+    """Strided states (noisy sensing's views), read-only checkpoints, strided uniforms and
+    decoys learning together call the kernels with the types the warm-up compiled: nothing
+    compiles in the middle of a run."""
+    from experiments.scenarios.honeypot.batch import run_inprocess
+
+    world, learner = WorldParams(), LearnerParams()
+    compiled.warm_up(learner, world)
+    kernels: list[Any] = [compiled._learn_ahead, compiled._ahead, compiled._fov_terms,
+                          compiled._policy, compiled._sample]
+    before = [len(k.signatures) for k in kernels]
+    noisy = WorldParams(sensing_sigma_m=5.0, sensing_sigma_deg=0.1, max_time_s=3.0)
+    run_inprocess(noisy, learner, [1, 2])
+    state = dyn.initial(world, batch=1)
+    memory = compiled.start(learner, world, state, np.array([2]))
+    regret, count = memory.regret.copy(), memory.count.copy()
+    regret.setflags(write=False)
+    count.setflags(write=False)
+    resumed = compiled.resume(learner, world, state, np.array([2]), regret, count, 5)
+    uniforms = np.random.default_rng(0).random((1, 4, 3))
+    played = compiled.choose(resumed, uniforms[:, 2:3, 1])
+    step = dyn.step(world, state, np.zeros((1, 4), dtype=np.int64))
+    compiled.learn_each(learner, world, [resumed, memory], np.concatenate([played[0]] * 2),
+                        step.rows([0, 0]))
+    assert [len(k.signatures) for k in kernels] == before
