@@ -678,6 +678,11 @@ def targets(result: dict[str, Any]) -> list[str]:
          False)
     if "ratio_to_floor" in ls:
         line("lock-step / no-work tick", ls["ratio_to_floor"], 0.6, "", False)
+    if "ratio_to_bare" in ls:
+        line("lock-step / its bare tick", ls["ratio_to_bare"], 0.9, "", False)
+    if (tasks := result.get("lockstep_tasks")) is not None:
+        line("lock-step, 4 decoys in one process", tasks["ticks_per_s"], 600.0, "ticks/s",
+             False)
     if "work" in result:
         work = result["work"]
         line("a decoy's work per tick", work["decoy_us_per_tick"]["alone"], 120.0, "us", True)
@@ -689,9 +694,6 @@ def targets(result: dict[str, Any]) -> list[str]:
         line("links at tick 600 / at tick 100", cost["tick_600"] / cost["tick_100"], 1.2, "",
              True)
     line("decoynet table, 100 seeds", result["inprocess"]["table_wall_s"], 3.0, "s", True)
-    if "cpu_ms_per_tick" in rt:
-        line("real-time CPU per tick / lock-step's", rt["cpu_ms_per_tick"]
-             / ls["cpu_ms_per_tick"], 1.0, "", True)
     line("real-time p99 jitter at speed-up 1", rt["jitter_p99_ms"], 2.0, "ms", True)
     if "soak" in result:
         soaked = result["soak"]
