@@ -30,3 +30,13 @@ def test_a_range_topology_needs_the_scenario_s_position_field() -> None:
     assert ExperimentConfig.model_validate({"network": network}).plugin.position == "position"
     with pytest.raises(ValidationError, match=r"scenario 'null' declares none"):
         ExperimentConfig.model_validate({"scenario": "null", "network": network})
+
+
+def test_schemes_are_the_scenario_s() -> None:
+    from experiments.errors import ConfigError
+
+    honeypot = ExperimentConfig().with_scheme("rm_rho_1_over_t")
+    assert honeypot.learner.rho is None and honeypot.learner.reward == "cooperative"
+    matrix = ExperimentConfig.model_validate({"scenario": "matrix"})
+    with pytest.raises(ConfigError, match=r"scenario 'matrix'; its schemes: none"):
+        matrix.with_scheme("rm_rho_0.95")
