@@ -130,8 +130,8 @@ class ZenohTransport:
     def publish(self, key: str, payload: bytes, remote_only: bool = False) -> None:
         """Put ``payload`` on ``key`` (reliable, blocking on congestion, at
         :data:`RUN_PRIORITY`); with ``remote_only``, to other sessions only. Not
-        ``express``: through a router it lost messages (see the notes on Zenoh in the
-        README)."""
+        ``express``: through a router it lost a message and hung a lock-step tick, in
+        every one of three runs measured."""
         pub = self._publishers.get((key, remote_only))
         try:
             if pub is None:

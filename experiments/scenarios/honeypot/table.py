@@ -131,7 +131,7 @@ def format_table(table: dict[str, Any]) -> str:
         delta = f"{'  difference':<18} {'':>8}  " + "  ".join(f"{d:<38}" for d in diffs)
         lines += [ours, paper, delta]
     lines.append("")
-    lines.append("(!) more than 15 % from the paper; README.md explains each such cell.")
+    lines.append("(!) more than 15 % from the paper; docs/paper.md explains each such cell.")
     return "\n".join(lines)
 
 
