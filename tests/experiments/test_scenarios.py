@@ -8,6 +8,7 @@ import json
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 from pydantic import BaseModel
 
@@ -16,6 +17,7 @@ from experiments.cli import main
 from experiments.config import ExperimentConfig, load_config
 from experiments.errors import ConfigError
 from experiments.processes import LaunchOptions, launch, run_in_memory
+from experiments.scenarios.honeypot import dynamics as dyn
 from experiments.scenarios.null import SCENARIO as NULL
 from experiments.scenarios.null import SCHEMA as NULL_SCHEMA
 from experiments.scenarios.null import NullAgent, NullWorld
@@ -211,6 +213,13 @@ def test_the_honeypot_is_a_pettingzoo_parallel_env() -> None:
     assert sorted(obs) == ["decoy_0", "decoy_1", "decoy_2"]
     _, rewards, *_ = env.step({a: 9 for a in env.agents})  # everyone heads North
     assert all(r < 0 for r in rewards.values())  # far from the honeypot: eq. (2) is negative
+    # Eq. (2) as written: min_j d_j - w1 max_jk r_jk - w2 l_i, at the state reached.
+    s, lp = env.world.state, env.learner
+    ft = s.ft[0]
+    by_hand = (dyn.miss(env.params, lp.miss_model, s)[0].min()
+               - lp.w1 * max(np.hypot(*(a - b)) for a in ft for b in ft)
+               - lp.w2 * np.hypot(*(ft - s.honeypot[0]).T))
+    np.testing.assert_allclose(list(rewards.values()), by_hand, rtol=1e-12)
 
 
 def test_an_unknown_scenario_names_the_choices(capsys: pytest.CaptureFixture[str]) -> None:

@@ -248,6 +248,17 @@ def payoffs(
     return reward
 
 
+def realised_rewards(learner: LearnerParams, params: WorldParams, before: WorldState,
+                     after: WorldState) -> F64:
+    """Each decoy's reward at the heading it played, ``(B, N)``: eq. (2) (or the baseline's
+    own miss distance) at the state the joint action produced, :func:`payoffs` taken at
+    ``after.ft_heading`` from the look-ahead of ``before``."""
+    agents = np.arange(after.ft.shape[1])
+    u = payoffs(learner, params, after, lookahead(params, before, agents), agents)
+    rewards: F64 = np.take_along_axis(u, after.ft_heading[..., None], axis=-1)[..., 0]
+    return rewards
+
+
 def _next_policy(
     learner: LearnerParams,
     params: WorldParams,

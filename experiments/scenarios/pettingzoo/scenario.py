@@ -24,6 +24,7 @@ from pettingzoo import ParallelEnv
 
 from experiments.scenarios import Scenario
 from experiments.scenarios.honeypot import dynamics as dyn
+from experiments.scenarios.honeypot.decoy import realised_rewards
 from experiments.scenarios.honeypot.learner_params import LearnerParams
 from experiments.scenarios.honeypot.world import HoneypotWorld
 from experiments.scenarios.honeypot.world_params import WorldParams
@@ -76,22 +77,14 @@ class HoneypotParallelEnv(ParallelEnv):  # type: ignore[misc]
         self.agents = list(self.possible_agents)
         return self._observations(), {a: {} for a in self.agents}
 
-    def _rewards(self) -> np.ndarray:
-        """Eq. (2) for every decoy (the baseline: its own miss distance)."""
-        s, lp = self.world.state, self.learner
-        d = dyn.miss(self.params, lp.miss_model, s)[0]
-        if lp.reward == "non_cooperative":
-            return np.asarray(d, dtype=np.float64)
-        ft = s.ft[0]
-        sep = np.hypot(*(ft[:, None, :] - ft[None, :, :]).transpose(2, 0, 1)).max()
-        to_hp = np.hypot(*(ft - s.honeypot[0]).T)
-        return np.asarray(d.min() - lp.w1 * sep - lp.w2 * to_hp, dtype=np.float64)
-
     def step(self, actions: dict[str, Any]) -> tuple[Any, Any, Any, Any, Any]:
+        before = self.world.state
         self.world.step([None if f"decoy_{i}" not in actions else
                          {"heading": int(actions[f"decoy_{i}"])}
                          for i in range(self.params.n_agents)])
-        rewards = {a: float(r) for a, r in zip(self.agents, self._rewards(), strict=True)}
+        # Eq. (2) as the decoys' learner computes it, at the heading each played.
+        realised = realised_rewards(self.learner, self.params, before, self.world.state)[0]
+        rewards = {a: float(r) for a, r in zip(self.agents, realised, strict=True)}
         passed = bool(dyn.attackers_passed(self.params, self.world.state).all())
         truncated = self.world.tick >= self.params.max_ticks and not passed
         obs = self._observations()
