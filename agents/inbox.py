@@ -64,7 +64,7 @@ class Inbox:
     tick: int = -1
     own_position: NDArray[np.float64] | None = None
     hold: Callable[[float, Share, int], None] | None = None
-    position_field: str = "position"
+    position_field: str = ""  # the scenario's, for a range-limited topology
 
     def _count(self, src: int) -> LinkCount:
         c = self.counts.get(src)

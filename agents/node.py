@@ -165,7 +165,7 @@ class AgentProcess:
         self._sent = (0, 0, 0)  # published, their bytes, peer messages received
         self._cpu_mark = process_cpu_s()
         self._present: set[int] = set()
-        self._info_ready = self.set_up = asyncio.Event()
+        self.set_up = asyncio.Event()
         self._acting: list[tuple[Agent, Call, asyncio.Future[Decision]]] = []
         self._obs: dict[int, asyncio.Queue[Observation]] = {i: asyncio.Queue() for i in self.ids}
         self._done = asyncio.Event()
@@ -305,7 +305,7 @@ class AgentProcess:
                     for name in ("start", "share", "act", "save", "load")}
         self.info = msg
         self._peers = self.t.subscribe(*self._peer_keys(msg.n_agents))
-        self._info_ready.set()
+        self.set_up.set()
 
     def _peer_keys(self, n: int) -> list[str]:
         """The keys on which the hosted agents' peers send: in a static topology only those
@@ -492,7 +492,7 @@ class AgentProcess:
             await self._notify()
 
     async def _get_ready(self) -> None:
-        await self._info_ready.wait()
+        await self.set_up.wait()
         everyone = set(range(self._run_info().n_agents))
         await self._wait_until(lambda: everyone <= self._present)
         self._tokens += [self.t.declare_token(self.keys.ready_agent(i)) for i in self.ids]
@@ -544,7 +544,7 @@ class AgentProcess:
         return box.missing(tick, expected)
 
     async def _play(self, i: int) -> None:
-        await self._info_ready.wait()
+        await self.set_up.wait()
         me = self._hosted[i]
         while True:
             obs = await self._next_observation(me)

@@ -7,11 +7,10 @@ from typing import Any
 
 import msgpack
 import msgspec
-import numpy as np
 
 from comms.errors import MalformedMessage
 from comms.messages import KINDS, SCHEMA_VERSION, Action, Message, Share, Tagged
-from comms.payload import array_to_wire, from_wire
+from comms.payload import from_wire, numpy_to_wire
 
 #: Payloads larger than this are refused before decoding.
 MAX_PAYLOAD_BYTES = 1 << 20
@@ -21,16 +20,7 @@ DECODED_KEPT = 256
 _decoded: dict[bytes, Message] = {}
 
 
-def _wire_value(value: Any) -> Any:
-    """A payload's NumPy value as msgpack takes it (an array as dtype, shape and bytes)."""
-    if isinstance(value, np.ndarray):
-        return array_to_wire(value)
-    if isinstance(value, np.generic):
-        return value.item()
-    raise TypeError(f"{type(value).__name__} cannot travel in a message")
-
-
-_ENCODER = msgspec.msgpack.Encoder(enc_hook=_wire_value)
+_ENCODER = msgspec.msgpack.Encoder(enc_hook=numpy_to_wire)
 _DECODER = msgspec.msgpack.Decoder(Message)
 _AT = re.compile(r"^(.*?)(?: - at `\$\.?(.*)`)?$", re.DOTALL)
 

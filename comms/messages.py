@@ -30,12 +30,15 @@ MAX_AGENTS = 4096
 _FLOAT_MAX = sys.float_info.max
 AgentId = Annotated[int, Meta(ge=0, lt=MAX_AGENTS)]
 Tick = Annotated[int, Meta(ge=0, le=10_000_000)]
-Count = Annotated[int, Meta(ge=0)]
 Natural = Annotated[int, Meta(ge=0)]
+Count = Natural
 SchemaName = Annotated[str, Meta(pattern=r"^[A-Za-z0-9_.:-]{1,128}$")]
 #: A float field of a message: finite (neither NaN nor an infinity), and at least 0.
 Amount = Annotated[float, Meta(ge=0.0, le=_FLOAT_MAX)]
 Positive = Annotated[float, Meta(gt=0.0, le=_FLOAT_MAX)]
+
+#: The most characters of a refusal's example a progress message carries.
+EXAMPLE_CHARS = 400
 
 #: What an agent counts of one incoming link per episode: the columns of a
 #: :class:`LinkReport` row after the sender, and of ``links_*`` in every results table.
@@ -54,7 +57,7 @@ class Tagged(_Message, frozen=True, kw_only=True):
     """A message that carries scenario data, tagged with the scenario's schema."""
 
     schema_name: SchemaName
-    schema_version: Annotated[int, Meta(ge=0)]
+    schema_version: Natural
     episode: Natural
     tick: Tick
     agent: AgentId
@@ -192,7 +195,7 @@ class Progress(_Message, frozen=True, kw_only=True, tag="progress"):
     episode: Natural
     tick: Tick
     rejected: dict[str, Count] = {}
-    rejected_examples: dict[str, Annotated[str, Meta(max_length=400)]] = {}
+    rejected_examples: dict[str, Annotated[str, Meta(max_length=EXAMPLE_CHARS)]] = {}
 
 
 #: Why a well-formed message is dropped only for its timing (it came too late or too

@@ -97,19 +97,23 @@ def from_wire(value: Any, in_place: bool = False) -> Payload:
     return out
 
 
+def numpy_to_wire(value: Any) -> Any:
+    """A NumPy value as msgpack takes it (an array as dtype, shape and bytes, a NumPy
+    scalar as its Python twin); raises TypeError for anything else."""
+    if isinstance(value, np.ndarray):
+        return array_to_wire(value)
+    if isinstance(value, np.generic):
+        return value.item()
+    raise TypeError(f"{type(value).__name__} cannot travel in a message")
+
+
 def to_wire(payload: Payload) -> dict[str, Any]:
     """A payload as a msgpack-ready map (arrays as dtype, shape and bytes)."""
     out: dict[str, Any] = {}
     for name, v in payload.items():
         t = type(v)
-        if t is float or t is int or t is bool or t is str:
-            out[name] = v
-        elif t is np.ndarray:
-            out[name] = array_to_wire(v)
-        elif isinstance(v, np.generic):
-            out[name] = v.item()
-        else:
-            out[name] = v
+        is_numpy = t is np.ndarray or isinstance(v, np.generic)
+        out[name] = numpy_to_wire(v) if is_numpy else v
     return out
 
 

@@ -31,6 +31,9 @@ from comms.topology import EdgeListError, adjacency
 from experiments.errors import ConfigError
 from experiments.scenarios import Scenario, ScenarioError, resolve
 
+#: The scenario of a config that names none: the paper's.
+DEFAULT_SCENARIO = "honeypot"
+
 
 class ExperimentConfig(BaseModel):
     """One experiment: the scenario, its world and learners, the seed and the number of
@@ -43,7 +46,7 @@ class ExperimentConfig(BaseModel):
     model_config = ConfigDict(frozen=True, extra="forbid")
 
     scenario: str = Field(
-        "honeypot", description="the scenario: honeypot, matrix, pettingzoo, or "
+        DEFAULT_SCENARIO, description="the scenario: honeypot, matrix, pettingzoo, or "
         "package.module:attribute naming your own")
     seed: int = Field(0, ge=0, description="root seed of the run")
     episodes: int = Field(1, ge=1, le=100_000, description="episodes, seeds seed … seed+K−1")
@@ -57,7 +60,7 @@ class ExperimentConfig(BaseModel):
     def _scenario_tables(cls, data: Any) -> Any:
         if not isinstance(data, dict):
             return data
-        name = data.get("scenario", "honeypot")
+        name = data.get("scenario", DEFAULT_SCENARIO)
         try:
             plugin = resolve(name)
         except ScenarioError as exc:

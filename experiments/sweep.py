@@ -51,6 +51,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_valida
 from comms import loop as event_loop
 from comms.messages import LINK_COUNTS
 from experiments.config import (
+    DEFAULT_SCENARIO,
     ExperimentConfig,
     build_config,
     format_validation_error,
@@ -121,9 +122,14 @@ class SweepSpec(BaseModel):
                 for parts in itertools.product(*choices)]
 
     @property
+    def scenario(self) -> str:
+        """The name of the scenario every cell runs (set in ``[base]``)."""
+        return str(self.base.get("scenario", DEFAULT_SCENARIO))
+
+    @property
     def metrics(self) -> tuple[str, ...]:
         """The scenario's metrics, one column each."""
-        return resolve(self.base.get("scenario", "honeypot")).metric_names
+        return resolve(self.scenario).metric_names
 
     @property
     def columns(self) -> list[str]:
@@ -155,7 +161,7 @@ def load_sweep(path: Path, **overrides: Any) -> SweepSpec:
         if spec.mode == "inprocess" and not cfg.network.ideal:
             raise ConfigError(f"{path}: cell {cell}: mode \"inprocess\" runs on the paper's "
                               "network only; use mode = \"memory\"")
-        if cfg.scenario != spec.base.get("scenario", "honeypot"):
+        if cfg.scenario != spec.scenario:
             raise ConfigError(f"{path}: cell {cell}: the scenario is set in [base]")
     return spec
 
@@ -351,7 +357,7 @@ def plot_sweep(spec: SweepSpec, results: Path, out: Path) -> list[Path]:
         return []
     dims = [d for d in spec.dimensions if all(f in rows[0] for f in d)]
     varying = [m for m in spec.metrics if m in rows[0] and len({r[m] for r in rows}) > 1]
-    scenario = spec.base.get("scenario", "honeypot")
+    scenario = spec.scenario
     titles = resolve(scenario).metric_titles
     panels = [(m, titles.get(m, m)) for m in varying[:4]]
     if not panels:

@@ -29,6 +29,7 @@ from comms.errors import (
 )
 from comms.keys import Keys
 from comms.messages import (
+    EXAMPLE_CHARS,
     LINK_COUNTS,
     TIMING_REASONS,
     Action,
@@ -407,7 +408,8 @@ class WorldNode:
         rep = self.report
         self.t.publish(self.keys.control, encode(Progress(
             episode=episode, tick=tick, rejected=dict(rep.rejected),
-            rejected_examples={r: e[:400] for r, e in rep.rejected_examples.items()})))
+            rejected_examples={r: e[:EXAMPLE_CHARS] for r, e in
+                               rep.rejected_examples.items()})))
         self.t.publish(self.keys.info, self.info)
         self._refusal_news = False
 
