@@ -22,7 +22,7 @@ from typing import Any
 
 from comms.codec import decode
 from comms.errors import MalformedMessage
-from comms.keys import PREFIX, Keys
+from comms.keys import PREFIX
 from comms.messages import (
     Action,
     EpisodeEnd,
@@ -209,8 +209,8 @@ async def watch(endpoint: str, run: str, every_s: float, duration_s: float | Non
     live = sys.stdout.isatty()
     async with ZenohTransport.open(session) as t:
         world = t.subscribe(f"{PREFIX}/{run}/world/**")
-        keys = Keys(run)
-        actions = t.subscribe(keys.actions, keys.link_reports)
+        # Not the run's Keys: ``run`` may be ``*``, every run on the endpoint.
+        actions = t.subscribe(f"{PREFIX}/{run}/agent/*/action", f"{PREFIX}/{run}/agent/*/links")
         views: dict[str, RunView] = {}
         print(f"watching {endpoint} (run {run})", file=sys.stderr)
         if not live:
