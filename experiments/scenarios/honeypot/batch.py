@@ -1,7 +1,7 @@
 """The in-process runner: many seeds of one scheme stepped together, no network.
 
-It runs the very learner code a decoy process runs (:mod:`learner_kernels`, the kernels of
-:mod:`decoy`), batched over seeds and agents, so that a distributed run can be
+It runs the very code a world process and a decoy process run (:mod:`world_kernels` and
+:mod:`learner_kernels`), batched over seeds and agents, so that a distributed run can be
 checked against it exactly.
 """
 
@@ -166,6 +166,9 @@ def run_inprocess(world: WorldParams, learner: LearnerParams, seeds: Sequence[in
     draws = [[agent_draws(seq, k, t_max) for seq in run.agents] for run in spawned]
     noise = np.array([[d.initial_noise for d in row] for row in draws])
     uniforms = np.array([[d.uniforms for d in row] for row in draws])  # (B, N, T)
+    from experiments.scenarios.honeypot import world_kernels  # numba, as the team's kernels
+
+    tables = world_kernels.tables(world)
     state = dyn.initial(world, batch=len(seeds_arr))
     team = _Team(learner, world, state, noise,
                  sensing.batch_draws(world, [run.world for run in spawned]))
@@ -177,11 +180,11 @@ def run_inprocess(world: WorldParams, learner: LearnerParams, seeds: Sequence[in
     done = np.zeros(len(seeds_arr), dtype=bool)
     for tick in range(t_max):
         headings = team.choose(uniforms[:, :, tick])
-        state = dyn.step(world, state, headings)
+        state, passed = world_kernels.step(tables, state, headings)
         info = team.learn(headings, state)
         rec.add(**observe(world, learner, state), reward=info.reward,
                 max_avg_regret=info.max_avg_regret, fallback=info.fallback)
-        finished = dyn.attackers_passed(world, state).all(axis=1) & ~done
+        finished = passed & ~done
         end_tick[finished] = tick + 1
         done |= finished
         if done.all():

@@ -1,17 +1,11 @@
-"""The Honeypot Ambush dynamics as pure, vectorised functions.
+"""The Honeypot Ambush's state and what is read off it, as pure, vectorised functions.
 
 In the manner of a functional environment: :func:`initial` builds a :class:`WorldState`
-for a batch of ``B`` independent episodes (seeds) of ``N`` decoy/FT/attacker triples, and
-:func:`step` advances it by one tick given every FT's heading index. Nothing here draws
+for a batch of ``B`` independent episodes (seeds) of ``N`` decoy/FT/attacker triples;
+:func:`~experiments.scenarios.honeypot.world_kernels.step` advances it by one tick given
+every FT's heading index. The functions here read a state: the miss distances, the range
+gate, the field of view, whether the attackers have passed their FTs. Nothing here draws
 random numbers, does I/O or knows about agents or networks.
-
-One step (SCENARIO, "One step", items 2–3):
-
-* the HVA (ship) and the honeypot move North;
-* each FT moves ``pᵢ ← pᵢ + Δt·v·(cos aᵢ, sin aᵢ)`` (paper §III-A, FT model);
-* each attacker responds to its FT's *new* position by discrete pure proportional
-  navigation: ``λ⁺ = atan2(pᵢ(t+1) − pₘ(t))``, ``γ ← γ + N·wrap(λ⁺ − λ)``,
-  ``pₘ ← pₘ + Δt·Vₘ·(cos γ, sin γ)``, ``λ ← λ⁺`` (paper §III-A, attacker model).
 """
 
 from __future__ import annotations
@@ -87,7 +81,7 @@ class WorldState:
 class Propagation:
     """An FT and its attacker one step ahead, for one or many candidate headings.
 
-    Shapes are those of the inputs of :func:`propagate` broadcast against the headings.
+    Shapes are those of the state's arrays with the candidate headings on a trailing axis.
     """
 
     ft: F64
@@ -206,71 +200,6 @@ def initial(params: WorldParams, batch: int = 1) -> WorldState:
         attacker=np.broadcast_to(attacker, (batch, n, 2)).copy(),
         gamma=np.broadcast_to(gamma, (batch, n)).copy(),
         los=np.broadcast_to(los, (batch, n)).copy(),
-    )
-
-
-def propagate(
-    params: WorldParams, ft: F64, attacker: F64, gamma: F64, los: F64, ft_step: F64
-) -> Propagation:
-    """Move FTs by ``ft_step`` and let their attackers respond by pure PN.
-
-    The same arithmetic serves the real step (one heading per FT) and the counterfactual
-    (every heading per FT, broadcast on a trailing axis), so that the counterfactual of the
-    heading actually played is bit-identical to what happened.
-
-    Args:
-        params: world parameters.
-        ft: FT positions ``(..., 2)``.
-        attacker: attacker positions ``(..., 2)``.
-        gamma: attacker headings ``(...)``.
-        los: attacker lines of sight ``(...)``.
-        ft_step: FT displacement ``(..., 2)``, broadcastable against ``ft``.
-    """
-    ft_new = ft + ft_step
-    rel = ft_new - attacker
-    los_new = np.arctan2(rel[..., 1], rel[..., 0])
-    gamma_new = gamma + params.nav_constant * wrap(los_new - los)
-    att_new = attacker + (params.dt_s * params.attacker_speed_mps) * unit(gamma_new)
-    return Propagation(ft=ft_new, attacker=att_new, gamma=gamma_new, los=los_new)
-
-
-def propagate_all_headings(params: WorldParams, state: WorldState) -> Propagation:
-    """Every FT and attacker one step ahead for every heading: arrays ``(B, N, K, ...)``."""
-    return propagate(
-        params,
-        state.ft[:, :, None, :],
-        state.attacker[:, :, None, :],
-        state.gamma[:, :, None],
-        state.los[:, :, None],
-        ft_steps(params),
-    )
-
-
-def advance_ship(params: WorldParams, ship: F64, honeypot: F64) -> tuple[F64, F64]:
-    """The HVA and the honeypot one tick later (both move due North)."""
-    ds = params.dt_s * params.ship_speed_mps
-    ship_new = ship + np.array([0.0, ds])
-    hp_new = honeypot + np.array([0.0, ds * params.honeypot_speed_factor])
-    return ship_new, hp_new
-
-
-def step(params: WorldParams, state: WorldState, headings: I64) -> WorldState:
-    """Advance every episode one tick with FT heading indices ``headings`` ``(B, N)``."""
-    headings = np.asarray(headings, dtype=np.int64)
-    moved = propagate(
-        params, state.ft, state.attacker, state.gamma, state.los,
-        ft_steps(params)[np.arange(state.n_agents), headings],
-    )
-    ship, honeypot = advance_ship(params, state.ship, state.honeypot)
-    return WorldState(
-        tick=state.tick + 1,
-        ship=ship,
-        honeypot=honeypot,
-        ft=moved.ft,
-        ft_heading=headings.copy(),
-        attacker=moved.attacker,
-        gamma=moved.gamma,
-        los=moved.los,
     )
 
 

@@ -1,21 +1,25 @@
-"""Algorithm 1 compiled: :mod:`decoy` operation for operation, as a handful of
-calls instead of some three hundred small NumPy ones.
+"""The decoy learner: Algorithm 1 on the Honeypot Ambush, compiled.
+
+One tick for agent i (SCENARIO, "One step"): :func:`choose` samples ``aᵢ`` from the policy
+over the action set ``Aᵢ`` (Algorithm 1 step 3); the world steps; :func:`learn` computes
+``Uᵢ(θ, a₋ᵢ)`` for every heading θ (eq. (2): ``min_j d_j − w1·max_{j,k} r_jk − w2·ℓᵢ``
+with agent i's FT and attacker re-propagated under θ, or the baseline's own miss distance
+``dᵢ``), the instant regrets ``Rᵢ(θ) = Uᵢ(θ, a₋ᵢ) − Uᵢ(a)`` (eq. (3)), the discounted
+update ``R̄ ← (1 − ρ)R̄ + ρR`` (eq. (4)), the next action set (the turn window and, while
+the HVA is in the attacker's field of view, the one-step look-ahead range gate; Algorithm
+1 step 6) and the next policy, regret matching over that set (step 7).
 
 A decoy process learns for one episode and the agents it hosts, on arrays of ``K``
-headings: NumPy's cost per call, not the arithmetic, is what its tick pays, and it pays it
-again on caches that the other processes of a small machine have evicted. These kernels
-(numba, compiled once per machine and cached on disk) take one row per agent of each
-episode, ``R = B·M`` rows of ``K`` headings, loop over them in machine code and do every
-floating-point operation of the NumPy learner in the same order, so that their results
-equal it bit for bit (tested under every learner and world switch, one decoy and batches).
-The arc tangents stay NumPy calls on arrays laid out as the NumPy learner lays them out:
-NumPy computes them with its own SIMD routines, which differ from the C library's in the
-last bit. A loop over agents and headings is the point here; everywhere else it is a bug.
+headings: NumPy's cost per call, not the arithmetic, is what its tick would pay, again on
+caches that the other processes of a small machine have evicted. These kernels (numba,
+compiled once per machine and cached on disk) take one row per agent of each episode,
+``R = B·M`` rows of ``K`` headings, and loop over them in machine code. The arc tangents
+are NumPy calls on the arrays the world's step uses too, so that the counterfactual of the
+heading played is the state the world reached bit for bit. A loop over agents and headings
+is the point here; everywhere else it is a bug.
 
-:func:`start`, :func:`resume`, :func:`learn` and :func:`choose` have the signatures and
-results of their twins in :mod:`decoy`, which stays the readable statement of the
-algorithm and the reference these are tested against. Decoy processes and the in-process
-runner use these.
+Decoy processes, the PettingZoo env and the in-process runner run these; a NumPy statement
+of the same algorithm is kept with the tests as the reference they are checked against.
 """
 
 from __future__ import annotations
@@ -23,14 +27,15 @@ from __future__ import annotations
 import functools
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, get_args
 
 import numpy as np
 
 from agents.regret import F64
 from experiments.scenarios.honeypot import dynamics as dyn
-from experiments.scenarios.honeypot.decoy import I64, DecoyMemory, StepReport, initial_policy
+from experiments.scenarios.honeypot import world_kernels
+from experiments.scenarios.honeypot.decoy import I64, DecoyMemory, StepReport
 from experiments.scenarios.honeypot.geometry import MissModel
 from experiments.scenarios.honeypot.learner_params import LearnerParams
 from experiments.scenarios.honeypot.world_kernels import jit, wrap
@@ -81,65 +86,12 @@ def _miss(model: int, sx: float, sy: float, svx: float, svy: float, ax: float, a
 
 
 @jit
-def _block_sum(a: Any, lo: int, n: int) -> float:
-    """NumPy's sum of at most 128 items: eight running sums, then the rest in turn."""
-    total: float = 0.0
-    if n < 8:
-        for i in range(lo, lo + n):
-            total += a[i]
-        return total
-    r = np.empty(8)
-    for j in range(8):
-        r[j] = a[lo + j]
-    i = 8
-    while i < n - n % 8:
-        for j in range(8):
-            r[j] += a[lo + i + j]
-        i += 8
-    total = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]))
-    while i < n:
-        total += a[lo + i]
-        i += 1
-    return total
-
-
-@jit
-def _pairwise_sum(a: Any) -> float:
-    """NumPy's pairwise sum of a vector: its order of additions, so its rounding. Above
-    128 items it adds the sums of two halves (the first a multiple of 8), here walked with
-    a stack (a recursive kernel does not load from numba's cache)."""
-    depth = 64
-    lo = np.zeros(depth, dtype=np.int64)
-    size = np.zeros(depth, dtype=np.int64)
-    stage = np.zeros(depth, dtype=np.int64)
-    values = np.empty(depth)
-    size[0], top, held = a.size, 0, 0
-    while top >= 0:
-        n = size[top]
-        if n <= 128:
-            values[held] = _block_sum(a, lo[top], n)
-            held, top = held + 1, top - 1
-            continue
-        half = n // 2 - (n // 2) % 8
-        if stage[top] == 2:  # both halves summed: combine them
-            values[held - 2] += values[held - 1]
-            held, top = held - 1, top - 1
-            continue
-        child_lo = lo[top] + (0 if stage[top] == 0 else half)
-        child_size = half if stage[top] == 0 else n - half
-        stage[top] += 1
-        top += 1
-        lo[top], size[top], stage[top] = child_lo, child_size, 0
-    total: float = values[0]
-    return total
-
-
-@jit
 def _payoffs(model: int, coop: bool, w1: float, w2: float, speed: float, ship_speed: float,
              ship: Any, hp: Any, ft: Any, att: Any, gamma: Any, row_b: Any, row_i: Any,
              lft: Any, latt: Any, lgamma: Any) -> Any:
-    """:func:`decoy.payoffs` ``(R, K)``: the state of ``B`` episodes, the look-ahead
-    of ``R`` agents (row r: agent ``row_i[r]`` of episode ``row_b[r]``)."""
+    """The counterfactual rewards of eq. (2) (``coop``) or the own miss distances
+    ``(R, K)``: the state of ``B`` episodes after the joint action, the look-ahead of ``R``
+    agents under every heading (row r: agent ``row_i[r]`` of episode ``row_b[r]``)."""
     rows, k_count = lgamma.shape
     b_count, n = gamma.shape
     u = np.empty((rows, k_count))
@@ -182,7 +134,8 @@ def _payoffs(model: int, coop: bool, w1: float, w2: float, speed: float, ship_sp
 def _update(u: Any, played: Any, regret: Any, count: Any, aset: Any, track: Any,
             spread: Any, on_aset: bool, t: Any, rho_kind: int, rho: float, adaptive: bool,
             phi: float, decay_others: bool, plus: bool) -> Any:
-    """Eq. (3)–(4) of :func:`decoy.learn`: the instant regrets, the counts, ρ and the
+    """Eq. (3)–(4): the instant regrets, the counts, ρ (a constant, 1/t, 1/count, or
+    adaptive: the tracking signal of Trigg & Leach, 1967, never below the clock's) and the
     new average regrets ``(R, K)``; each row's reward, ``u`` at the heading played."""
     m_count, k_count = u.shape
     r = np.empty_like(u)
@@ -211,8 +164,11 @@ def _update(u: Any, played: Any, regret: Any, count: Any, aset: Any, track: Any,
                 track_new[m, k] = (1.0 - phi) * track[m, k] + phi * e
                 spread_new[m, k] = (1.0 - phi) * spread[m, k] + phi * abs(e)
                 e_abs[k] = abs(track_new[m, k])
-            total = _pairwise_sum(spread_new[m])
-            signal = _pairwise_sum(e_abs) / (total if total > 0.0 else 1.0)
+            total, drift = 0.0, 0.0
+            for k in range(k_count):
+                total += spread_new[m, k]
+                drift += e_abs[k]
+            signal = drift / (total if total > 0.0 else 1.0)
             for k in range(k_count):
                 rho_mk[k] = _maximum(rho_mk[k], signal)
         for k in range(k_count):
@@ -228,7 +184,7 @@ def _update(u: Any, played: Any, regret: Any, count: Any, aset: Any, track: Any,
 @jit
 def _ahead(ft: Any, att: Any, row_b: Any, row_i: Any, steps: Any) -> Any:
     """The rows' FTs moved by every heading and their lines of sight from the attackers
-    (:func:`dynamics.propagate`, before its arc tangent) ``(R, K, 2)``."""
+    (the FT model, before the line of sight's arc tangent) ``(R, K, 2)``."""
     rows, k_count = row_b.size, steps.shape[1]
     ft_new = np.empty((rows, k_count, 2))
     rel = np.empty((rows, k_count, 2))
@@ -265,7 +221,7 @@ def _policy(ship: Any, ship_step: float, att: Any, gamma: Any, los: Any, row_b: 
             count: Any, instant: Any, has_instant: bool, nav: float, reach: float,
             windows: Any, heading: Any, one_sided: bool, gate_m: float, on_aset: bool,
             instant_test: bool) -> Any:
-    """:func:`decoy._next_policy` after the arc tangents (``off_axis``, the HVA's
+    """Algorithm 1 steps 6–7 after the arc tangents (``off_axis``, the HVA's
     angle off each attacker's boresight ``(B, N)``), ``(R, K)``: the attackers one step
     ahead, the range gate, the action set, the fallback, the weights and each row's largest
     average regret on its action set."""
@@ -486,7 +442,7 @@ def _stacked(arrays: Sequence[np.ndarray]) -> np.ndarray:
 def _policy_rows(s: _Settings, state: dyn.WorldState, rows: _Rows, regret: F64, count: F64,
                  instant: F64 | None, ahead: tuple[np.ndarray, ...] | None = None
                  ) -> dict[str, np.ndarray]:
-    """:func:`decoy._next_policy` of each row (``state`` C-contiguous): the
+    """The next policy of each row (Algorithm 1 steps 6–7; ``state`` C-contiguous): the
     look-ahead (``ft``, ``attacker``, ``gamma``, ``los``), ``gate``, ``action_set``,
     ``weights``, ``regret``, ``count``, ``fallback`` and ``max_avg_regret``. ``ahead`` is
     what :func:`_ahead` and :func:`_fov_terms` give, when a kernel has computed it."""
@@ -509,7 +465,7 @@ _POLICY = ("attacker", "gamma", "gate", "action_set", "weights", "regret", "coun
 
 def _learn_rows(s: _Settings, state: dyn.WorldState, rows: _Rows, played: I64, t: I64,
                 *memory: np.ndarray) -> dict[str, np.ndarray]:
-    """:func:`decoy.learn` of each row: ``memory`` holds the rows ``(R, K, ...)`` of
+    """A learning step (steps 4–7) of each row: ``memory`` holds the rows ``(R, K, ...)`` of
     the look-ahead's FT, attacker and heading, then of :data:`_LEARNT`; ``t`` each row's
     update count. What :func:`_policy_rows` gives, with the new ``track``, ``spread`` and
     the ``reward``."""
@@ -566,7 +522,7 @@ def _report(parts: dict[str, np.ndarray], rows: slice | None = None) -> StepRepo
 
 def resume(learner: LearnerParams, params: WorldParams, state: dyn.WorldState, agents: I64,
            regret: F64, count: F64, t: int) -> DecoyMemory:
-    """:func:`experiments.scenarios.honeypot.decoy.resume`."""
+    """The memory of learners that rejoin at ``state`` with regrets saved earlier."""
     agents = np.asarray(agents, dtype=np.int64)
     shape = (state.batch, agents.size, params.n_headings)
     out = _policy_rows(_settings(learner, params), _contiguous(state),
@@ -578,17 +534,32 @@ def resume(learner: LearnerParams, params: WorldParams, state: dyn.WorldState, a
 
 def start(learner: LearnerParams, params: WorldParams, state: dyn.WorldState, agents: I64,
           initial_noise: F64 | None = None) -> DecoyMemory:
-    """:func:`experiments.scenarios.honeypot.decoy.start`."""
+    """The learners' memory at t = 0: empty regrets, the initial policy over ``A₁``
+    (uniform, or the Dirichlet ``initial_noise`` ``(B, M, K)`` there)."""
     agents = np.asarray(agents, dtype=np.int64)
     zeros = np.zeros((state.batch, agents.size, params.n_headings))
     memory = resume(learner, params, state, agents, zeros, zeros, 0)
     return initial_policy(learner, memory, initial_noise)
 
 
+def initial_policy(learner: LearnerParams, memory: DecoyMemory,
+                   initial_noise: F64 | None) -> DecoyMemory:
+    """``memory`` at t = 0 with the initial policy over its action set: uniform, or the
+    Dirichlet ``initial_noise`` there (``initial_policy = "dirichlet"``)."""
+    if learner.initial_policy == "dirichlet" and initial_noise is not None:
+        weights = np.where(memory.action_set, initial_noise, 0.0)
+    else:
+        weights = memory.action_set.astype(np.float64)
+    return replace(memory, weights=weights)
+
+
+
+
 def learn(learner: LearnerParams, params: WorldParams, memory: DecoyMemory, played: I64,
           state_next: dyn.WorldState) -> tuple[DecoyMemory, StepReport]:
-    """:func:`decoy.learn`. The memory of one episode it returns is kept as its rows:
-    learning on it next reads them as they are."""
+    """Algorithm 1 steps 4–7 after the world stepped with the joint action: ``played``
+    ``(B, M)``, ``state_next`` the team as the agents know it. The memory of one episode it
+    returns is kept as its rows: learning on it next reads them as they are."""
     shape = memory.regret.shape
     t = np.full(shape[0] * shape[1], memory.t + 1)
     out = _learn_rows(_settings(learner, params), _contiguous(state_next),
@@ -599,6 +570,16 @@ def learn(learner: LearnerParams, params: WorldParams, memory: DecoyMemory, play
     if state_next.batch == 1:  # a decoy's (a batch of episodes pays its calls once)
         _keep_block((learned,), out)
     return learned, _report(parts)
+
+
+def realised_rewards(learner: LearnerParams, params: WorldParams, before: dyn.WorldState,
+                     after: dyn.WorldState) -> F64:
+    """Each decoy's reward at the heading it played ``(B, N)``: eq. (2) (or the baseline's
+    own miss distance) at the state the joint action produced, as a learning step on the
+    look-ahead of ``before`` computes it (its report's ``reward``)."""
+    agents = np.arange(after.n_agents, dtype=np.int64)
+    memory = start(learner, params, before, agents)
+    return learn(learner, params, memory, after.ft_heading, after)[1].reward
 
 
 def learn_each(learner: LearnerParams, params: WorldParams, memories: Sequence[DecoyMemory],
@@ -679,7 +660,8 @@ def choose_each(memories: Sequence[DecoyMemory], u: Sequence[F64]) -> list[I64]:
 
 
 def choose(memory: DecoyMemory, u: F64) -> I64:
-    """:func:`experiments.scenarios.honeypot.decoy.choose`."""
+    """Each agent's heading sampled from its policy (Algorithm 1 step 3), ``u`` in [0, 1)
+    ``(B, M)``."""
     rows = _sample(_flat(memory.weights), _flat(np.asarray(u, dtype=float)))
     result: I64 = rows.reshape(memory.weights.shape[:2])
     return result
@@ -693,7 +675,7 @@ def warm_up(learner: LearnerParams, params: WorldParams) -> None:
     memory = start(learner, params, state, np.zeros(1, dtype=np.int64))
     played = choose(memory, np.zeros((1, 1)))
     headings = np.zeros((1, params.n_agents), dtype=np.int64)
-    learn(learner, params, memory, played, dyn.step(params, state, headings))
+    learn(learner, params, memory, played, world_kernels.advance(params, state, headings))
 
 
 if __name__ == "__main__":  # `python -m learner_kernels`: compile and cache the kernels now

@@ -10,7 +10,7 @@ SCHEMES: dict[str, dict[str, Any]] = {
     "non_cooperative": {"reward": "non_cooperative", "rho": None, "rho_adaptive": False},
     "rm_rho_1_over_t": {"reward": "cooperative", "rho": None, "rho_adaptive": False},
     "rm_rho_0.95": {"reward": "cooperative", "rho": 0.95, "rho_adaptive": False},
-    # Beyond the paper: ρ chosen online from the regrets (honeypot.decoy._adaptive_rho).
+    # Beyond the paper: ρ chosen online from the regrets (Trigg & Leach's tracking signal).
     "rm_rho_adaptive": {"reward": "cooperative", "rho": None, "rho_adaptive": True},
 }
 #: The schemes of the paper's Table 1 (``decoynet table`` runs these unless told).

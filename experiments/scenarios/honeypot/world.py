@@ -64,8 +64,8 @@ def decoy_position(ft: NDArray[np.float64], attacker: NDArray[np.float64],
 
 
 class HoneypotWorld:
-    """One Honeypot Ambush episode at a time (a batch of one of :mod:`dynamics`,
-    stepped by its compiled twin :mod:`experiments.scenarios.honeypot.world_kernels`)."""
+    """One Honeypot Ambush episode at a time: a batch of one of :mod:`dynamics`' state,
+    stepped by :mod:`experiments.scenarios.honeypot.world_kernels`."""
 
     def __init__(self, params: WorldParams) -> None:
         self.params = params
@@ -117,7 +117,8 @@ class HoneypotWorld:
         for i, action in enumerate(actions):
             if action is not None:
                 headings[0, i] = action["heading"]
-        self.state, self._passed = self._step(self._tables, self.state, headings)
+        self.state, passed = self._step(self._tables, self.state, headings)
+        self._passed = bool(passed[0])
 
     def done(self) -> bool:
         """Every attacker has passed its FT, or the episode hit ``max_time_s``."""

@@ -1,16 +1,20 @@
-"""One episode's tick of :mod:`dynamics` compiled: :func:`~dynamics.step` and
-:func:`~dynamics.attackers_passed` of a batch of one, operation for operation.
+"""The Honeypot Ambush's step, compiled: the one implementation of the model's tick.
 
-A world process steps one episode of ``N`` decoys a tick: some forty NumPy calls on arrays
-of a few elements, whose cost is the calls, not the arithmetic. These kernels (numba,
-compiled once per machine and cached on disk) do every floating-point operation of the
-NumPy step in the same order, so that the state they reach equals it bit for bit (tested
-under every world switch). The arc tangent and the attackers' unit headings stay the NumPy
-calls :func:`~dynamics.propagate` makes, on arrays of the same layout: NumPy computes
-them with its own SIMD routines, which differ from the C library's in the last bit.
+One step (SCENARIO, "One step", items 2–3), for a batch of ``B`` independent episodes:
 
-:mod:`dynamics` stays the readable statement of the model and the reference this is
-tested against; the honeypot world (:class:`world.HoneypotWorld`) runs this.
+* the HVA (ship) and the honeypot move North;
+* each FT moves ``pᵢ ← pᵢ + Δt·v·(cos aᵢ, sin aᵢ)`` (paper §III-A, FT model);
+* each attacker responds to its FT's *new* position by discrete pure proportional
+  navigation: ``λ⁺ = atan2(pᵢ(t+1) − pₘ(t))``, ``γ ← γ + N·wrap(λ⁺ − λ)``,
+  ``pₘ ← pₘ + Δt·Vₘ·(cos γ, sin γ)``, ``λ ← λ⁺`` (paper §III-A, attacker model).
+
+A world process steps one episode of ``N`` decoys a tick, the in-process runner a batch
+of seeds: the same kernels (numba, compiled once per machine and cached on disk), whose
+cost is the arithmetic, not forty NumPy calls on arrays of a few elements. The arc
+tangent and the attackers' unit headings are NumPy's calls, on arrays of the layout the
+learner's look-ahead uses, so that the counterfactual of the heading played is the state
+reached bit for bit (tested). A NumPy statement of the same step is kept with the tests
+as the reference these kernels are checked against.
 """
 
 from __future__ import annotations
@@ -43,23 +47,25 @@ def wrap(angle: float) -> float:
 
 @jit
 def _moved(ft: Any, att: Any, steps: Any, headings: Any) -> Any:
-    """Each FT moved by its heading's step, and its offset from its attacker ``(1, N, 2)``:
-    :func:`~experiments.scenarios.honeypot.dynamics.propagate` before its arc tangent."""
-    n = ft.shape[1]
-    ft_new, rel = np.empty((1, n, 2)), np.empty((1, n, 2))
-    for i in range(n):
-        for c in range(2):
-            ft_new[0, i, c] = ft[0, i, c] + steps[i, headings[0, i], c]
-            rel[0, i, c] = ft_new[0, i, c] - att[0, i, c]
+    """Each FT moved by its heading's step, and its offset from its attacker ``(B, N, 2)``:
+    the FT model, and the line of sight before its arc tangent."""
+    b_count, n = headings.shape
+    ft_new, rel = np.empty((b_count, n, 2)), np.empty((b_count, n, 2))
+    for b in range(b_count):
+        for i in range(n):
+            for c in range(2):
+                ft_new[b, i, c] = ft[b, i, c] + steps[i, headings[b, i], c]
+                rel[b, i, c] = ft_new[b, i, c] - att[b, i, c]
     return ft_new, rel
 
 
 @jit
 def _turned(gamma: Any, los: Any, los_new: Any, nav: float) -> Any:
-    """The attackers' headings after pure PN on the new lines of sight ``(1, N)``."""
+    """The attackers' headings after pure PN on the new lines of sight ``(B, N)``."""
     gamma_new = np.empty_like(gamma)
-    for i in range(gamma.shape[1]):
-        gamma_new[0, i] = gamma[0, i] + nav * wrap(los_new[0, i] - los[0, i])
+    for b in range(gamma.shape[0]):
+        for i in range(gamma.shape[1]):
+            gamma_new[b, i] = gamma[b, i] + nav * wrap(los_new[b, i] - los[b, i])
     return gamma_new
 
 
@@ -68,21 +74,23 @@ def _flown(att: Any, heading: Any, reach: float, speed: float, ft_new: Any,
            velocities: Any, headings: Any, ship: Any, hp: Any, ship_step: float,
            hp_step: float) -> Any:
     """The attackers flown ``reach`` along their unit ``heading``; whether every attacker
-    has passed its FT (:func:`~dynamics.attackers_passed`); the HVA and the honeypot
-    advanced (:func:`~experiments.scenarios.honeypot.dynamics.advance_ship`)."""
-    n = att.shape[1]
+    of each episode has passed its FT (:func:`~dynamics.attackers_passed`) ``(B,)``; the
+    HVA and the honeypot moved North."""
+    b_count, n = headings.shape
     att_new = np.empty_like(att)
-    passed = True
-    for i in range(n):
-        for c in range(2):
-            att_new[0, i, c] = att[0, i, c] + reach * heading[0, i, c]
-        rx, ry = ft_new[0, i, 0] - att_new[0, i, 0], ft_new[0, i, 1] - att_new[0, i, 1]
-        vx = velocities[i, headings[0, i], 0] - speed * heading[0, i, 0]
-        vy = velocities[i, headings[0, i], 1] - speed * heading[0, i, 1]
-        passed &= rx * vx + ry * vy > 0.0
-    ship_new, hp_new = np.empty((1, 2)), np.empty((1, 2))
-    ship_new[0, 0], ship_new[0, 1] = ship[0, 0] + 0.0, ship[0, 1] + ship_step
-    hp_new[0, 0], hp_new[0, 1] = hp[0, 0] + 0.0, hp[0, 1] + hp_step
+    passed = np.ones(b_count, dtype=np.bool_)
+    ship_new, hp_new = np.empty((b_count, 2)), np.empty((b_count, 2))
+    for b in range(b_count):
+        for i in range(n):
+            for c in range(2):
+                att_new[b, i, c] = att[b, i, c] + reach * heading[b, i, c]
+            rx = ft_new[b, i, 0] - att_new[b, i, 0]
+            ry = ft_new[b, i, 1] - att_new[b, i, 1]
+            vx = velocities[i, headings[b, i], 0] - speed * heading[b, i, 0]
+            vy = velocities[i, headings[b, i], 1] - speed * heading[b, i, 1]
+            passed[b] &= rx * vx + ry * vy > 0.0
+        ship_new[b, 0], ship_new[b, 1] = ship[b, 0] + 0.0, ship[b, 1] + ship_step
+        hp_new[b, 0], hp_new[b, 1] = hp[b, 0] + 0.0, hp[b, 1] + hp_step
     return att_new, passed, ship_new, hp_new
 
 
@@ -113,10 +121,10 @@ def tables(params: WorldParams) -> Tables:
 
 
 def step(t: Tables, state: dyn.WorldState, headings: np.ndarray
-         ) -> tuple[dyn.WorldState, bool]:
-    """:func:`dynamics.step` of one episode (``state.batch == 1``, C-contiguous
-    arrays, ``headings`` ``(1, N)`` int64, the caller's own: they become the new state's),
-    and whether every attacker has then passed its FT."""
+         ) -> tuple[dyn.WorldState, np.ndarray]:
+    """Every episode of ``state`` one tick later with FT heading indices ``headings``
+    ``(B, N)`` int64 (the caller's own: they become the new state's), and whether every
+    attacker of each episode has then passed its FT ``(B,)``."""
     ft_new, rel = _moved(state.ft, state.attacker, t.steps, headings)
     los_new = np.arctan2(rel[..., 1], rel[..., 0])
     gamma_new = _turned(state.gamma, state.los, los_new, t.nav)
@@ -125,7 +133,14 @@ def step(t: Tables, state: dyn.WorldState, headings: np.ndarray
         state.ship, state.honeypot, t.ship_step, t.hp_step)
     return dyn.WorldState(tick=state.tick + 1, ship=ship, honeypot=honeypot, ft=ft_new,
                           ft_heading=headings, attacker=attacker, gamma=gamma_new,
-                          los=los_new), bool(passed)
+                          los=los_new), passed
+
+
+def advance(params: WorldParams, state: dyn.WorldState, headings: np.ndarray
+            ) -> dyn.WorldState:
+    """:func:`step` on the tables of ``params``, for a script or a test (a world keeps its
+    tables: looking them up costs a tenth of a step)."""
+    return step(tables(params), state, np.array(headings, dtype=np.int64))[0]
 
 
 def warm_up(params: WorldParams) -> None:

@@ -24,7 +24,6 @@ from pettingzoo import ParallelEnv
 
 from experiments.scenarios import Scenario
 from experiments.scenarios.honeypot import dynamics as dyn
-from experiments.scenarios.honeypot.decoy import realised_rewards
 from experiments.scenarios.honeypot.learner_params import LearnerParams
 from experiments.scenarios.honeypot.world import HoneypotWorld
 from experiments.scenarios.honeypot.world_params import WorldParams
@@ -78,6 +77,10 @@ class HoneypotParallelEnv(ParallelEnv):  # type: ignore[misc]
         return self._observations(), {a: {} for a in self.agents}
 
     def step(self, actions: dict[str, Any]) -> tuple[Any, Any, Any, Any, Any]:
+        from experiments.scenarios.honeypot.learner_kernels import (
+            realised_rewards,  # numba: loaded, as the world's kernels, by whoever steps the env
+        )
+
         before = self.world.state
         self.world.step([None if f"decoy_{i}" not in actions else
                          {"heading": int(actions[f"decoy_{i}"])}

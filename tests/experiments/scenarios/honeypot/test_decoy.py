@@ -7,10 +7,12 @@ import itertools
 import numpy as np
 import pytest
 
-from experiments.scenarios.honeypot import decoy
 from experiments.scenarios.honeypot import dynamics as dyn
+from experiments.scenarios.honeypot import learner_kernels as learning
 from experiments.scenarios.honeypot.learner_params import LearnerParams
+from experiments.scenarios.honeypot.world_kernels import advance
 from experiments.scenarios.honeypot.world_params import WorldParams
+from tests.experiments.scenarios.honeypot import reference
 
 WORLD = WorldParams()
 
@@ -21,7 +23,7 @@ def _advanced_state(ticks: int = 120, batch: int = 3) -> dyn.WorldState:
     h = s.ft_heading
     for _ in range(ticks):
         h = np.remainder(h + rng.integers(-2, 3, size=h.shape), 36)
-        s = dyn.step(WORLD, s, h)
+        s = advance(WORLD, s, h)
     return s
 
 
@@ -30,11 +32,9 @@ def test_counterfactual_of_played_heading_is_the_received_reward(reward: str) ->
     learner = LearnerParams.model_validate({"reward": reward})
     s = _advanced_state()
     agents = np.arange(4)
-    mem = decoy.start(learner, WORLD, s, agents)
-    played = decoy.choose(mem, np.full((3, 4), 0.5))
-    s1 = dyn.step(WORLD, s, played)
-    u = decoy.payoffs(learner, WORLD, s1, mem.lookahead, agents)
-    assert u.shape == (3, 4, 36)
+    mem = learning.start(learner, WORLD, s, agents)
+    played = learning.choose(mem, np.full((3, 4), 0.5))
+    s1 = advance(WORLD, s, played)
     # The reward of eq. (2) evaluated directly on the state the joint action produced.
     d = dyn.miss(WORLD, learner.miss_model, s1)
     if reward == "cooperative":
@@ -45,7 +45,8 @@ def test_counterfactual_of_played_heading_is_the_received_reward(reward: str) ->
                   - 20 * np.hypot(hp[..., 0], hp[..., 1]))
     else:
         direct = d
-    got = np.take_along_axis(u, played[..., None], axis=-1)[..., 0]
+    got = learning.realised_rewards(learner, WORLD, s, s1)
+    assert got.shape == (3, 4)
     np.testing.assert_allclose(got, direct, rtol=1e-12)
 
 
@@ -54,14 +55,14 @@ def test_one_agent_alone_computes_bit_identical_payoffs() -> None:
     learner = LearnerParams()
     s = _advanced_state(batch=1)
     all_agents = np.arange(4)
-    mem = decoy.start(learner, WORLD, s, all_agents)
-    played = decoy.choose(mem, np.array([[0.1, 0.4, 0.6, 0.9]]))
-    s1 = dyn.step(WORLD, s, played)
-    batched, info = decoy.learn(learner, WORLD, mem, played, s1)
+    mem = learning.start(learner, WORLD, s, all_agents)
+    played = learning.choose(mem, np.array([[0.1, 0.4, 0.6, 0.9]]))
+    s1 = advance(WORLD, s, played)
+    batched, info = learning.learn(learner, WORLD, mem, played, s1)
     for i in range(4):
-        own = decoy.start(learner, WORLD, s, np.array([i]))
+        own = learning.start(learner, WORLD, s, np.array([i]))
         assert np.array_equal(own.weights[0, 0], mem.weights[0, i])
-        alone, info_i = decoy.learn(learner, WORLD, own, played[:, [i]], s1)
+        alone, info_i = learning.learn(learner, WORLD, own, played[:, [i]], s1)
         assert np.array_equal(alone.regret[0, 0], batched.regret[0, i])
         assert np.array_equal(alone.weights[0, 0], batched.weights[0, i])
         assert np.array_equal(info_i.reward[0, 0], info.reward[0, i])
@@ -71,7 +72,7 @@ def test_others_max_separation_matches_brute_force() -> None:
     rng = np.random.default_rng(0)
     ft = rng.normal(size=(6, 7, 2)) * 100
     agents = np.arange(7)
-    got = decoy._others_max_separation(ft, agents)
+    got = reference._others_max_separation(ft, agents)
     for b, i in itertools.product(range(6), range(7)):
         rest = [k for k in range(7) if k != i]
         brute = max(np.hypot(*(ft[b, j] - ft[b, k])) for j, k in itertools.combinations(rest, 2))
@@ -79,7 +80,7 @@ def test_others_max_separation_matches_brute_force() -> None:
 
 
 def test_turn_window_has_nineteen_headings() -> None:
-    m = decoy.turn_mask(WORLD, np.array([9, 0, 35]))
+    m = reference.turn_mask(WORLD, np.array([9, 0, 35]))
     assert m.sum(axis=-1).tolist() == [19, 19, 19]
     assert m[0, 0] and m[0, 18] and not m[0, 19] and not m[0, 35]
 
@@ -87,15 +88,13 @@ def test_turn_window_has_nineteen_headings() -> None:
 def test_feasible_set_respects_the_range_gate_in_the_fov() -> None:
     s = _advanced_state(ticks=150)
     agents = np.arange(4)
-    look = decoy.lookahead(WORLD, s, agents)
-    gate = decoy.gate_offsets(WORLD, s, look)
-    aset, fallback = decoy.action_set(WORLD, s, agents, gate)
-    turn = decoy.turn_mask(WORLD, s.ft_heading)
+    memory = learning.start(LearnerParams(), WORLD, s, agents)
+    gate, aset = memory.gate, memory.action_set
+    turn = reference.turn_mask(WORLD, s.ft_heading)
     fov = dyn.ship_in_fov(WORLD, s)
     assert fov.any()
     assert np.all(aset <= turn)
     assert np.all(np.any(aset, axis=-1))
-    assert np.all(np.take_along_axis(aset, fallback[..., None], axis=-1))
     some_ok = np.any(turn & (np.abs(gate) <= WORLD.gate_m), axis=-1)
     inside = fov[..., None] & some_ok[..., None] & aset
     assert np.all(np.abs(gate)[inside] <= WORLD.gate_m)
@@ -104,11 +103,11 @@ def test_feasible_set_respects_the_range_gate_in_the_fov() -> None:
 def test_regret_domain_action_set_forgets_headings_that_leave() -> None:
     learner = LearnerParams()
     s = _advanced_state(batch=1)
-    mem = decoy.start(learner, WORLD, s, np.arange(4))
+    mem = learning.start(learner, WORLD, s, np.arange(4))
     for _ in range(20):
-        played = decoy.choose(mem, np.full((1, 4), 0.3))
-        s = dyn.step(WORLD, s, played)
-        mem, _ = decoy.learn(learner, WORLD, mem, played, s)
+        played = learning.choose(mem, np.full((1, 4), 0.3))
+        s = advance(WORLD, s, played)
+        mem, _ = learning.learn(learner, WORLD, mem, played, s)
         assert np.all(mem.regret[~mem.action_set] == 0.0)
         assert np.all(mem.count[~mem.action_set] == 0.0)
         assert np.all(mem.weights[~mem.action_set] == 0.0)
@@ -126,19 +125,17 @@ def test_adaptive_rho_follows_drift_and_averages_noise() -> None:
     only scatter average long (ρ small: φ/(2 − φ) for a sign that alternates)."""
     from dataclasses import replace as with_
 
-    from experiments.scenarios.honeypot.decoy import _adaptive_rho
-
     learner = LearnerParams(rho_adaptive=True, rho_smoothing=0.2)
     domain = np.ones((1, 1, 4), dtype=bool)
     zeros = np.zeros((1, 1, 4))
 
     def run(instants: list[np.ndarray]) -> float:
         start = dyn.initial(WorldParams(), batch=1)
-        memory = with_(decoy.start(learner, WorldParams(), start, np.array([0])),
+        memory = with_(reference.start(learner, WorldParams(), start, np.array([0])),
                        regret=zeros, track=zeros, spread=zeros)
         rho: np.ndarray = np.zeros(1)
         for t, r in enumerate(instants, start=1):
-            rho, track, spread = _adaptive_rho(learner, memory, r, domain, 1.0 / t)
+            rho, track, spread = reference._adaptive_rho(learner, memory, r, domain, 1.0 / t)
             memory = with_(memory, regret=memory.regret + rho * (r - memory.regret),
                            track=track, spread=spread)
         return float(rho.max())

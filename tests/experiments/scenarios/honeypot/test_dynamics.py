@@ -1,4 +1,5 @@
-"""The dynamics: initial geometry, PN guidance, batching."""
+"""The dynamics: initial geometry, PN guidance (the reference statement), the step the
+runs take (:func:`world_kernels.advance`), batching."""
 
 from __future__ import annotations
 
@@ -9,7 +10,11 @@ import pytest
 
 from experiments.scenarios.honeypot import dynamics as dyn
 from experiments.scenarios.honeypot.geometry import unit, wrap
+from experiments.scenarios.honeypot.learner_kernels import start
+from experiments.scenarios.honeypot.learner_params import LearnerParams
+from experiments.scenarios.honeypot.world_kernels import advance
 from experiments.scenarios.honeypot.world_params import WorldParams
+from tests.experiments.scenarios.honeypot import reference
 
 
 def test_initial_geometry_behind() -> None:
@@ -62,7 +67,7 @@ def test_pn_intercepts_a_stationary_target() -> None:
     s = dyn.initial(p)
     closest = np.inf
     for _ in range(2000):
-        moved = dyn.propagate(p, s.ft, s.attacker, s.gamma, s.los, np.zeros(2))
+        moved = reference.propagate(p, s.ft, s.attacker, s.gamma, s.los, np.zeros(2))
         s = dyn.WorldState(tick=s.tick + 1, ship=s.ship, honeypot=s.honeypot, ft=moved.ft,
                            ft_heading=s.ft_heading, attacker=moved.attacker,
                            gamma=moved.gamma, los=moved.los)
@@ -74,7 +79,7 @@ def test_pn_intercepts_a_stationary_target() -> None:
 def test_pn_holds_course_on_a_collision_line() -> None:
     p = WorldParams(n_agents=1)
     s = dyn.initial(p)
-    moved = dyn.propagate(p, s.ft, s.attacker, s.gamma, s.los, np.zeros(2))
+    moved = reference.propagate(p, s.ft, s.attacker, s.gamma, s.los, np.zeros(2))
     np.testing.assert_allclose(moved.gamma, s.gamma, atol=1e-12)
 
 
@@ -82,7 +87,7 @@ def test_step_moves_ft_by_heading() -> None:
     p = WorldParams()
     s = dyn.initial(p, batch=2)
     h = np.array([[0, 9, 18, 27], [9, 9, 9, 9]])
-    s1 = dyn.step(p, s, h)
+    s1 = advance(p, s, h)
     ds = p.dt_s * p.ship_speed_mps
     np.testing.assert_allclose(s1.ft[0], [[ds, 0], [0, ds], [-ds, 0], [0, -ds]], atol=1e-12)
     np.testing.assert_allclose(s1.ship, [[0, ds], [0, ds]])
@@ -97,25 +102,29 @@ def test_batch_rows_are_independent() -> None:
     s = dyn.initial(p, batch=2)
     rng = np.random.default_rng(0)
     for _ in range(50):
-        s = dyn.step(p, s, rng.integers(0, 36, size=(2, 4)))
+        s = advance(p, s, rng.integers(0, 36, size=(2, 4)))
     one = dyn.initial(p, batch=1)
     rng = np.random.default_rng(0)
     for _ in range(50):
-        one = dyn.step(p, one, rng.integers(0, 36, size=(2, 4))[:1])
+        one = advance(p, one, rng.integers(0, 36, size=(2, 4))[:1])
     assert np.array_equal(one.attacker[0], s.attacker[0])
 
 
 def test_counterfactual_of_the_played_heading_is_bit_identical() -> None:
+    """The learner's look-ahead under the heading played is the state the world reaches,
+    bit for bit (the reward of eq. (2) at ``a`` is the one received)."""
     p = WorldParams()
     s = dyn.initial(p, batch=2)
     rng = np.random.default_rng(1)
     for _ in range(30):
-        s = dyn.step(p, s, rng.integers(0, 36, size=(2, 4)))
-    look = dyn.propagate_all_headings(p, s)
+        s = advance(p, s, rng.integers(0, 36, size=(2, 4)))
+    look = start(LearnerParams(), p, s, np.arange(4)).lookahead
     h = rng.integers(0, 36, size=(2, 4))
-    s1 = dyn.step(p, s, h)
-    pick = np.take_along_axis(look.attacker, h[..., None, None], axis=2)[:, :, 0]
-    assert np.array_equal(pick, s1.attacker)
+    s1 = advance(p, s, h)
+    for name in ("ft", "attacker", "gamma", "los"):
+        ahead = getattr(look, name)
+        pick = np.take_along_axis(ahead, h.reshape(h.shape + (1,) * (ahead.ndim - 2)), axis=2)
+        assert np.array_equal(pick[:, :, 0], getattr(s1, name)), name
 
 
 def test_episode_ends_when_attackers_pass() -> None:
@@ -124,7 +133,7 @@ def test_episode_ends_when_attackers_pass() -> None:
     assert not dyn.attackers_passed(p, s).any()
     north = np.full((1, 4), 9)
     for _ in range(p.max_ticks):
-        s = dyn.step(p, s, north)
+        s = advance(p, s, north)
         if dyn.attackers_passed(p, s).all():
             break
     # 18 km at ≈306 m/s (the ship recedes a little): about a minute.

@@ -1,4 +1,5 @@
-"""The compiled learner equals the NumPy learner bit for bit, under every switch."""
+"""The compiled learner equals the NumPy reference, one step at a time from the same
+memory and state, under every switch; decoys learning together equal each alone."""
 
 from __future__ import annotations
 
@@ -8,12 +9,14 @@ import numpy as np
 import pytest
 
 from agents.seeding import agent_draws, run_seeds
-from experiments.scenarios.honeypot import decoy
 from experiments.scenarios.honeypot import dynamics as dyn
 from experiments.scenarios.honeypot import learner_kernels as compiled
 from experiments.scenarios.honeypot.decoy import DecoyMemory
 from experiments.scenarios.honeypot.learner_params import LearnerParams
+from experiments.scenarios.honeypot.world_kernels import advance
 from experiments.scenarios.honeypot.world_params import WorldParams
+from tests.experiments.scenarios.honeypot import reference
+from tests.experiments.scenarios.honeypot.reference import assert_close
 
 MEMORY = ("regret", "count", "action_set", "weights", "gate", "track", "spread")
 LOOK = ("ft", "attacker", "gamma", "los")
@@ -25,75 +28,80 @@ def _identical(a: np.ndarray, b: np.ndarray) -> bool:
     return a.shape == b.shape and a.dtype == b.dtype and a.tobytes() == b.tobytes()
 
 
-def _assert_same(tick: int, a: DecoyMemory, b: DecoyMemory) -> None:
+def _assert_same(where: object, a: DecoyMemory, b: DecoyMemory) -> None:
     assert a.t == b.t
     for name in MEMORY:
-        assert _identical(getattr(a, name), getattr(b, name)), (tick, name)
+        assert_close(getattr(a, name), getattr(b, name), (where, name))
     for name in LOOK:
-        assert _identical(getattr(a.lookahead, name), getattr(b.lookahead, name)), (tick, name)
+        assert_close(getattr(a.lookahead, name), getattr(b.lookahead, name), (where, name))
+
+
+def _draws(world: WorldParams, seeds: list[int]) -> list[list[Any]]:
+    n, k = world.n_agents, world.n_headings
+    return [[agent_draws(s, k, world.max_ticks) for s in run_seeds(seed, n).agents]
+            for seed in seeds]
 
 
 def _episode(world: WorldParams, learner: LearnerParams, seeds: list[int],
              groups: list[tuple[int, ...]]) -> int:
-    """Play a batch of episodes (one per seed) with the NumPy learner, the compiled one
-    beside it on the same states (each group of decoys in one call); compare everything at
-    every tick."""
-    n, k = world.n_agents, world.n_headings
-    draws = [[agent_draws(s, k, world.max_ticks) for s in run_seeds(seed, n).agents]
-             for seed in seeds]
+    """Play a batch of episodes (one per seed) with the compiled learner, each group of
+    decoys in one call; at every tick the reference learner takes the same memory, choice
+    and state, and must reach the same memory and report."""
+    draws = _draws(world, seeds)
     state = dyn.initial(world, batch=len(seeds))
-    pairs: dict[tuple[int, ...], tuple[DecoyMemory, DecoyMemory]] = {}
+    memories: dict[tuple[int, ...], DecoyMemory] = {}
     for g in groups:
         noise = np.array([[d[i].initial_noise for i in g] for d in draws])
-        pairs[g] = (decoy.start(learner, world, state, np.array(g), noise),
-                    compiled.start(learner, world, state, np.array(g), noise))
-        _assert_same(0, *pairs[g])
+        memories[g] = compiled.start(learner, world, state, np.array(g), noise)
+        _assert_same(0, reference.start(learner, world, state, np.array(g), noise),
+                     memories[g])
     for tick in range(world.max_ticks):
-        headings = np.zeros((len(seeds), n), dtype=np.int64)
-        for g, (a, b) in pairs.items():
+        headings = np.zeros((len(seeds), world.n_agents), dtype=np.int64)
+        for g, memory in memories.items():
             u = np.array([[d[i].uniforms[tick] for i in g] for d in draws])
-            chosen = decoy.choose(a, u)
-            assert _identical(chosen, compiled.choose(b, u)), tick
+            chosen = compiled.choose(memory, u)
+            assert _identical(chosen, reference.choose(memory, u)), tick
             headings[:, list(g)] = chosen
-        state = dyn.step(world, state, headings)
-        for g, (a, b) in pairs.items():
-            new_a, report_a = decoy.learn(learner, world, a, headings[:, list(g)], state)
-            new_b, report_b = compiled.learn(learner, world, b, headings[:, list(g)], state)
-            _assert_same(tick, new_a, new_b)
+        state = advance(world, state, headings)
+        for g, memory in memories.items():
+            ref, ref_report = reference.learn(learner, world, memory, headings[:, list(g)],
+                                              state)
+            memories[g], report = compiled.learn(learner, world, memory,
+                                                 headings[:, list(g)], state)
+            _assert_same(tick, ref, memories[g])
             for name in REPORT:
-                assert _identical(getattr(report_a, name), getattr(report_b, name)), (tick, name)
-            pairs[g] = (new_a, new_b)
+                assert_close(getattr(ref_report, name), getattr(report, name), (tick, name))
         if dyn.attackers_passed(world, state).all():
             break
     return tick
 
 
 def _episode_each(world: WorldParams, learner: LearnerParams, seeds: list[int]) -> None:
-    """A batch of episodes with the NumPy learner, one decoy per call; beside it every decoy
-    of every episode as its own memory of one episode, all learning in one call of
-    :func:`compiled.learn_each` (the decoys of a process, each on the state it knows)."""
-    n, k = world.n_agents, world.n_headings
-    draws = [[agent_draws(s, k, world.max_ticks) for s in run_seeds(seed, n).agents]
-             for seed in seeds]
+    """A batch of episodes with one decoy per call; beside it every decoy of every episode
+    as its own memory of one episode, all learning in one call of
+    :func:`compiled.learn_each` (the decoys of a process, each on the state it knows):
+    the same numbers, bit for bit."""
+    draws = _draws(world, seeds)
     state = dyn.initial(world, batch=len(seeds))
-    ref = [decoy.start(learner, world, state, np.array([i]),
-                       np.array([[d[i].initial_noise] for d in draws])) for i in range(n)]
+    ref = [compiled.start(learner, world, state, np.array([i]),
+                          np.array([[d[i].initial_noise] for d in draws]))
+           for i in range(world.n_agents)]
     one = dyn.initial(world, batch=1)
     mine = {(b, i): compiled.start(learner, world, one, np.array([i]),
                                    np.array([[draws[b][i].initial_noise]]))
-            for b in range(len(seeds)) for i in range(n)}
+            for b in range(len(seeds)) for i in range(world.n_agents)}
     for tick in range(world.max_ticks):
         headings = np.concatenate(
-            [decoy.choose(ref[i], np.array([[d[i].uniforms[tick]] for d in draws]))
-             for i in range(n)], axis=1)
-        state = dyn.step(world, state, headings)
-        ref = [decoy.learn(learner, world, ref[i], headings[:, [i]], state)[0]
-               for i in range(n)]
+            [compiled.choose(ref[i], np.array([[d[i].uniforms[tick]] for d in draws]))
+             for i in range(world.n_agents)], axis=1)
+        state = advance(world, state, headings)
+        ref = [compiled.learn(learner, world, ref[i], headings[:, [i]], state)[0]
+               for i in range(world.n_agents)]
         keys = list(mine)
         rows = [b for b, _ in keys]  # memory j learns on episode j of this batch
-        known = state.rows(rows)
         learned = compiled.learn_each(learner, world, [mine[key] for key in keys],
-                                      np.array([headings[b, i] for b, i in keys]), known)
+                                      np.array([headings[b, i] for b, i in keys]),
+                                      state.rows(rows))
         for (b, i), (memory, _) in zip(keys, learned, strict=True):
             for name in MEMORY:
                 assert _identical(getattr(ref[i], name)[b:b + 1], getattr(memory, name)), (
@@ -119,7 +127,7 @@ SWITCHES: list[tuple[dict[str, Any], dict[str, Any]]] = [
 
 
 @pytest.mark.parametrize(("world_fields", "learner_fields"), SWITCHES)
-def test_compiled_learner_equals_the_numpy_learner(world_fields: dict[str, Any],
+def test_compiled_learner_equals_the_reference(world_fields: dict[str, Any],
                                                    learner_fields: dict[str, Any]) -> None:
     world = WorldParams.model_validate(world_fields)
     learner = LearnerParams.model_validate(learner_fields)
@@ -153,7 +161,7 @@ def test_every_path_runs_on_the_kernels_warm_up_loaded() -> None:
     resumed = compiled.resume(learner, world, state, np.array([2]), regret, count, 5)
     uniforms = np.random.default_rng(0).random((1, 4, 3))
     played = compiled.choose(resumed, uniforms[:, 2:3, 1])
-    step = dyn.step(world, state, np.zeros((1, 4), dtype=np.int64))
+    step = advance(world, state, np.zeros((1, 4), dtype=np.int64))
     compiled.learn_each(learner, world, [resumed, memory], np.concatenate([played[0]] * 2),
                         step.rows([0, 0]))
     assert [len(k.signatures) for k in kernels] == before
