@@ -313,6 +313,28 @@ def build_parser() -> argparse.ArgumentParser:
                    help="a Zenoh config file, e.g. the watcher's credentials of a secured "
                    "run (creds/watcher.json5)")
 
+    p = sub.add_parser("dashboard", help="see a running run live in a web browser",
+                       description="Connect to a run's endpoint (of any scenario) and serve a "
+                       "page that follows it live, ten updates a second: the episode, tick, "
+                       "ticks per second and ETA; each agent's reports as time series; the "
+                       "loss so far on each link and the age of what each agent heard of "
+                       "each other, as N × N pictures; late actions and outages as they "
+                       "happen; and the scenario's own view (the honeypot: a plan view of "
+                       "the HVA, honeypot, false targets and attackers with their trails; a "
+                       "matrix game: the CCE and CE gaps). The page needs no network beyond "
+                       "this server; it keeps the last state when the run ends and follows "
+                       "the next run on the same endpoint.")
+    p.add_argument("--connect", required=True, metavar="ENDPOINT", help="the run's endpoint")
+    p.add_argument("--host", default="127.0.0.1",
+                   help="the address to serve on (default: loopback only; 0.0.0.0 for any)")
+    p.add_argument("--port", type=int, default=8050, help="the port to serve on")
+    p.add_argument("--run-id", default="*", help="only this run (default: the newest)")
+    p.add_argument("--for", dest="duration", type=float, metavar="S",
+                   help="stop after S seconds (default: when interrupted)")
+    p.add_argument("--zenoh-config", type=Path, metavar="FILE.json5",
+                   help="a Zenoh config file, e.g. the watcher's credentials of a secured "
+                   "run (creds/watcher.json5)")
+
     p = sub.add_parser("sweep", help="run a grid of runs, here or on a Dask cluster; table "
                        "and plots",
                        description="Run every cell of a sweep file's grid (for example "
@@ -677,11 +699,19 @@ def _cmd_watch(args: argparse.Namespace) -> int:
                                 args.zenoh_config))
 
 
+def _cmd_dashboard(args: argparse.Namespace) -> int:
+    from experiments.dashboard import serve
+
+    return event_loop.run(serve(args.connect, args.host, args.port, args.zenoh_config,
+                                args.run_id, args.duration), loop="asyncio")  # Tornado's
+
+
 COMMANDS = {
     "run": _cmd_run,
     "world": _cmd_world,
     "agent": _cmd_agent,
     "watch": _cmd_watch,
+    "dashboard": _cmd_dashboard,
     "chaos": _cmd_chaos,
     "sweep": _cmd_sweep,
     "secure": _cmd_secure,

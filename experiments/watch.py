@@ -34,6 +34,7 @@ from comms.messages import (
 )
 from comms.payload import Payload
 from comms.session import SessionConfig
+from comms.transport import Transport
 from comms.zenoh_transport import ZenohTransport
 from experiments.scenarios import Scenario, ScenarioError, resolve
 
@@ -119,7 +120,7 @@ class RunView:
         eta = f", ETA {(cap - self.tick) / rate:.0f} s" if cap and cap > self.tick else ""
         return f"{rate:.0f} ticks/s{eta}"
 
-    def _plugin(self) -> Scenario | None:
+    def plugin(self) -> Scenario | None:
         """The run's scenario, by its configured name (``module:attribute`` for a plug-in),
         once the run's configuration is known."""
         if self.info is None:
@@ -131,23 +132,31 @@ class RunView:
 
     def _episode_ticks(self) -> int | None:
         """An episode's length in ticks: as the scenario says, else as the last one was."""
-        plugin = self._plugin()
+        plugin = self.plugin()
         if plugin is not None and plugin.episode_ticks is not None and self.info is not None:
-            return plugin.episode_ticks(plugin.world_params.model_validate(self.info.world))
+            return plugin.episode_ticks(self.world_params(plugin))
         return self.played
+
+    def rounds(self) -> list[dict[int, Payload]]:
+        """The joint actions of every complete tick of the episode so far, in order."""
+        n = self.info.n_agents if self.info is not None else 0
+        return [self.joint[t] for t in sorted(self.joint) if len(self.joint[t]) == n]
+
+    def world_params(self, plugin: Scenario) -> Any:
+        """The run's world parameters, as ``plugin`` reads them."""
+        assert self.info is not None
+        return plugin.world_params.model_validate(self.info.world)
 
     def extra(self) -> list[str]:
         """The scenario's own lines: what the agents sense, and what the play adds up to."""
-        plugin = self._plugin()
+        plugin = self.plugin()
         lines = []
         if plugin is not None and plugin.status is not None and self.obs:
             lines.append(plugin.status(self.obs))
         if plugin is not None and plugin.joint_status is not None and self.info is not None:
-            n = self.info.n_agents
-            rounds = [self.joint[t] for t in sorted(self.joint) if len(self.joint[t]) == n]
+            rounds = self.rounds()
             if rounds:
-                world = plugin.world_params.model_validate(self.info.world)
-                lines.append(plugin.joint_status(world, rounds))
+                lines.append(plugin.joint_status(self.world_params(plugin), rounds))
         return lines
 
     def refusals(self) -> list[str]:
@@ -201,6 +210,32 @@ def _short(value: object) -> str:
     return f"{value:.4g}" if isinstance(value, float) else str(value)
 
 
+def subscribe(t: Transport, run: str) -> tuple[Any, ...]:
+    """What a watcher hears of ``run`` (``*``: every run on the endpoint): the world's
+    messages, the agents' actions and link reports."""
+    # Not the run's Keys: ``run`` may be ``*``.
+    return (t.subscribe(f"{PREFIX}/{run}/world/**"),
+            t.subscribe(f"{PREFIX}/{run}/agent/*/action", f"{PREFIX}/{run}/agent/*/links"))
+
+
+def drain(subs: tuple[Any, ...], views: dict[str, RunView]) -> list[tuple[str, Shutdown]]:
+    """Fold what has arrived into ``views`` (a new run gets its own); the runs that said
+    they are over. A message that does not decode is dropped."""
+    over = []
+    for sub in subs:
+        while (d := sub.get_nowait()) is not None:
+            try:
+                msg = decode(d.payload, d.key)
+            except MalformedMessage:
+                continue
+            run_id = d.key.split("/")[2]
+            if isinstance(msg, Watched):
+                views.setdefault(run_id, RunView(run_id)).take(msg)
+            elif isinstance(msg, Shutdown):
+                over.append((run_id, msg))
+    return over
+
+
 async def watch(endpoint: str, run: str, every_s: float, duration_s: float | None,
                 zenoh_config: Any = None) -> int:
     """Show the run every ``every_s`` seconds until it shuts down: a live table in a
@@ -208,20 +243,18 @@ async def watch(endpoint: str, run: str, every_s: float, duration_s: float | Non
     session = SessionConfig(mode="client", connect=(endpoint,), config_file=zenoh_config)
     live = sys.stdout.isatty()
     async with ZenohTransport.open(session) as t:
-        world = t.subscribe(f"{PREFIX}/{run}/world/**")
-        # Not the run's Keys: ``run`` may be ``*``, every run on the endpoint.
-        actions = t.subscribe(f"{PREFIX}/{run}/agent/*/action", f"{PREFIX}/{run}/agent/*/links")
+        subs = subscribe(t, run)
         views: dict[str, RunView] = {}
         print(f"watching {endpoint} (run {run})", file=sys.stderr)
         if not live:
-            return await _follow(views, (world, actions), every_s, duration_s,
+            return await _follow(views, subs, every_s, duration_s,
                                  lambda: [print(v.line(), flush=True) for _, v in
                                           sorted(views.items())])
         from rich.console import Group
         from rich.live import Live
 
         with Live(Group(), refresh_per_second=max(2.0, 1.0 / every_s)) as screen:
-            return await _follow(views, (world, actions), every_s, duration_s,
+            return await _follow(views, subs, every_s, duration_s,
                                  lambda: screen.update(Group(*(v.table() for _, v in
                                                                sorted(views.items())))))
 
@@ -233,18 +266,9 @@ async def _follow(views: dict[str, RunView], subs: tuple[Any, ...], every_s: flo
     stop_at = None if duration_s is None else loop.time() + duration_s
     while stop_at is None or loop.time() < stop_at:
         await asyncio.sleep(every_s)
-        for sub in subs:
-            while (d := sub.get_nowait()) is not None:
-                try:
-                    msg = decode(d.payload, d.key)
-                except MalformedMessage:
-                    continue
-                run_id = d.key.split("/")[2]
-                if isinstance(msg, Watched):
-                    views.setdefault(run_id, RunView(run_id)).take(msg)
-                elif isinstance(msg, Shutdown):
-                    show()
-                    print(f"{run_id}: run over (complete={msg.complete})")
-                    return 0
+        over = drain(subs, views)
         show()
+        for run_id, msg in over:
+            print(f"{run_id}: run over (complete={msg.complete})")
+            return 0
     return 0

@@ -9,7 +9,7 @@ user's own code, imported from there; nothing is registered inside decoynet. The
 from __future__ import annotations
 
 import importlib
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -28,6 +28,22 @@ BUILTIN: dict[str, str] = {
     "pettingzoo": "experiments.scenarios.pettingzoo.scenario:SCENARIO",
     "null": "experiments.scenarios.null:SCENARIO",
 }
+
+
+@dataclass(frozen=True)
+class Scene:
+    """What a scenario draws of a run at one moment, for ``decoynet dashboard``.
+
+    Attributes:
+        points: named sets of points on a plane (metres), member ``i`` of a set at index
+            ``i`` (agent i's false target, say); drawn as a plan view.
+        trails: the names of ``points`` whose members leave a trail over the episode.
+        values: named numbers, plotted against the tick.
+    """
+
+    points: Mapping[str, Sequence[tuple[float, float]]] = field(default_factory=dict)
+    trails: tuple[str, ...] = ()
+    values: Mapping[str, float] = field(default_factory=dict)
 
 
 class NoParams(BaseModel):
@@ -72,6 +88,10 @@ class Scenario:
         position: the share field that locates an agent (a 2-vector, in metres), for a
             range-limited topology (``topology.name = "range"``); None: the scenario
             cannot run on one.
+        scene: what ``decoynet dashboard`` draws of the run beside its generic panels:
+            ``(world params, each agent's latest observation, the joint actions of every
+            complete tick of the episode so far)`` to a :class:`Scene` (None: the generic
+            panels only).
     """
 
     name: str
@@ -89,6 +109,7 @@ class Scenario:
     metric_titles: Mapping[str, str] = field(default_factory=dict)
     batch: Callable[[Any, Any, list[int]], list[dict[str, Any]]] | None = None
     position: str | None = None
+    scene: Callable[[Any, dict[int, Payload], list[dict[int, Payload]]], Scene] | None = None
 
 
 def resolve(name: str) -> Scenario:

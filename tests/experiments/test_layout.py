@@ -13,7 +13,8 @@ from experiments.config import ExperimentConfig
 
 RUNTIME = ("world.node", "agents.node", "comms.zenoh_transport", "experiments.processes",
            "experiments.sweep", "experiments.replay", "experiments.watch",
-           "experiments.chaos", "experiments.cli", "world", "agents", "comms", "experiments")
+           "experiments.chaos", "experiments.cli", "experiments.dashboard",
+           "experiments.dashboard_page", "world", "agents", "comms", "experiments")
 
 
 def test_the_runtime_imports_no_scenario() -> None:

@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 
 from comms.payload import Payload
-from experiments.scenarios import Scenario
+from experiments.scenarios import Scenario, Scene
 from experiments.scenarios.honeypot.agent import HoneypotDecoy
 from experiments.scenarios.honeypot.batch import run_inprocess
 from experiments.scenarios.honeypot.geometry import line_miss, unit
@@ -59,16 +59,40 @@ def paper_notes(world: WorldParams, learner: LearnerParams) -> list[str]:
             f"max separation {p['sep_mean']} ± {p['sep_std']} m"]
 
 
+def _misses(obs: list[Payload]) -> list[float]:
+    """Each attacker's predicted miss distance, from what its decoy senses."""
+    return [float(line_miss(o["ship"], o["attacker"], unit(np.array(o["gamma"])))) for o in obs]
+
+
 def status(latest: dict[int, Payload]) -> str:
     """Miss distance per decoy, FT separation and distance to the honeypot, from what each
     decoy senses."""
     obs = [latest[i] for i in sorted(latest)]
-    miss = [float(line_miss(o["ship"], o["attacker"], unit(np.array(o["gamma"])))) for o in obs]
+    miss = _misses(obs)
     sep = max((math.dist(a["ft"], b["ft"]) for a, b in itertools.combinations(obs, 2)),
               default=0.0)
     hp = [math.dist(o["ft"], o["honeypot"]) for o in obs]
     return ("miss " + " ".join(f"{d:7.1f}" for d in miss) + f" m | separation {sep:6.1f} m"
             " | honeypot " + " ".join(f"{d:6.1f}" for d in hp) + " m")
+
+
+def scene(world: WorldParams, latest: dict[int, Payload], rounds: list[dict[int, Payload]]
+          ) -> Scene:
+    """The plan view of the engagement as the decoys sense it (Fig. 3 live): the HVA, the
+    honeypot, each decoy's false target and its attacker, with the FTs' and attackers'
+    trails; and the worst miss distance."""
+    obs = [latest[i] for i in sorted(latest)]
+    if not obs:
+        return Scene()
+
+    def xy(v: Any) -> tuple[float, float]:
+        return float(v[0]), float(v[1])
+
+    return Scene(points={"HVA": [xy(obs[0]["ship"])], "honeypot": [xy(obs[0]["honeypot"])],
+                         "false targets": [xy(o["ft"]) for o in obs],
+                         "attackers": [xy(o["attacker"]) for o in obs]},
+                 trails=("false targets", "attackers"),
+                 values={"worst miss (m)": min(_misses(obs))})
 
 
 SCENARIO = Scenario(
@@ -86,4 +110,5 @@ SCENARIO = Scenario(
     metric_titles=TITLES,
     batch=batch,
     position="position",
+    scene=scene,
 )

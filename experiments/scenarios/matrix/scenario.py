@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from experiments.scenarios import Scenario
+from experiments.scenarios import Scenario, Scene
 from experiments.scenarios.matrix.agent import MatrixLearnerParams, MatrixPlayer
 from experiments.scenarios.matrix.games import cce_gap, ce_gap, joint_distribution
 from experiments.scenarios.matrix.world import MatrixParams, MatrixWorld
@@ -51,15 +51,27 @@ def metrics(world: MatrixParams, learner: MatrixLearnerParams, trace: Path,
     return out
 
 
-def joint_status(world: MatrixParams, rounds: list[dict[int, Any]]) -> str:
-    """The CCE and CE gaps of the joint play so far (for ``decoynet watch``)."""
+def gaps(world: MatrixParams, rounds: list[dict[int, Any]]) -> dict[str, float]:
+    """The CCE and CE gaps of the joint play so far, each divided by the payoff range."""
     game = world.load()
     joint = np.array([[r[i]["play"] for i in range(game.n_players)] for r in rounds],
                      dtype=np.int64)
     z = joint_distribution(game, joint)
     scale = game.payoff_range or 1.0
-    return (f"{game.name}, {len(joint)} rounds: CCE gap {cce_gap(game, z) / scale:.4f}, "
-            f"CE gap {ce_gap(game, z) / scale:.4f} (of the payoff range)")
+    return {"CCE gap": cce_gap(game, z) / scale, "CE gap": ce_gap(game, z) / scale}
+
+
+def joint_status(world: MatrixParams, rounds: list[dict[int, Any]]) -> str:
+    """The CCE and CE gaps of the joint play so far (for ``decoynet watch``)."""
+    gap = gaps(world, rounds)
+    return (f"{world.load().name}, {len(rounds)} rounds: CCE gap {gap['CCE gap']:.4f}, "
+            f"CE gap {gap['CE gap']:.4f} (of the payoff range)")
+
+
+def scene(world: MatrixParams, latest: dict[int, Any], rounds: list[dict[int, Any]]
+          ) -> Scene:
+    """The gaps of the play so far, for ``decoynet dashboard``."""
+    return Scene(values=gaps(world, rounds) if rounds else {})
 
 
 def notes(world: MatrixParams, learner: MatrixLearnerParams) -> list[str]:
@@ -79,5 +91,6 @@ SCENARIO = Scenario(
     metric_names=METRICS,
     notes=notes,
     joint_status=joint_status,
+    scene=scene,
     episode_ticks=lambda world: world.rounds,
 )
