@@ -3,14 +3,13 @@ Follower`, and the Bokeh server that serves them (on the caller's event loop).
 
 Each open page redraws every :data:`~experiments.dashboard.REFRESH_S` from the follower's
 samples: the series are streamed (only what is new goes to the browser), the link pictures
-and the scene's points replaced, the trails streamed. Its models have names (``status``,
+and the scene's points and trails replaced. Its models have names (``status``,
 ``events``, ``plan``, ``links``, ``ages``, ``report:<key>``, ``values``) that a test or a
 script can read in the browser through ``Bokeh.documents[0].get_model_by_name``.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -40,10 +39,13 @@ from experiments.scenarios import Scene
 #: What a page redraws less often than every update, to stay smooth on a small machine
 #: (each redraw of a figure costs the browser some 6 ms of a core): the status and the
 #: scene's points every update, the series, the trails and the link pictures every
-#: SLOW_EVERY (twice a second); a trail point every TRAIL_EVERY ticks, TRAIL kept a layer.
+#: SLOW_EVERY (twice a second); a trail point every TRAIL_EVERY ticks, TRAIL kept a member.
 SLOW_EVERY = 5
 TRAIL_EVERY = 5
-TRAIL = 4000
+TRAIL = 400
+#: The most lines a series figure names in a legend (a legend of many entries costs the
+#: browser more to draw than the lines: N = 16 stalled a page).
+LEGEND_MAX = 8
 #: The markers of the scene's point sets, in their order.
 MARKERS = ("square", "circle", "triangle", "diamond", "inverted_triangle", "hex")
 #: Addresses a page is served on without asking: the browser's origin is one of these.
@@ -126,10 +128,11 @@ class Page:
         self.updates = 0
         self.trail_tick = -TRAIL_EVERY  # the tick of the trails' last point
         self.sources: dict[str, ColumnDataSource] = {}  # series by name
-        # Rows collected for each series and trail since the last flush: (title, columns).
+        # Rows collected for each series since the last flush: (title, columns).
         self.pending: dict[str, tuple[str, dict[str, Any]]] = {}
         self.points: dict[str, ColumnDataSource] = {}
         self.trails: dict[str, ColumnDataSource] = {}
+        self.paths: dict[str, list[tuple[list[float], list[float]]]] = {}  # layer → members
 
     def attach(self) -> None:
         self.doc.title = "decoynet dashboard"
@@ -163,9 +166,9 @@ class Page:
         self.updates += 1
         slot = self.updates % SLOW_EVERY  # the slow redraws in turn, not all in one update
         if slot == 0:
-            self._flush(trails=False)
+            self._flush()
         elif slot == 2:
-            self._flush(trails=True)
+            self._draw_trails()
         elif slot == 4:
             self._draw_links(run)
 
@@ -174,6 +177,7 @@ class Page:
         self.seen = seen
         self.pending.clear()
         self.trail_tick = -TRAIL_EVERY
+        self.paths.clear()
         for source in (*self.sources.values(), *self.trails.values()):
             source.data = {k: [] for k in source.data}
 
@@ -191,29 +195,27 @@ class Page:
         if sample.tick >= self.trail_tick + TRAIL_EVERY:
             self.trail_tick = sample.tick
             for layer in scene.trails:
-                self._pend(f"trail:{layer}", layer, sample.tick, {}, scene.points[layer])
+                paths = self.paths.setdefault(layer, [])
+                for i, (x, y) in enumerate(scene.points[layer]):
+                    if i == len(paths):
+                        paths.append(([], []))
+                    paths[i][0].append(x)
+                    paths[i][1].append(y)
+                    del paths[i][0][:-TRAIL], paths[i][1][:-TRAIL]
 
-    def _pend(self, name: str, title: str, tick: int, values: dict[str, float],
-              points: Sequence[tuple[float, float]] = ()) -> None:
+    def _pend(self, name: str, title: str, tick: int, values: dict[str, float]) -> None:
         rows = self.pending.setdefault(name, (title, {}))[1]
-        if set(rows) - {"tick", "x", "y"} != set(values):  # new columns: a new figure
+        if set(rows) - {"tick"} != set(values):  # new columns: a new figure
             self.pending[name] = (title, {})
             rows = self.pending[name][1]
-        if points:
-            rows.setdefault("x", []).extend(p[0] for p in points)
-            rows.setdefault("y", []).extend(p[1] for p in points)
-            return
         rows.setdefault("tick", []).append(tick)
         for k, v in values.items():
             rows.setdefault(k, []).append(v)
 
-    def _flush(self, trails: bool) -> None:
-        """Stream the series (or the trails) collected since they were last flushed."""
-        for name in [n for n in self.pending if n.startswith("trail:") == trails]:
+    def _flush(self) -> None:
+        """Stream the series collected since they were last flushed."""
+        for name in list(self.pending):
             title, rows = self.pending.pop(name)
-            if trails:
-                self._trail(title).stream(rows, rollover=TRAIL)
-                continue
             source = self.sources.get(name)
             if source is None or set(source.data) != set(rows):
                 source = self._series(name, title, [c for c in rows if c != "tick"])
@@ -227,11 +229,17 @@ class Page:
 
     def _series(self, name: str, title: str, columns: list[str]) -> ColumnDataSource:
         source = ColumnDataSource({"tick": [], **{c: [] for c in columns}})
-        fig = figure(name=name, title=title, width=330, height=240, x_axis_label="tick")
+        keyed = len(columns) <= LEGEND_MAX
+        fig = figure(name=name, title=title if keyed else f"{title} (a line per agent)",
+                     width=330, height=240, x_axis_label="tick")
         for i, c in enumerate(columns):
-            fig.line("tick", c, source=source, color=_colour(i), legend_label=c)
-        fig.legend.label_text_font_size = "7pt"
-        fig.legend.location = "top_left"
+            if keyed:
+                fig.line("tick", c, source=source, color=_colour(i), legend_label=c)
+            else:
+                fig.line("tick", c, source=source, color=_colour(i))
+        if keyed:
+            fig.legend.label_text_font_size = "7pt"
+            fig.legend.location = "top_left"
         old = [f for f in self.series.children if getattr(f, "name", None) == name]
         self.series.children = [f for f in self.series.children if f not in old] + [fig]
         self.sources[name] = source
@@ -248,14 +256,17 @@ class Page:
             self.points[layer] = source
         return self.points[layer]
 
-    def _trail(self, layer: str) -> ColumnDataSource:
-        if layer not in self.trails:
-            source = ColumnDataSource({"x": [], "y": []})
-            colour = _colour(list(self.points).index(layer))
-            self.plan.scatter("x", "y", source=source, size=3, color=colour, alpha=0.6,
-                              level="underlay")
-            self.trails[layer] = source
-        return self.trails[layer]
+    def _draw_trails(self) -> None:
+        """Each member's trail, one line each (lines cost a browser far less than as many
+        markers)."""
+        for layer, paths in self.paths.items():
+            if layer not in self.trails:
+                self.trails[layer] = ColumnDataSource({"xs": [], "ys": []})
+                self.plan.multi_line("xs", "ys", source=self.trails[layer], alpha=0.6,
+                                     color=_colour(list(self.points).index(layer)),
+                                     level="underlay")
+            self.trails[layer].data = {"xs": [list(x) for x, _ in paths],
+                                       "ys": [list(y) for _, y in paths]}
 
     def _draw_links(self, run: Followed) -> None:
         """The N × N pictures: loss so far, and the ages of what each agent heard."""
