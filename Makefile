@@ -25,7 +25,7 @@ table: $(STAMP)
 	$(BIN)/decoynet table --seeds 100 --json runs/table1.json
 
 figures: $(STAMP)
-	$(BIN)/decoynet figures --set world.scenario=behind --out docs/figures/behind
+	$(BIN)/decoynet figures --set world.scenario=behind --animate --out docs/figures/behind
 	$(BIN)/decoynet figures --set world.scenario=front --out docs/figures/front
 	$(BIN)/decoynet figures --set world.scenario=curved --out docs/figures/curved
 

@@ -383,6 +383,9 @@ def build_parser() -> argparse.ArgumentParser:
                    "without simulating")
     p.add_argument("--episode", type=int, default=0, metavar="E",
                    help="with --from: the episode to draw (default 0)")
+    p.add_argument("--animate", action="store_true",
+                   help="also write the episode's plan view as an animation: ambush.gif, "
+                   "and ambush.mp4 where ffmpeg is present")
     p.add_argument("--out", type=Path, default=Path("figures"),
                    help="output folder (default ./figures, which git ignores)")
 
@@ -473,6 +476,11 @@ def _cmd_figures(args: argparse.Namespace) -> int:
         trace, b, label = run_inprocess(cfg.world, cfg.learner, [args.seed]), 0, args.scheme
     for path in write_figures(cfg.world, trace, args.out, b, label):
         print(path)
+    if args.animate:
+        from experiments.scenarios.honeypot.animation import animate
+
+        for path in animate(cfg.world, trace, args.out, b, label):
+            print(path)
     return 0
 
 

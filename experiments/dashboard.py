@@ -166,8 +166,10 @@ def status_lines(run: Followed) -> list[str]:
             f"late actions this episode: {late}" + (" (" + ", ".join(
                 f"agent {a}: {n}" for a, n in sorted(run.late.items()) if n) + ")" if late
                 else ""),
-            "outages now: " + (", ".join(f"{a} hears nothing of {p}" for a, p in
-                                        sorted(run.outages)) or "none"),
+            f"outages now: {len(run.outages)}" + (" (agent ← the peer it hears nothing of: "
+                                                 + " ".join(f"{a}←{p}" for a, p in
+                                                            sorted(run.outages)) + ")"
+                                                 if run.outages else ""),
             *view.extra(), *view.refusals()]
 
 

@@ -1,0 +1,30 @@
+"""The ambush as an animation: one frame per ``every`` ticks (and the last), the scene
+moving from frame to frame."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from PIL import Image
+
+from experiments.scenarios.honeypot.animation import animate
+from experiments.scenarios.honeypot.batch import run_inprocess
+from experiments.scenarios.honeypot.learner_params import LearnerParams
+from experiments.scenarios.honeypot.world_params import WorldParams
+
+
+def test_an_episode_becomes_a_gif_whose_frames_move(tmp_path: Path) -> None:
+    world = WorldParams(max_time_s=4.0)
+    trace = run_inprocess(world, LearnerParams(), [0])
+    paths = animate(world, trace, tmp_path, every=10)
+    assert paths[0] == tmp_path / "ambush.gif"
+    end = int(trace.end_tick[0]) + 1
+    with Image.open(paths[0]) as gif:
+        assert gif.n_frames == len({*range(0, end, 10), end - 1})
+        frames = []
+        for k in (0, gif.n_frames - 1):
+            gif.seek(k)
+            frames.append(np.asarray(gif.convert("RGB"), dtype=int))
+    assert frames[0].shape == (400, 800, 3)
+    assert np.abs(frames[0] - frames[1]).sum() > 0  # the engagement moved
