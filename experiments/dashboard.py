@@ -106,7 +106,7 @@ class Follower:
         at = f"ep {view.episode} tick {view.tick}"
         for agent in sorted(view.observed):
             late = view.late(agent)
-            if late > run.late.get(agent, 0):
+            if _order(late) > _order(run.late.get(agent, 0)):  # the 1st, 10th, 100th …
                 run.events.append(f"{at}: agent {agent} late ({late} so far this episode)")
             run.late[agent] = late
         unheard = {(a, p) for a, ages in view.ages.items() for p, age in ages.items()
@@ -117,6 +117,11 @@ class Follower:
         for agent, peer in sorted(run.outages - unheard):
             run.events.append(f"{at}: agent {agent} hears agent {peer} again")
         run.outages = unheard
+
+
+def _order(count: int) -> int:
+    """0 for none, then 1 + the decimal order of magnitude: a log line per order."""
+    return 0 if count <= 0 else 1 + int(math.log10(count))
 
 
 def _number(value: object) -> bool:

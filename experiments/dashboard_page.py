@@ -115,7 +115,8 @@ class Page:
         self.status, self.status_lines = _text_figure("status", 1000, 130)
         self.events = Div(name="events", text="", width=1000, height=220)
         self.plan = figure(name="plan", title="scene", width=560, height=560,
-                           match_aspect=True, x_axis_label="x (m)", y_axis_label="y (m)")
+                           match_aspect=True, x_axis_label="x (m)", y_axis_label="y (m)",
+                           visible=False)  # until the scenario draws points
         self.links, self.loss_source, _ = _matrix_figure(
             "links", "loss so far on each link", "from agent", "to agent", 1.0)
         self.ages_fig, self.age_source, self.age_mapper = _matrix_figure(
@@ -126,6 +127,7 @@ class Page:
         self.seen: tuple[str, int] | None = None  # (run, episode) drawn
         self.seq = 0
         self.updates = 0
+        self.agents = 0  # the agents the link pictures are drawn for
         self.trail_tick = -TRAIL_EVERY  # the tick of the trails' last point
         self.sources: dict[str, ColumnDataSource] = {}  # series by name
         # Rows collected for each series since the last flush: (title, columns).
@@ -247,6 +249,7 @@ class Page:
 
     def _points(self, layer: str) -> ColumnDataSource:
         if layer not in self.points:
+            self.plan.visible = True
             source = ColumnDataSource({"x": [], "y": [], "member": []})
             k = len(self.points)
             self.plan.scatter("x", "y", source=source, size=11, color=_colour(k),
@@ -274,6 +277,10 @@ class Page:
         n = len(loss)
         if n == 0:
             return
+        if n != self.agents:  # ticks at the agents, not between them
+            self.agents = n
+            for fig in (self.links, self.ages_fig):
+                fig.xaxis.ticker = fig.yaxis.ticker = list(range(n))
         for source, image in ((self.loss_source, loss), (self.age_source, ages)):
             if not np.array_equal(source.data["image"][0], image, equal_nan=True):
                 source.data = {"image": [image], "dw": [n], "dh": [n]}
