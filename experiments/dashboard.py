@@ -32,7 +32,7 @@ import numpy as np
 from comms.session import SessionConfig
 from comms.zenoh_transport import ZenohTransport
 from experiments.scenarios import Scene
-from experiments.watch import RunView, drain, subscribe
+from experiments.watch import RunView, drain, say_what_is_heard, subscribe
 
 #: How often the follower folds what arrived and the pages redraw: 10 updates a second.
 REFRESH_S = 0.1
@@ -189,8 +189,8 @@ async def serve(endpoint: str, host: str, port: int, zenoh_config: Any = None,
     async with ZenohTransport.open(session) as t:
         subs = subscribe(t, run)
         server = start_server(follower, host, port)
-        print(f"dashboard of {endpoint} (run {run}) at http://{host}:{port}/", file=sys.stderr,
-              flush=True)
+        say_what_is_heard(endpoint, run, zenoh_config)
+        print(f"the dashboard is at http://{host}:{port}/", file=sys.stderr, flush=True)
         loop = asyncio.get_running_loop()
         stop_at = None if duration_s is None else loop.time() + duration_s
         try:

@@ -210,6 +210,16 @@ def _short(value: object) -> str:
     return f"{value:.4g}" if isinstance(value, float) else str(value)
 
 
+def say_what_is_heard(endpoint: str, run: str, zenoh_config: Any) -> None:
+    """Say, on stderr, what a watcher follows, and that a secured run's watcher hears
+    nothing of ``*`` (its rights name one run)."""
+    print(f"watching {endpoint} (run {run})", file=sys.stderr)
+    if zenoh_config is not None and run == "*":
+        print("with a Zenoh config (a secured run's credentials?) name the run: --run-id R; "
+              "a watcher's rights are one run's, and every run ('*') is refused",
+              file=sys.stderr)
+
+
 def subscribe(t: Transport, run: str) -> tuple[Any, ...]:
     """What a watcher hears of ``run`` (``*``: every run on the endpoint): the world's
     messages, the agents' actions and link reports."""
@@ -245,7 +255,7 @@ async def watch(endpoint: str, run: str, every_s: float, duration_s: float | Non
     async with ZenohTransport.open(session) as t:
         subs = subscribe(t, run)
         views: dict[str, RunView] = {}
-        print(f"watching {endpoint} (run {run})", file=sys.stderr)
+        say_what_is_heard(endpoint, run, zenoh_config)
         if not live:
             return await _follow(views, subs, every_s, duration_s,
                                  lambda: [print(v.line(), flush=True) for _, v in
