@@ -526,6 +526,22 @@ def scaling(ns: tuple[int, ...] = (4, 8, 16, 32, 64), max_time_s: float = 5.0,
     return rows
 
 
+async def swarm(n_agents: int = 256, degree: int = 6, agents_per_process: int = 64,
+                max_time_s: float = 31.0) -> dict[str, Any]:
+    """A swarm: the honeypot with ``n_agents`` decoys on a k-regular topology of ``degree``,
+    hosted ``agents_per_process`` to a process, in real time at speed-up 1 for
+    ``max_time_s`` of simulated time: late actions, tick jitter, CPU per decoy-tick."""
+    cfg = ExperimentConfig.model_validate({
+        "world": {"n_agents": n_agents, "max_time_s": max_time_s},
+        "network": {"topology": {"name": "k_regular", "k": degree}},
+        "runtime": {"realtime": True, "speed": 1.0}})
+    out = await launched(cfg, agents_per_process)
+    out.update(degree=degree, simulated_s=out["ticks"] * cfg.world.dt_s,
+               late_fraction=out["late_actions"] / (out["ticks"] * n_agents),
+               cpu_ms_per_decoy_tick=out["cpu_ms_per_tick"] / n_agents)
+    return out
+
+
 def _quiet(line: str) -> None:
     """Progress lines nobody reads."""
 
@@ -615,6 +631,8 @@ def run_bench(seeds: int = 100, scale: bool = True,
     if scale:
         on_progress("scaling: N = 4, 8, 16, 32, 64")
         result["scaling"] = scaling()
+        on_progress("a swarm: 256 decoys, k-regular of degree 6, real time for 30 s")
+        result["swarm"] = event_loop.run(swarm(), loop=LAUNCHER_LOOP)
     return result
 
 
@@ -695,6 +713,13 @@ def targets(result: dict[str, Any]) -> list[str]:
              True)
     line("decoynet table, 100 seeds", result["inprocess"]["table_wall_s"], 3.0, "s", True)
     line("real-time p99 jitter at speed-up 1", rt["jitter_p99_ms"], 2.0, "ms", True)
+    if (big := _tasks_at(result, 64)) is not None:
+        line("64 decoys, complete graph: ms per decoy-tick", big["tick_ms"] / 64, 0.3, "ms",
+             True)
+    if (sw := result.get("swarm")) is not None:
+        line("swarm of 256, real time: late actions", 100.0 * sw["late_fraction"], 1.0, "%",
+             True)
+        line("swarm of 256, real time: p99 tick jitter", sw["jitter_p99_ms"], 10.0, "ms", True)
     if "soak" in result:
         soaked = result["soak"]
         growth = max(r["growth"] for r in soaked["rss_mib"].values())
@@ -703,6 +728,12 @@ def targets(result: dict[str, Any]) -> list[str]:
         line("soak: largest memory growth, episode 10 to last", 100.0 * growth, 10.0, "%",
              True)
     return out
+
+
+def _tasks_at(result: dict[str, Any], n_agents: int) -> dict[str, Any] | None:
+    """The scaling row of ``n_agents`` decoys as tasks in four processes, if measured."""
+    return next((r for r in result.get("scaling", []) if r["mode"] == "tasks"
+                 and r["n_agents"] == n_agents), None)
 
 
 def _format_new(result: dict[str, Any]) -> list[str]:
@@ -730,6 +761,12 @@ def _format_new(result: dict[str, Any]) -> list[str]:
                      + ", ".join(f"{label} {ref[k]['cpu_ms_per_tick']:.2f} ms "
                                  f"({ref[k]['ratio_to_lockstep']:.2f} x its lock-step)"
                                  for k, label in (("floor", "no work"), ("bare", "bare"))))
+    if (sw := result.get("swarm")) is not None:
+        lines.append(f"swarm: {sw['n_agents']} decoys in processes of {sw['agents_per_process']}"
+                     f", k-regular of degree {sw['degree']}, real time, {sw['simulated_s']:.0f} s"
+                     f": {100 * sw['late_fraction']:.2f} % late, jitter p50 "
+                     f"{sw['jitter_p50_ms']:.1f} ms p99 {sw['jitter_p99_ms']:.1f} ms, "
+                     f"{sw['cpu_ms_per_decoy_tick']:.3f} ms CPU per decoy-tick")
     if (soaked := result.get("soak")) is not None:
         growth = max(r["growth"] for r in soaked["rss_mib"].values())
         lines.append(f"soak: {soaked['completed']} of {soaked['episodes']} episodes completed, "

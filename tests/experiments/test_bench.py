@@ -7,6 +7,7 @@ from pathlib import Path
 from typing import Any
 
 import msgpack
+import pytest
 
 from agents.protocol import Heard
 from experiments import bench
@@ -116,3 +117,13 @@ async def test_the_null_scenario_is_timed_through_the_runtime() -> None:
     assert null["ticks"] == 300 and null["late_actions"] == 0
     assert null["ratio_to_floor"] == run["ticks_per_s"] / floor["ticks_per_s"]
     assert null["memory"] is memory and null["runs_ticks_per_s"] == [run["ticks_per_s"]]
+
+
+async def test_a_swarm_is_timed_in_real_time_on_its_topology() -> None:
+    """The swarm's measurement on a small swarm: its late fraction, jitter and CPU per
+    decoy-tick come from a real-time run of the whole team."""
+    swarm = await bench.swarm(n_agents=8, degree=2, agents_per_process=4, max_time_s=1.0)
+    assert swarm["n_agents"] == 8 and swarm["degree"] == 2 and swarm["ticks"] >= 10
+    assert swarm["simulated_s"] == pytest.approx(swarm["ticks"] * 0.1)
+    assert 0.0 <= swarm["late_fraction"] <= 1.0 and swarm["jitter_p99_ms"] >= 0.0
+    assert swarm["cpu_ms_per_decoy_tick"] == pytest.approx(swarm["cpu_ms_per_tick"] / 8)
