@@ -327,7 +327,9 @@ async def launch(cfg: ExperimentConfig, opts: LaunchOptions) -> LaunchResult:
                               str(config_path), "--out", str(out), "--listen", endpoint,
                               *zconf("world")])}
     for ids in groups:
-        role = "agent-" + "-".join(map(str, ids)) if len(ids) > 1 else f"agent-{ids[0]}"
+        # A group is a range of ids: its first and last name it (64 ids would not fit a
+        # file name).
+        role = f"agent-{ids[0]}-{ids[-1]}" if len(ids) > 1 else f"agent-{ids[0]}"
         specs[role] = _child([*verbose, "agent", "--run-id", run_id, "--id",
                               ",".join(map(str, ids)), "--checkpoint-dir",
                               str(out / "checkpoints"), *child_session, *zconf(role)])

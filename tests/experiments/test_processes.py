@@ -95,7 +95,7 @@ async def test_tasks_mode_hosts_several_decoys_per_process(tmp_path: Path, run_i
     result = await launch(cfg, LaunchOptions(out=tmp_path, run_id=run_id, agents_per_process=3))
     assert result.complete
     procs = json.loads((tmp_path / "processes.json").read_text())
-    assert set(procs) == {"launcher", "world", "agent-0-1-2", "agent-3"}
+    assert set(procs) == {"launcher", "world", "agent-0-2", "agent-3"}
     trace, _ = read_trace(tmp_path / "trace.csv", cfg.world, cfg.learner, 4)
     assert np.array_equal(trace.ft, run_inprocess(cfg.world, cfg.learner, [4]).ft)
 
