@@ -3,6 +3,7 @@ moving from frame to frame."""
 
 from __future__ import annotations
 
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -28,3 +29,7 @@ def test_an_episode_becomes_a_gif_whose_frames_move(tmp_path: Path) -> None:
             frames.append(np.asarray(gif.convert("RGB"), dtype=int))
     assert frames[0].shape == (400, 800, 3)
     assert np.abs(frames[0] - frames[1]).sum() > 0  # the engagement moved
+    if shutil.which("ffmpeg") is not None:  # and the same as a video
+        assert paths[1] == tmp_path / "ambush.mp4" and paths[1].stat().st_size > 0
+    else:
+        assert len(paths) == 1
