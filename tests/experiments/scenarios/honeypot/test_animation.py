@@ -7,7 +7,7 @@ import shutil
 from pathlib import Path
 
 import numpy as np
-from PIL import Image
+from PIL import Image, ImageSequence
 
 from experiments.scenarios.honeypot.animation import animate
 from experiments.scenarios.honeypot.batch import run_inprocess
@@ -22,13 +22,10 @@ def test_an_episode_becomes_a_gif_whose_frames_move(tmp_path: Path) -> None:
     assert paths[0] == tmp_path / "ambush.gif"
     end = int(trace.end_tick[0]) + 1
     with Image.open(paths[0]) as gif:
-        assert gif.n_frames == len({*range(0, end, 10), end - 1})
-        frames = []
-        for k in (0, gif.n_frames - 1):
-            gif.seek(k)
-            frames.append(np.asarray(gif.convert("RGB"), dtype=int))
+        frames = [np.asarray(f.convert("RGB"), dtype=int) for f in ImageSequence.Iterator(gif)]
+    assert len(frames) == len({*range(0, end, 10), end - 1})
     assert frames[0].shape == (400, 800, 3)
-    assert np.abs(frames[0] - frames[1]).sum() > 0  # the engagement moved
+    assert np.abs(frames[0] - frames[-1]).sum() > 0  # the engagement moved
     if shutil.which("ffmpeg") is not None:  # and the same as a video
         assert paths[1] == tmp_path / "ambush.mp4" and paths[1].stat().st_size > 0
     else:
