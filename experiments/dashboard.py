@@ -65,6 +65,7 @@ class Followed:
     late: dict[int, int] = field(default_factory=dict)
     outages: set[tuple[int, int]] = field(default_factory=set)  # (agent, peer) unheard
     over: str = ""
+    status: list[str] = field(default_factory=list)  # status_lines, as of the last fold
 
 
 class Follower:
@@ -88,6 +89,9 @@ class Follower:
         for run_id, msg in over:
             if run_id in self.runs:
                 self.runs[run_id].over = "complete" if msg.complete else "interrupted"
+        if self.current is not None:  # once here, not in every open page
+            run = self.runs[self.current]
+            run.status = status_lines(run)
 
     def _sample(self, run: Followed) -> None:
         view = run.view

@@ -32,7 +32,6 @@ from experiments.dashboard import (
     Sample,
     age_matrix,
     loss_matrix,
-    status_lines,
 )
 from experiments.scenarios import Scene
 
@@ -154,7 +153,7 @@ class Page:
             self.doc.unhold()
 
     def _update(self, run: Followed) -> None:
-        lines = status_lines(run)
+        lines = run.status
         self.status_lines.data = {"y": list(range(len(lines))), "line": lines}
         _set(self.events, "text", "<br>".join(reversed(run.events)) or "none yet")
         new = [s for s in run.samples if s.seq > self.seq]
@@ -226,8 +225,7 @@ class Page:
     def _draw_points(self, scene: Scene) -> None:
         for layer, members in scene.points.items():
             self._points(layer).data = {"x": [p[0] for p in members],
-                                        "y": [p[1] for p in members],
-                                        "member": list(range(len(members)))}
+                                        "y": [p[1] for p in members]}
 
     def _series(self, name: str, title: str, columns: list[str]) -> ColumnDataSource:
         source = ColumnDataSource({"tick": [], **{c: [] for c in columns}})
@@ -250,7 +248,7 @@ class Page:
     def _points(self, layer: str) -> ColumnDataSource:
         if layer not in self.points:
             self.plan.visible = True
-            source = ColumnDataSource({"x": [], "y": [], "member": []})
+            source = ColumnDataSource({"x": [], "y": []})
             k = len(self.points)
             self.plan.scatter("x", "y", source=source, size=11, color=_colour(k),
                               legend_label=layer, marker=MARKERS[k % len(MARKERS)])
