@@ -65,6 +65,17 @@ class Inbox:
     own_position: NDArray[np.float64] | None = None
     hold: Callable[[float, Share, int], None] | None = None
     position_field: str = ""  # the scenario's, for a range-limited topology
+    peers: list[int] = field(default_factory=list)  # the keys of history, in order
+    senders: list[int] = field(default_factory=list)  # the ends of the incoming links
+    _latest: tuple[int, int, list[tuple[int, Kept]]] = (-1, -1, [])  # tick, version, out
+    _version: int = 0  # changes with every share kept
+
+    def __post_init__(self) -> None:
+        if self.impairment is None:
+            self.senders = [j for j in range(self.n) if j != self.me]
+        else:
+            adj = self.impairment.adj
+            self.senders = [j for j in range(self.n) if j != self.me and adj[j, self.me]]
 
     def _count(self, src: int) -> LinkCount:
         c = self.counts.get(src)
@@ -154,10 +165,15 @@ class Inbox:
         return True
 
     def _keep(self, heard: Kept) -> None:
-        states = self.history.setdefault(heard.agent, {})
+        states = self.history.get(heard.agent)
+        if states is None:
+            states = self.history[heard.agent] = {}
+            self.heard_ticks[heard.agent] = []
+            bisect.insort(self.peers, heard.agent)
         if heard.tick not in states:
-            bisect.insort(self.heard_ticks.setdefault(heard.agent, []), heard.tick)
+            bisect.insort(self.heard_ticks[heard.agent], heard.tick)
         states[heard.tick] = heard
+        self._version += 1
 
     def latest(self, j: int, tick: int) -> Kept | None:
         """The freshest share of agent j heard for a tick no later than ``tick``.
@@ -187,12 +203,10 @@ class Inbox:
     def expected(self, tick: int) -> set[tuple[int, int]]:
         """The (src, seq) messages the links deliver at ``tick`` (lock-step)."""
         if self.impairment is None:
-            return {(j, tick) for j in range(self.n) if j != self.me}
+            return {(j, tick) for j in self.senders}
         out: set[tuple[int, int]] = set()
         horizon = self.impairment.max_delay_ticks()
-        for src in range(self.n):
-            if src == self.me or not self.impairment.adj[src, self.me]:
-                continue
+        for src in self.senders:
             for seq in range(max(0, tick - horizon), tick + 1):
                 v = self.impairment.decide(src, self.me, seq)
                 if v.deliver and seq + v.delay_ticks == tick:
@@ -222,9 +236,14 @@ class Inbox:
                      for j, k in self.heard_latest(tick))
 
     def heard_latest(self, tick: int) -> list[tuple[int, Kept]]:
-        """``(j, share)`` for every other agent heard from by ``tick``."""
-        return [(j, k) for j in range(self.n)
-                if j != self.me and (k := self.latest(j, tick)) is not None]
+        """``(j, share)`` for every other agent heard from by ``tick``, in the order of j
+        (made once per tick and set of shares kept: an agent asks it thrice a tick)."""
+        at, version, out = self._latest
+        if (at, version) != (tick, self._version):
+            out = [(j, k) for j in self.peers
+                   if j != self.me and (k := self.latest(j, tick)) is not None]
+            self._latest = (tick, self._version, out)
+        return out
 
     def take_events(self, tick: int) -> tuple[tuple[int, int, str, int], ...]:
         """The link events of messages for ticks before ``tick``, to report with the
@@ -239,6 +258,7 @@ class Inbox:
 
     def forget(self, before: int) -> None:
         """Drop bookkeeping older than tick ``before`` (keeping each agent's latest)."""
+        self._version += 1
         if self.impairment is not None:
             self.impairment.forget(before)
         self.arrived = {a for a in self.arrived if a[1] >= before}

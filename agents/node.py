@@ -158,6 +158,7 @@ class AgentProcess:
         self._hosted: dict[int, _Hosted] = {}
         self._adjacency: tuple[Adjacency, dict[tuple[int, int], dict[str, object]]] | None = None
         self._inboxes: dict[tuple[int, int], Inbox] = {}
+        self._receivers_of: dict[int, list[int]] = {}  # by sender (see _receivers)
         self._changed = asyncio.Condition()
         self._waiting = 0
         self._held: asyncio.Queue[tuple[Share, int]] = asyncio.Queue()
@@ -167,7 +168,7 @@ class AgentProcess:
         self._present: set[int] = set()
         self.set_up = asyncio.Event()
         self._acting: list[tuple[Agent, Call, asyncio.Future[Decision]]] = []
-        self._obs: dict[int, asyncio.Queue[Observation]] = {i: asyncio.Queue() for i in self.ids}
+        self._obs: dict[int, Subscription] = {}  # each hosted agent's observations
         self._done = asyncio.Event()
         self._tokens: list[Token] = []
         self._peers: Subscription | None = None
@@ -187,8 +188,8 @@ class AgentProcess:
         if self.checkpoint_dir is not None:
             self.checkpoint_dir.mkdir(parents=True, exist_ok=True)
         # Only this process's own observations: never every agent's.
-        world_subs = [self.t.subscribe(self.keys.info), self.t.subscribe(self.keys.control),
-                      *(self.t.subscribe(self.keys.obs(i)) for i in self.ids)]
+        world_subs = [self.t.subscribe(self.keys.info), self.t.subscribe(self.keys.control)]
+        self._obs = {i: self.t.subscribe(self.keys.obs(i)) for i in self.ids}
         present = set(await self.t.present_tokens(self.keys.alive_agents))
         taken = [i for i in self.ids if self.keys.alive_agent(i) in present]
         if taken:
@@ -225,11 +226,7 @@ class AgentProcess:
             if isinstance(msg, Info):
                 self._set_info(msg)
             elif isinstance(msg, Observation):
-                reason = self._refusal(msg, d.key)
-                if reason is None:
-                    self._obs[msg.agent].put_nowait(msg)
-                else:
-                    self.stats.rejected[reason] += 1
+                self.stats.rejected["wrong_key"] += 1  # an observation's key is obs/<i>
             elif isinstance(msg, Shutdown):
                 log.info("world shut the run down (complete=%s)", msg.complete)
                 self._done.set()
@@ -437,15 +434,23 @@ class AgentProcess:
         """A share from agent ``msg.agent``, received ``waited_ms`` ago, reaches the agents
         this process hosts; whether any of them got it now."""
         delivered = False
-        for i in self.ids:
-            if i == msg.agent:
-                continue
+        for i in self._receivers(msg.agent):
             box = self._inbox(i, msg.episode)
             if msg.tick > box.tick + 2:  # no agent is more than a tick ahead
                 self.stats.rejected["future_tick"] += 1
                 continue
             delivered |= box.arrive(msg, waited_ms)
         return delivered
+
+    def _receivers(self, src: int) -> list[int]:
+        """The agents hosted here at the end of a link from ``src`` (every one but ``src``
+        itself in the ideal network)."""
+        out = self._receivers_of.get(src)
+        if out is None:
+            adj = None if self._adjacency is None else self._adjacency[0]
+            out = [i for i in self.ids if i != src and (adj is None or bool(adj[src, i]))]
+            self._receivers_of[src] = out
+        return out
 
     def _share(self, me: _Hosted, obs: Observation, tick: int, data: Payload,
                relayed: tuple[Relayed, ...]) -> None:
@@ -462,7 +467,7 @@ class AgentProcess:
                     relayed: tuple[Relayed, ...], forecast: bool) -> None:
         """Hand a hosted agent's share for ``tick`` (said ahead: ``forecast``) to the
         other agents hosted here."""
-        if len(self.ids) > 1:
+        if self._receivers(me.id):
             share = Share(**_tag(me, obs), tick=tick, data=data,
                               relayed=relayed, said_ahead=forecast)
             if self._arrive(share):
@@ -544,25 +549,41 @@ class AgentProcess:
         return box.missing(tick, expected)
 
     async def _play(self, i: int) -> None:
-        await self.set_up.wait()
-        me = self._hosted[i]
+        """Agent ``i``'s ticks, one per observation it takes, read in this task (one wake-up
+        a tick); what comes before the run's configuration is refused (``early``)."""
+        sub = self._obs[i]
         while True:
-            obs = await self._next_observation(me)
+            obs = self._observation(await sub.get())
+            if obs is None:
+                continue
+            me = self._hosted[i]
+            if self._run_info().realtime:  # the freshest: those overtaken are skipped
+                while (d := sub.get_nowait()) is not None:
+                    obs = self._observation(d) or obs
+            obs = self._in_order(me, obs)
             if obs is not None:
                 await self._tick(me, obs)
 
-    async def _next_observation(self, me: _Hosted) -> Observation | None:
-        """The next observation to act on, or None for one out of order (a repeat, an old
-        one, or a forgery). In real time the freshest one: those overtaken are skipped.
-        A later tick than the next is taken too, in lock-step as well: the world went on
-        without this agent (the observation of a tick lost, and every copy of it), and an
-        agent that waited for it would never act again."""
-        queue = self._obs[me.id]
-        obs = await queue.get()
-        realtime = self._run_info().realtime
-        if realtime:
-            while not queue.empty():
-                obs = queue.get_nowait()
+    def _observation(self, d: Delivery) -> Observation | None:
+        """The observation ``d`` carries, or None (counted) for anything else."""
+        if d is WAKE:
+            return None
+        msg = self._decode(d.payload, d.key)
+        if not isinstance(msg, Observation):
+            if msg is not None:
+                self.stats.rejected["wrong_kind"] += 1
+            return None
+        reason = self._refusal(msg, d.key)
+        if reason is not None:
+            self.stats.rejected[reason] += 1
+            return None
+        return msg
+
+    def _in_order(self, me: _Hosted, obs: Observation) -> Observation | None:
+        """``obs`` if it is the next to act on, or None for one out of order (a repeat, an
+        old one, or a forgery). A later tick than the next is taken too, in lock-step as
+        well: the world went on without this agent (the observation of a tick lost, and
+        every copy of it), and an agent that waited for it would never act again."""
         if (obs.episode, obs.tick) == (me.episode, me.last_tick):
             return None  # sent again by a world that waits for us: answered by _answer
         fresh = me.episode == -1  # an agent (re)joining takes the run where it is

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import functools
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from comms.errors import UsageError
 
@@ -44,14 +44,12 @@ class Keys:
     """Every key expression of one run."""
 
     run: str
+    #: ``decoynet/v1/<run>``.
+    root: str = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         check_run_id(self.run)
-
-    @property
-    def root(self) -> str:
-        """``decoynet/v1/<run>``."""
-        return f"{PREFIX}/{self.run}"
+        object.__setattr__(self, "root", f"{PREFIX}/{self.run}")
 
     @property
     def everything(self) -> str:
