@@ -24,17 +24,16 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
-import os
 import time
 from collections import Counter
 from collections.abc import Callable, Hashable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, BinaryIO
+from typing import Any
 
-import msgpack
 import numpy as np
 
+from agents.checkpoints import Checkpoints
 from agents.inbox import Inbox
 from agents.protocol import Agent, Call, Decision, act_together
 from agents.seeding import run_seeds
@@ -63,7 +62,7 @@ from comms.messages import (
     Start,
 )
 from comms.params import NetworkParams
-from comms.payload import Payload, Schema, check, from_wire, same, to_wire
+from comms.payload import Payload, Schema, check, same
 from comms.topology import Adjacency, adjacency
 from comms.transport import (
     WAKE,
@@ -151,7 +150,7 @@ class AgentProcess:
         self.ids = sorted(set(ids))
         self.make_agent = make_agent
         self.stats = AgentStats()
-        self.checkpoint_dir = checkpoint_dir
+        self.checkpoints = None if checkpoint_dir is None else Checkpoints(checkpoint_dir, run)
         self.info: Info | None = None
         self.schema: Schema | None = None
         self.network = NetworkParams()
@@ -185,8 +184,6 @@ class AgentProcess:
 
     async def serve(self) -> AgentStats:
         """Join the run, play every episode, leave on the world's shutdown."""
-        if self.checkpoint_dir is not None:
-            self.checkpoint_dir.mkdir(parents=True, exist_ok=True)
         # Only this process's own observations: never every agent's.
         world_subs = [self.t.subscribe(self.keys.info), self.t.subscribe(self.keys.control)]
         self._obs = {i: self.t.subscribe(self.keys.obs(i)) for i in self.ids}
@@ -218,6 +215,8 @@ class AgentProcess:
         finally:
             for token in self._tokens:  # leave the run: the world waits for this
                 token.close()
+            if self.checkpoints is not None:
+                self.checkpoints.close()
         return self.stats
 
     async def _read_world(self, sub: Subscription) -> None:
@@ -615,7 +614,7 @@ class AgentProcess:
         self._send(me, obs, decision, box, missing)
         # Saved after the action is sent: a checkpoint never holds an act the world's
         # record lacks.
-        if self.checkpoint_dir is not None and obs.tick % info.checkpoint_every == 0:
+        if self.checkpoints is not None and obs.tick % info.checkpoint_every == 0:
             self._save(me, obs)
         if obs.tick % 64 == 0:
             box.forget(obs.tick - 64)
@@ -698,82 +697,34 @@ class AgentProcess:
             self._share_here(me, obs, obs.tick + 1, decision.forecast, relayed,
                              forecast=True)
 
-    def _checkpoint_path(self, i: int) -> Path:
-        if self.checkpoint_dir is None:
-            raise RuntimeError("this process keeps no checkpoints")
-        return self.checkpoint_dir / f"agent-{i}.ckpt"
-
     def _save(self, me: _Hosted, obs: Observation) -> None:
-        """Save ``me``'s learning state durably: written and synced under another name,
-        renamed into place, the folder synced (a crash or a power cut leaves the old
-        checkpoint or the new one, never half of one)."""
+        """Save ``me``'s learning state of this tick (:class:`~agents.checkpoints.
+        Checkpoints`: durably, off the event loop)."""
+        assert self.checkpoints is not None
         with self._in["save"]:
             state = me.agent.save()
-        if not state:
-            return
-        path = self._checkpoint_path(me.id)
-        tmp = path.with_suffix(".tmp")
-        with tmp.open("wb") as fh:
-            write_checkpoint(fh, state, self.keys.run, obs.episode, obs.tick)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-        folder = os.open(path.parent, os.O_RDONLY)
-        try:
-            os.fsync(folder)
-        finally:
-            os.close(folder)
+        if state:
+            self.checkpoints.save(me.id, state, obs.episode, obs.tick)
 
     def _load(self, i: int, episode: int) -> tuple[int, Payload] | None:
         """Agent i's checkpoint of this run and episode, if asked for and found: its tick
         and the agent's state."""
-        if self.checkpoint_dir is None or self._run_info().rejoin != "checkpoint":
-            return None
-        path = self._checkpoint_path(i)
-        if not path.exists():
+        if self.checkpoints is None or self._run_info().rejoin != "checkpoint":
             return None
         try:
-            run, saved_episode, tick, state = read_checkpoint(path)
+            saved = self.checkpoints.read(i)
         except (OSError, ValueError) as exc:
             self.stats.rejected["damaged_checkpoint"] += 1
             log.warning("agent %d rejoins fresh: its checkpoint %s cannot be read (%s)", i,
-                        path, exc)
+                        self.checkpoints.path(i), exc)
             return None
+        if saved is None:
+            return None
+        run, saved_episode, tick, state = saved
         if run != self.keys.run or saved_episode != episode:
             return None  # another run's, or another episode's
         log.warning("agent %d rejoins from its checkpoint of tick %d", i, tick)
         return tick, state
-
-
-def write_checkpoint(file: Path | BinaryIO, state: Payload, run: str, episode: int,
-                     tick: int) -> None:
-    """An agent's :meth:`~agents.protocol.Agent.save` of ``tick``: one msgpack map of the
-    run, episode, tick and the state as a payload on the wire (:mod:`comms.payload`)."""
-    data = msgpack.packb({"run": run, "episode": episode, "tick": tick,
-                          "state": to_wire(state)}, use_bin_type=True)
-    if isinstance(file, Path):
-        file.write_bytes(data)
-    else:
-        file.write(data)
-
-
-def read_checkpoint(file: Path | BinaryIO) -> tuple[str, int, int, Payload]:
-    """``(run, episode, tick, state)`` of a :func:`write_checkpoint`, the state as it was
-    given (its arrays read-only).
-
-    Raises:
-        OSError: the file cannot be read.
-        ValueError: it is not a checkpoint.
-    """
-    data = file.read_bytes() if isinstance(file, Path) else file.read()
-    try:
-        saved = msgpack.unpackb(data, raw=False, strict_map_key=True)
-        run, episode, tick = saved["run"], saved["episode"], saved["tick"]
-        if type(run) is not str or type(episode) is not int or type(tick) is not int:
-            raise TypeError("run, episode or tick of the wrong type")
-        return run, episode, tick, from_wire(saved["state"])
-    except (msgpack.UnpackException, ValueError, TypeError, KeyError) as exc:
-        raise ValueError(f"not a checkpoint: {exc}") from exc
 
 
 def _tag(me: _Hosted, obs: Observation) -> dict[str, Any]:

@@ -25,7 +25,7 @@ from typing import Any
 
 import msgpack
 
-from agents.node import read_checkpoint, write_checkpoint
+from agents.checkpoints import read_checkpoint, write_checkpoint
 from agents.protocol import Agent, Heard
 from agents.seeding import run_seeds
 from comms.messages import Action, Info

@@ -4,18 +4,14 @@ checkpoints give back what was saved, and a damaged one is an error that says so
 from __future__ import annotations
 
 import asyncio
-from pathlib import Path
 
-import msgpack
-import numpy as np
 import pytest
 
-from agents.node import AgentProcess, BadAssignment, WorldGone, read_checkpoint, write_checkpoint
+from agents.node import AgentProcess, BadAssignment, WorldGone
 from comms.codec import encode
 from comms.keys import Keys
 from comms.memory import MemoryHub, MemoryTransport
 from comms.messages import Info
-from comms.payload import same
 from experiments.processes import make_agent
 from experiments.scenarios.honeypot.world_params import WorldParams
 
@@ -58,26 +54,3 @@ async def test_world_leaving_mid_run_stops_the_decoy(run_id: str) -> None:
 def test_a_process_needs_a_decoy() -> None:
     with pytest.raises(BadAssignment):
         AgentProcess(MemoryTransport(MemoryHub()), "r", [], make_agent)
-
-
-def test_a_checkpoint_gives_back_what_was_saved(tmp_path: Path) -> None:
-    state = {"t": 41, "regret": np.linspace(-1.0, 1.0, 36).reshape(1, 1, 36),
-             "last": 3, "rate": 0.25}
-    path = tmp_path / "agent-0.ckpt"
-    write_checkpoint(path, state, "run-a", 2, 40)
-    run, episode, tick, back = read_checkpoint(path)
-    assert (run, episode, tick) == ("run-a", 2, 40)
-    assert back.keys() == state.keys() and same(back, {**state})
-
-
-@pytest.mark.parametrize("content", [b"", b"\x00\x01garbage", msgpack.packb([1, 2]),
-                                     msgpack.packb({"run": "r", "episode": 0}),
-                                     msgpack.packb({"run": 1, "episode": 0, "tick": 0,
-                                                    "state": {}}),
-                                     msgpack.packb({"run": "r", "episode": 0, "tick": 0,
-                                                    "state": {"x": {"dtype": "<f8"}}})])
-def test_a_damaged_checkpoint_is_a_value_error(tmp_path: Path, content: bytes) -> None:
-    path = tmp_path / "agent-0.ckpt"
-    path.write_bytes(content)
-    with pytest.raises(ValueError, match="not a checkpoint"):
-        read_checkpoint(path)
