@@ -18,6 +18,8 @@ from collections.abc import Hashable
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
+
 from comms.codec import decode, encode
 from comms.errors import (
     Blame,
@@ -57,6 +59,10 @@ from world.protocol import World
 from world.recorder import TraceWriter
 
 log = logging.getLogger(__name__)
+
+#: A tick's trace, as :meth:`world.recorder.TraceWriter.write_tick` takes it: the episode,
+#: the tick, the world's columns, each agent's action (None: none in time), whether late.
+_Recorded = tuple[int, int, dict[str, Any], list[Action | None], list[bool]]
 
 #: The world's clock for ticks, deadlines and jitter. Not the event loop's ``time()``:
 #: uvloop's is cached once per loop iteration, to the millisecond.
@@ -513,37 +519,41 @@ class WorldNode:
             w.reset(seed)
         said_at = t0
         self._now_episode = episode
-        while True:
-            tick = self._now_tick = w.tick
-            if self.runtime.realtime:
-                jitter = (clock() - (self._origin + tick * period)) * 1e3
-                self.report.tick_jitter_ms.append(jitter)
-                rep.max_tick_jitter_ms = max(rep.max_tick_jitter_ms, jitter)
-            self._observe(episode)
-            if clock() >= said_at + (REFUSAL_NEWS_S if self._refusal_news
-                                     else PROGRESS_EVERY_S):
-                said_at = clock()
-                self._say_progress(episode, tick)
-            got = await self._actions_for(episode, tick, period)
-            late = [i not in got for i in range(n)]
-            for i in range(n):
-                rep.late_by_agent[i] += late[i]
-            rep.late_actions += sum(late)
-            if self.trace is not None:
-                with self._in["record"]:
-                    record = w.record()
-                self.trace.write_tick(episode, tick, record, [got.get(i) for i in range(n)],
-                                      late)
-            rep.ticks = tick + 1  # ticks played, the first being tick 0
-            with self._in["done"]:
-                over = w.done()
-            if not over:
-                with self._in["step"]:
-                    w.step([got[i].data if i in got else None for i in range(n)])
-            if self.runtime.realtime:  # every tick lasts its period, the last too
-                await _until(self._origin + rep.ticks * period)
-            if over:
-                break
+        # A tick's trace is written once the next tick's observations are out: the agents
+        # work on them meanwhile (a lock-step tick waits for neither).
+        recorded: _Recorded | None = None
+        try:
+            while True:
+                tick = self._now_tick = w.tick
+                if self.runtime.realtime:
+                    jitter = (clock() - (self._origin + tick * period)) * 1e3
+                    self.report.tick_jitter_ms.append(jitter)
+                    rep.max_tick_jitter_ms = max(rep.max_tick_jitter_ms, jitter)
+                self._observe(episode)
+                self._write(recorded)
+                recorded = None
+                if clock() >= said_at + (REFUSAL_NEWS_S if self._refusal_news
+                                         else PROGRESS_EVERY_S):
+                    said_at = clock()
+                    self._say_progress(episode, tick)
+                got = await self._actions_for(episode, tick, period)
+                late = [i not in got for i in range(n)]
+                for i in range(n):
+                    rep.late_by_agent[i] += late[i]
+                rep.late_actions += sum(late)
+                recorded = self._record(episode, tick, got, late)
+                rep.ticks = tick + 1  # ticks played, the first being tick 0
+                with self._in["done"]:
+                    over = w.done()
+                if not over:
+                    with self._in["step"]:
+                        w.step([got[i].data if i in got else None for i in range(n)])
+                if self.runtime.realtime:  # every tick lasts its period, the last too
+                    await _until(self._origin + rep.ticks * period)
+                if over:
+                    break
+        finally:
+            self._write(recorded)
         rep.wall_s = clock() - t0
         rep.cpu_s = process_cpu_s() - cpu0
         rep.rss_mib = rss_mib()
@@ -553,6 +563,21 @@ class WorldNode:
             actions=rep.ticks * n, max_tick_jitter_ms=rep.max_tick_jitter_ms)))
         log.info("episode %d ended after %d ticks (%d late actions)", episode, rep.ticks,
                  rep.late_actions)
+
+    def _record(self, episode: int, tick: int, got: dict[int, Action], late: list[bool]
+                ) -> _Recorded | None:
+        """What the trace keeps of this tick, taken before the world steps (its columns
+        copied: a world may step its arrays in place); None when nothing is traced."""
+        if self.trace is None:
+            return None
+        with self._in["record"]:
+            record = {k: np.array(v) for k, v in self.world.record().items()}
+        return episode, tick, record, [got.get(i) for i in range(self.n_agents)], late
+
+    def _write(self, recorded: _Recorded | None) -> None:
+        """Write a tick's trace (:meth:`_record`), if there is one."""
+        if recorded is not None and self.trace is not None:
+            self.trace.write_tick(*recorded)
 
     async def _actions_for(self, episode: int, tick: int, period: float) -> dict[int, Action]:
         """The actions for ``tick`` of every agent present: in real time, those in before
