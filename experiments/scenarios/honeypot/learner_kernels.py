@@ -96,22 +96,21 @@ def _payoffs(model: int, coop: bool, w1: float, w2: float, speed: float, ship_sp
     b_count, n = gamma.shape
     u = np.empty((rows, k_count))
     d_all = np.empty((b_count, n))
+    widest = np.empty(b_count)  # each episode's widest FT separation, and its two FTs
+    ends = np.empty((b_count, 2), dtype=np.int64)
     for b in range(b_count):
         for j in range(n):
             d_all[b, j] = _miss(model, ship[b, 0], ship[b, 1], 0.0, ship_speed, att[b, j, 0],
                                 att[b, j, 1], gamma[b, j], speed, ft[b, j, 0], ft[b, j, 1])
+        widest[b], ends[b, 0], ends[b, 1] = _widest(ft, b, n, -1)
     for row in range(rows):
         b, i = row_b[row], row_i[row]
         others_min = np.inf
-        others_sep = 0.0
         for j in range(n):
-            if j == i:
-                continue
-            others_min = min(others_min, d_all[b, j])
-            for q in range(n):
-                if q != i:
-                    others_sep = max(others_sep, math.hypot(ft[b, j, 0] - ft[b, q, 0],
-                                                            ft[b, j, 1] - ft[b, q, 1]))
+            if j != i:
+                others_min = min(others_min, d_all[b, j])
+        # The others' widest separation is the team's, unless agent i is one of its ends.
+        others_sep = widest[b] if i != ends[b, 0] and i != ends[b, 1] else _widest(ft, b, n, i)[0]
         for k in range(k_count):
             ox, oy = lft[row, k, 0], lft[row, k, 1]
             own = _miss(model, ship[b, 0], ship[b, 1], 0.0, ship_speed, latt[row, k, 0],
@@ -128,6 +127,23 @@ def _payoffs(model: int, coop: bool, w1: float, w2: float, speed: float, ship_sp
             to_hp = math.hypot(ox - hp[b, 0], oy - hp[b, 1])
             u[row, k] = _minimum(own, others_min) - w1 * sep - w2 * to_hp
     return u
+
+
+@jit
+def _widest(ft: Any, b: int, n: int, without: int) -> Any:
+    """The widest separation of two FTs of episode ``b`` but agent ``without``'s, and the
+    two agents (-1, -1 where none is above 0): the max of ``hypot(ft_j - ft_q)`` over pairs
+    (exact in any order: ``hypot`` of a difference and of its negation are the same)."""
+    best, one, other = 0.0, -1, -1
+    for j in range(n):
+        if j == without:
+            continue
+        for q in range(j + 1, n):
+            if q != without:
+                d = math.hypot(ft[b, j, 0] - ft[b, q, 0], ft[b, j, 1] - ft[b, q, 1])
+                if d > best:
+                    best, one, other = d, j, q
+    return best, one, other
 
 
 @jit
