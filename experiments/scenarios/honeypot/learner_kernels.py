@@ -133,16 +133,50 @@ def _payoffs(model: int, coop: bool, w1: float, w2: float, speed: float, ship_sp
 def _widest(ft: Any, b: int, n: int, without: int) -> Any:
     """The widest separation of two FTs of episode ``b`` but agent ``without``'s, and the
     two agents (-1, -1 where none is above 0): the max of ``hypot(ft_j - ft_q)`` over pairs
-    (exact in any order: ``hypot`` of a difference and of its negation are the same)."""
-    best, one, other = 0.0, -1, -1
+    (exact in any order: ``hypot`` of a difference and of its negation are the same).
+
+    Only FTs that can reach past a separation already found are paired: a pair of the
+    bounding box's extreme FTs gives a lower bound, and an FT whose farthest corner of the
+    box is nearer than it (by a margin far above rounding) is in no wider pair. What is
+    left is the team's rim: a team held together pairs a few FTs, not all of them."""
+    x0, x1, y0, y1 = np.inf, -np.inf, np.inf, -np.inf
+    extreme = np.full(4, -1, dtype=np.int64)  # the FTs at x0, x1, y0, y1
     for j in range(n):
         if j == without:
             continue
-        for q in range(j + 1, n):
-            if q != without:
+        x, y = ft[b, j, 0], ft[b, j, 1]
+        if x < x0:
+            x0, extreme[0] = x, j
+        if x > x1:
+            x1, extreme[1] = x, j
+        if y < y0:
+            y0, extreme[2] = y, j
+        if y > y1:
+            y1, extreme[3] = y, j
+    best, one, other = 0.0, -1, -1
+    for e in range(4):
+        for f in range(e + 1, 4):
+            j, q = min(extreme[e], extreme[f]), max(extreme[e], extreme[f])
+            if j >= 0 and j != q:
                 d = math.hypot(ft[b, j, 0] - ft[b, q, 0], ft[b, j, 1] - ft[b, q, 1])
                 if d > best:
                     best, one, other = d, j, q
+    rim = np.empty(n, dtype=np.int64)
+    count = 0
+    for j in range(n):
+        if j == without:
+            continue
+        x, y = ft[b, j, 0], ft[b, j, 1]
+        if math.hypot(max(x - x0, x1 - x), max(y - y0, y1 - y)) >= best * (1.0 - 1e-9):
+            rim[count] = j
+            count += 1
+    for e in range(count):
+        j = rim[e]
+        for f in range(e + 1, count):
+            q = rim[f]
+            d = math.hypot(ft[b, j, 0] - ft[b, q, 0], ft[b, j, 1] - ft[b, q, 1])
+            if d > best:
+                best, one, other = d, j, q
     return best, one, other
 
 

@@ -165,3 +165,35 @@ def test_every_path_runs_on_the_kernels_warm_up_loaded() -> None:
     compiled.learn_each(learner, world, [resumed, memory], np.concatenate([played[0]] * 2),
                         step.rows([0, 0]))
     assert [len(k.signatures) for k in kernels] == before
+
+
+def _widest_by_every_pair(ft: np.ndarray, without: int) -> float:
+    """The widest separation of two FTs but ``without``'s, pair by pair (eq. (2)'s)."""
+    best = 0.0
+    for j in range(ft.shape[0]):
+        for q in range(ft.shape[0]):
+            if without not in (j, q):
+                best = max(best, float(np.hypot(*(ft[j] - ft[q]))))
+    return best
+
+
+@pytest.mark.parametrize("shape", ["cluster", "ring", "line", "same", "pair", "one"])
+def test_the_widest_separation_is_that_of_every_pair(shape: str) -> None:
+    rng = np.random.default_rng(7)
+    n = {"pair": 2, "one": 1}.get(shape, 60)
+    if shape == "cluster":
+        ft = rng.normal(0.0, 300.0, (n, 2)) + 2000.0
+    elif shape == "ring":  # every FT on the rim: none can be left out
+        angle = np.linspace(0.0, 2 * np.pi, n, endpoint=False)
+        ft = 1000.0 * np.stack([np.cos(angle), np.sin(angle)], axis=1)
+    elif shape == "line":
+        ft = np.stack([np.linspace(-5.0, 5.0, n), np.zeros(n)], axis=1)
+    else:
+        ft = np.full((n, 2), 3.5)
+    batch = ft[None]
+    for without in (-1, 0, n // 2, n - 1):
+        best, one, other = compiled._widest(batch, 0, n, without)
+        assert best == _widest_by_every_pair(ft, without), (shape, without)
+        if best > 0.0:
+            assert without not in (one, other)
+            assert best == float(np.hypot(*(ft[one] - ft[other])))
