@@ -14,7 +14,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from types import ModuleType
-from typing import TYPE_CHECKING, Any, NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
@@ -55,9 +55,8 @@ class HoneypotDecoy:
         self.schema = schema(world)
         self._me = np.array([agent], dtype=np.int64)
         init = dyn.initial(world, batch=1)
-        self._initial = _Known(list(init.ft[0]), list(init.attacker[0]),
-                               init.ft_heading[0].tolist(), init.gamma[0].tolist(),
-                               init.los[0].tolist())
+        self._initial = _Known(init.ft[0], init.attacker[0], init.ft_heading[0],
+                               init.gamma[0], init.los[0])
         self._memory: decoy.DecoyMemory | None = None
         self._saved: Payload | None = None
         self._uniforms = np.zeros(1)
@@ -191,24 +190,22 @@ class HoneypotDecoy:
 
 class _Known(NamedTuple):
     """Each agent's FT, attacker, FT heading, attacker heading and line of sight, as one
-    decoy knows them: lists indexed by agent."""
+    decoy knows them: arrays indexed by agent (``(N, 2)`` or ``(N,)``)."""
 
-    ft: list[Any]
-    attacker: list[Any]
-    heading: list[Any]
-    gamma: list[Any]
-    los: list[Any]
+    ft: np.ndarray
+    attacker: np.ndarray
+    heading: np.ndarray
+    gamma: np.ndarray
+    los: np.ndarray
 
 
 def _team_states(decoys: Sequence[HoneypotDecoy], calls: Sequence[Call]) -> dyn.WorldState:
     """The team as each decoy knows it, decoy k's in row k of one batch (the rows the
-    compiled learner takes at once), each field made by one array call."""
+    compiled learner takes at once), each field stacked from the decoys' arrays."""
     known = [d._know(call.obs, call.peers) for d, call in zip(decoys, calls, strict=True)]
     return dyn.WorldState(
         tick=calls[0].tick, ship=np.array([call.obs["ship"] for call in calls]),
         honeypot=np.array([call.obs["honeypot"] for call in calls]),
-        ft=np.array([k.ft for k in known], dtype=np.float64),
-        ft_heading=np.array([k.heading for k in known], dtype=np.int64),
-        attacker=np.array([k.attacker for k in known], dtype=np.float64),
-        gamma=np.array([k.gamma for k in known], dtype=np.float64),
-        los=np.array([k.los for k in known], dtype=np.float64))
+        ft=np.stack([k.ft for k in known]), ft_heading=np.stack([k.heading for k in known]),
+        attacker=np.stack([k.attacker for k in known]),
+        gamma=np.stack([k.gamma for k in known]), los=np.stack([k.los for k in known]))
