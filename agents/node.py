@@ -36,7 +36,7 @@ import numpy as np
 from agents.checkpoints import Checkpoints
 from agents.inbox import Inbox
 from agents.protocol import Agent, Call, Decision, act_together
-from agents.seeding import run_seeds
+from agents.seeding import RunSeeds, run_seeds
 from comms.codec import decode, encode
 from comms.errors import (
     Blame,
@@ -158,6 +158,7 @@ class AgentProcess:
         self._adjacency: tuple[Adjacency, dict[tuple[int, int], dict[str, object]]] | None = None
         self._inboxes: dict[tuple[int, int], Inbox] = {}
         self._receivers_of: dict[int, list[int]] = {}  # by sender (see _receivers)
+        self._episode_seeds: tuple[int, RunSeeds] | None = None
         self._changed = asyncio.Condition()
         self._waiting = 0
         self._held: asyncio.Queue[tuple[Share, int]] = asyncio.Queue()
@@ -321,7 +322,7 @@ class AgentProcess:
             info = self._run_info()
             impairment = None
             if self._adjacency is not None:
-                seq = run_seeds(info.seed + episode, info.n_agents).links
+                seq = self._seeds(episode).links
                 seed = int(seq.generate_state(1, dtype=np.uint64)[0] >> np.uint64(1))
                 adj, settings = self._adjacency
                 impairment = UnreliableLinks(self.network.faults, adj, settings, seed,
@@ -331,6 +332,14 @@ class AgentProcess:
                         position_field=info.position_field)
             self._inboxes[(i, episode)] = box
         return box
+
+    def _seeds(self, episode: int) -> RunSeeds:
+        """The seed sequences of ``episode`` (spawned once per episode in this process: one
+        per agent of the run)."""
+        if self._episode_seeds is None or self._episode_seeds[0] != episode:
+            info = self._run_info()
+            self._episode_seeds = episode, run_seeds(info.seed + episode, info.n_agents)
+        return self._episode_seeds[1]
 
     def _run_info(self) -> Info:
         if self.info is None:
@@ -654,13 +663,12 @@ class AgentProcess:
     def _begin_episode(self, me: _Hosted, obs: Observation) -> None:
         """A new episode for ``me``: its randomness, and its checkpoint when it joins the
         episode late."""
-        info = self._run_info()
         for key in [k for k in self._inboxes if k[0] == me.id and k[1] < obs.episode]:
             del self._inboxes[key]
         me.episode, me.forecast, me.acted = obs.episode, None, None
         me.said.clear()
         with self._in["start"]:
-            me.agent.start(run_seeds(info.seed + obs.episode, info.n_agents).agents[me.id])
+            me.agent.start(self._seeds(obs.episode).agents[me.id])
         self.stats.episodes += 1
         if obs.tick > 0:
             saved = self._load(me.id, obs.episode)
