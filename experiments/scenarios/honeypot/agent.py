@@ -201,11 +201,11 @@ class _Known(NamedTuple):
 
 def _team_states(decoys: Sequence[HoneypotDecoy], calls: Sequence[Call]) -> dyn.WorldState:
     """The team as each decoy knows it, decoy k's in row k of one batch (the rows the
-    compiled learner takes at once), each field stacked from the decoys' arrays."""
+    compiled learner takes at once), each field one array of the decoys' arrays."""
     known = [d._know(call.obs, call.peers) for d, call in zip(decoys, calls, strict=True)]
     return dyn.WorldState(
         tick=calls[0].tick, ship=np.array([call.obs["ship"] for call in calls]),
         honeypot=np.array([call.obs["honeypot"] for call in calls]),
-        ft=np.stack([k.ft for k in known]), ft_heading=np.stack([k.heading for k in known]),
-        attacker=np.stack([k.attacker for k in known]),
-        gamma=np.stack([k.gamma for k in known]), los=np.stack([k.los for k in known]))
+        ft=np.array([k.ft for k in known]), ft_heading=np.array([k.heading for k in known]),
+        attacker=np.array([k.attacker for k in known]),
+        gamma=np.array([k.gamma for k in known]), los=np.array([k.los for k in known]))
