@@ -65,10 +65,10 @@ class Inbox:
     own_position: NDArray[np.float64] | None = None
     hold: Callable[[float, Share, int], None] | None = None
     position_field: str = ""  # the scenario's, for a range-limited topology
-    peers: list[int] = field(default_factory=list)  # the keys of history, in order
-    senders: list[int] = field(default_factory=list)  # the ends of the incoming links
-    _latest: tuple[int, int, list[tuple[int, Kept]]] = (-1, -1, [])  # tick, version, out
-    _version: int = 0  # changes with every share kept
+    senders: list[int] = field(init=False)  # the other ends of the incoming links
+    _latest: tuple[int, int, list[tuple[int, Kept]]] = field(  # tick, version, out
+        init=False, default=(-1, -1, []))
+    _version: int = field(init=False, default=0)  # changes with every share kept
 
     def __post_init__(self) -> None:
         if self.impairment is None:
@@ -169,7 +169,6 @@ class Inbox:
         if states is None:
             states = self.history[heard.agent] = {}
             self.heard_ticks[heard.agent] = []
-            bisect.insort(self.peers, heard.agent)
         if heard.tick not in states:
             bisect.insort(self.heard_ticks[heard.agent], heard.tick)
         states[heard.tick] = heard
@@ -240,7 +239,7 @@ class Inbox:
         (made once per tick and set of shares kept: an agent asks it thrice a tick)."""
         at, version, out = self._latest
         if (at, version) != (tick, self._version):
-            out = [(j, k) for j in self.peers
+            out = [(j, k) for j in sorted(self.history)
                    if j != self.me and (k := self.latest(j, tick)) is not None]
             self._latest = (tick, self._version, out)
         return out

@@ -260,7 +260,7 @@ class UnreliableLinks:
         if p.drop_p > 0.0 and u(_LOSS) < p.drop_p:
             return Verdict(False, "dropped")
         # The jitter's draws only where a link has jitter (without, it is 0 whatever they are).
-        u1, u2 = (u(_JITTER), u(_JITTER2)) if p.jitter_ticks > 0 or p.jitter_ms > 0 else (0, 0)
+        u1, u2 = (u(_JITTER), u(_JITTER2)) if p.jitter_ticks > 0 or p.jitter_ms > 0 else (0.0, 0.0)
         delay = p.latency_ticks + _jitter(p.jitter_ticks, p.jitter_dist, u1, u2, integer=True)
         delay_ms = p.latency_ms + _jitter(p.jitter_ms, p.jitter_dist, u1, u2, integer=False)
         reordered = p.reorder_p > 0.0 and u(_REORDER) < p.reorder_p
