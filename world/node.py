@@ -449,19 +449,28 @@ class WorldNode:
                       ) -> bool:
         """Add the actions that arrive by ``until`` to ``got``; whether every present
         agent's is in."""
-        assert self._actions is not None
+        actions = self._actions
+        assert actions is not None
         everyone = set(range(self.n_agents))
+        due = False
+
+        def ring() -> None:  # a timer, not a timeout scope: the cheaper, once a tick
+            nonlocal due
+            due = True
+            actions.wake()
+
+        timer = asyncio.get_running_loop().call_later(max(0.0, until - clock()), ring)
         try:
-            async with asyncio.timeout(max(0.0, until - clock())):
-                # Wait for the agents that are present, not for those gone, woken once
-                # their actions are all in (if none went astray).
-                while not (self._present & everyone) <= got.keys():
-                    await self._actions.wait(len((self._present & everyone) - got.keys()))
-                    self._take_actions(got, episode, tick)
-                return True
-        except TimeoutError:
-            self._take_actions(got, episode, tick)  # those in, short of all
-            return False
+            # Wait for the agents that are present, not for those gone, woken once their
+            # actions are all in (if none went astray).
+            while not (self._present & everyone) <= got.keys():
+                if due:
+                    return False
+                await actions.wait(len((self._present & everyone) - got.keys()))
+                self._take_actions(got, episode, tick)
+            return True
+        finally:
+            timer.cancel()
 
     def _take_actions(self, got: dict[int, Action], episode: int, tick: int) -> None:
         """Add the actions for ``tick`` waiting in the subscription to ``got``."""

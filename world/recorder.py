@@ -16,6 +16,7 @@ its process had just (re)joined the run.
 from __future__ import annotations
 
 import csv
+import io
 import os
 import re
 from collections.abc import Sequence
@@ -47,8 +48,10 @@ def output_cells(schema: Schema, action: Action) -> list[str]:
     """``action``'s data and report as trace text, in :func:`output_columns` order (empty
     for a field it lacks)."""
     data, report = action.data, action.report
-    return [*(cell(data[k]) if k in data else "" for k in schema.action),
-            *(cell(report[k]) if k in report else "" for k in schema.report)]
+    out = [cell(data[k]) if k in data else "" for k in schema.action]
+    if schema.report:
+        out += [cell(report[k]) if k in report else "" for k in schema.report]
+    return out
 
 
 #: The columns of ``decisions.csv`` before the action's: see :func:`decision_columns`.
@@ -95,15 +98,16 @@ def decision_row(action: Action, on_time: bool, cells: list[str], n_agents: int)
 _QUOTED = re.compile(r'[,"\r\n]')
 
 
-def _write_row(fh: IO[str], writer: Any, row: list[str], texts: bool) -> None:
-    """Write a row of text, joined as it is unless it may hold a cell that needs quoting
-    (``texts``: its schema has text fields) and does, then by the ``csv`` writer: the same
-    line either way, a row of many cells written 4 times faster."""
-    if texts and any(_QUOTED.search(c) for c in row):
-        writer.writerow(row)
-    else:
-        fh.write(",".join(row))
-        fh.write("\n")
+def _lines(rows: list[list[str]], texts: bool) -> str:
+    """Rows of text cells as CSV lines: joined as they are unless one may hold a cell that
+    needs quoting (``texts``: its schema has text fields) and does, then by the ``csv``
+    writer. The same lines either way (the writer quotes only such cells); rows of many
+    cells joined 4 times faster."""
+    if texts and any(_QUOTED.search(c) for row in rows for c in row):
+        out = io.StringIO()
+        csv.writer(out, lineterminator="\n").writerows(rows)
+        return out.getvalue()
+    return "".join([",".join(row) + "\n" for row in rows])
 
 
 def trace_columns(schema: Schema, n_agents: int) -> tuple[str, ...]:
@@ -171,8 +175,7 @@ class TraceWriter:
         self.ages = ages
         header = trace_columns(schema, n_agents)  # refused before a file is opened
         self._fh: IO[str] | None = path.open("w", encoding="utf-8", newline="")
-        self._csv = csv.writer(self._fh, lineterminator="\n")
-        self._csv.writerow(header)
+        csv.writer(self._fh, lineterminator="\n").writerow(header)
         self.rows = 0
         self._blank_ages = [""] * n_agents
         # Whether a cell may need quoting: only a scenario's text fields can.
@@ -183,7 +186,6 @@ class TraceWriter:
         self._links_fh: IO[str] | None = None
         self._links: Any = None
         self._decisions_fh: IO[str] | None = None
-        self._decisions: Any = None
         self._decided: dict[int, set[tuple[int, int]]] = {}  # episode → (tick, agent)
 
     def log_links(self, path: Path) -> None:
@@ -195,26 +197,32 @@ class TraceWriter:
     def log_decisions(self, path: Path) -> None:
         """Also record every action's :func:`decision_row` in ``path``."""
         self._decisions_fh = path.open("w", encoding="utf-8", newline="")
-        self._decisions = csv.writer(self._decisions_fh, lineterminator="\n")
-        self._decisions.writerow(decision_columns(self.schema, self.n_agents))
+        csv.writer(self._decisions_fh, lineterminator="\n").writerow(
+            decision_columns(self.schema, self.n_agents))
 
     def write_late(self, action: Action) -> None:
         """An action that missed its tick (once, however often it arrives; flushed with
         the next tick)."""
-        self._decide(action, False, output_cells(self.schema, action))
+        row = self._decision(action, False, output_cells(self.schema, action))
+        if row is not None and self._decisions_fh is not None:
+            self._decisions_fh.write(_lines([row], self._texts))
 
-    def _decide(self, action: Action, on_time: bool, cells: list[str]) -> None:
-        decided = self._decided.setdefault(action.episode, set())
-        if self._decisions is None or (action.tick, action.agent) in decided:
-            return
+    def _decision(self, action: Action, on_time: bool, cells: list[str]) -> list[str] | None:
+        """``action``'s row of ``decisions.csv``, or None when its decisions are not
+        recorded or it is recorded already."""
+        if self._decisions_fh is None:
+            return None
+        decided = self._decided.get(action.episode)
+        if decided is None:
+            decided = self._decided[action.episode] = set()
+        if (action.tick, action.agent) in decided:
+            return None
         decided.add((action.tick, action.agent))
-        assert self._decisions_fh is not None
-        _write_row(self._decisions_fh, self._decisions,
-                   decision_row(action, on_time, cells, self.n_agents), self._texts)
+        return decision_row(action, on_time, cells, self.n_agents)
 
     def write_tick(self, episode: int, tick: int, record: dict[str, NDArray[np.generic]],
                    actions: Sequence[Action | None], late: Sequence[bool]) -> None:
-        """Write one tick, one row per agent.
+        """Write one tick, one row per agent (and its decisions), each file at once.
 
         Args:
             episode: the episode number.
@@ -228,25 +236,28 @@ class TraceWriter:
         if tick == 0:  # an action is never more than an episode late
             self._decided = {e: d for e, d in self._decided.items() if e >= episode - 1}
         columns = [_texts(record[k]) for k in self.schema.record]
-        per_agent = zip(*columns, strict=True) if columns else ([] for _ in actions)
         head = [str(episode), str(tick), repr(round(tick * self.dt_s, 10))]  # as series.csv
-        out = self._fh
-        assert out is not None
-        for i, (values, act) in enumerate(zip(per_agent, actions, strict=True)):
-            row = [*head, str(i), *values, "1" if late[i] else "0"]
+        rows, decisions = [], []
+        for i, act in enumerate(actions):
+            row = [*head, str(i), *[column[i] for column in columns], "1" if late[i] else "0"]
             if act is None:
-                _write_row(out, self._csv, row + self._blank_tail, self._texts)
+                rows.append(row + self._blank_tail)
                 continue
             cells = output_cells(self.schema, act)
             row += cells
             row.append(str(act.stale_peers))
             row += ages_of(act, self.n_agents) if self.ages else self._blank_ages
-            _write_row(out, self._csv, row, self._texts)
-            self._decide(act, True, cells)
+            rows.append(row)
+            decided = self._decision(act, True, cells)
+            if decided is not None:
+                decisions.append(decided)
             if act.link_events and self._links is not None:
-                for msg_tick, src, reason, delay in act.link_events:
-                    self._links.writerow((episode, tick, src, i, msg_tick, reason, delay))
+                self._links.writerows((episode, tick, src, i, msg_tick, reason, delay)
+                                      for msg_tick, src, reason, delay in act.link_events)
+        self._fh.write(_lines(rows, self._texts))
         self.rows += len(actions)
+        if decisions and self._decisions_fh is not None:
+            self._decisions_fh.write(_lines(decisions, self._texts))
         for fh in (self._fh, self._links_fh, self._decisions_fh):
             if fh is not None:
                 fh.flush()
