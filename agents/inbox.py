@@ -59,18 +59,21 @@ class Inbox:
     seen: dict[tuple[int, int], Payload] = field(default_factory=dict)  # off the network
     pending: list[tuple[int, Share]] = field(default_factory=list)
     counts: dict[int, LinkCount] = field(default_factory=dict)
-    untallied: list[tuple[int, int, Verdict | None]] = field(default_factory=list)
+    # By tick, the (src, verdict) of messages for a tick this agent has not reached.
+    untallied: dict[int, list[tuple[int, Verdict | None]]] = field(default_factory=dict)
     events: list[tuple[int, int, str, int]] = field(default_factory=list)
     tick: int = -1
     own_position: NDArray[np.float64] | None = None
     hold: Callable[[float, Share, int], None] | None = None
     position_field: str = ""  # the scenario's, for a range-limited topology
     senders: list[int] = field(init=False)  # the other ends of the incoming links
+    ranged: bool = field(init=False)  # the topology is range-limited
     _latest: tuple[int, int, list[tuple[int, Kept]]] = field(  # tick, version, out
         init=False, default=(-1, -1, []))
     _version: int = field(init=False, default=0)  # changes with every share kept
 
     def __post_init__(self) -> None:
+        self.ranged = self.network.topology.name == "range"
         if self.impairment is None:
             self.senders = [j for j in range(self.n) if j != self.me]
         else:
@@ -103,7 +106,7 @@ class Inbox:
         if not self.impairment.adj[src, self.me]:
             return False
         verdict = self.impairment.decide(src, self.me, msg.tick)
-        if verdict.deliver and self.network.topology.name == "range" and not self._in_range(msg):
+        if verdict.deliver and self.ranged and not self._in_range(msg):
             verdict = Verdict(False, "out_of_range")
         self._tally(msg.tick, src, verdict)
         if not verdict.deliver:
@@ -126,7 +129,10 @@ class Inbox:
 
     def _tally(self, tick: int, src: int, verdict: Verdict | None) -> None:
         if tick > self.tick:
-            self.untallied.append((tick, src, verdict))
+            ahead = self.untallied.get(tick)
+            if ahead is None:
+                ahead = self.untallied[tick] = []
+            ahead.append((src, verdict))
             return
         count = self._count(src)
         count.sent += 1
@@ -189,23 +195,23 @@ class Inbox:
     def advance(self, tick: int) -> None:
         """Move to ``tick``: deliver what the links held back until now."""
         self.tick = tick
-        if self.untallied:
-            now = [u for u in self.untallied if u[0] <= tick]
-            self.untallied = [u for u in self.untallied if u[0] > tick]
-            for u in now:
-                self._tally(*u)
-        due = [m for at, m in self.pending if at <= tick]
-        self.pending = [(at, m) for at, m in self.pending if at > tick]
-        for msg in sorted(due, key=lambda m: m.tick):
-            self._deliver(msg)
+        for reached in [t for t in self.untallied if t <= tick]:
+            for src, verdict in self.untallied.pop(reached):
+                self._tally(reached, src, verdict)
+        if self.pending:
+            due = [m for at, m in self.pending if at <= tick]
+            self.pending = [(at, m) for at, m in self.pending if at > tick]
+            for msg in sorted(due, key=lambda m: m.tick):
+                self._deliver(msg)
 
-    def expected(self, tick: int) -> set[tuple[int, int]]:
-        """The (src, seq) messages the links deliver at ``tick`` (lock-step)."""
+    def expected(self, tick: int, present: set[int]) -> set[tuple[int, int]]:
+        """The (src, seq) messages the links deliver at ``tick`` from the agents
+        ``present`` (lock-step)."""
         if self.impairment is None:
-            return {(j, tick) for j in self.senders}
+            return {(j, tick) for j in self.senders if j in present}
         out: set[tuple[int, int]] = set()
         horizon = self.impairment.max_delay_ticks()
-        for src in self.senders:
+        for src in (j for j in self.senders if j in present):
             for seq in range(max(0, tick - horizon), tick + 1):
                 v = self.impairment.decide(src, self.me, seq)
                 if v.deliver and seq + v.delay_ticks == tick:
@@ -214,7 +220,7 @@ class Inbox:
 
     def missing(self, tick: int, expected: set[tuple[int, int]]) -> int:
         """How many expected messages have not arrived."""
-        if self.network.topology.name == "range":
+        if self.ranged:
             expected = {e for e in expected if e[1] < tick}  # range is decided on arrival
         return len(expected - self.arrived)
 

@@ -260,18 +260,19 @@ class AgentProcess:
 
     def _refusal(self, msg: Observation | Share, key: str) -> str | None:
         """Why an observation or a share is refused, or None."""
-        if self.keys.agent_of(key) != msg.agent or (
-                isinstance(msg, Observation) and msg.agent not in self._obs):
+        observation = type(msg) is Observation
+        if self.keys.agent_of(key) != msg.agent or (observation and msg.agent not in self._obs):
             return "wrong_key"
-        if self.schema is None or self.info is None:
+        schema, info = self.schema, self.info
+        if schema is None or info is None:
             return "early"
-        if msg.agent >= self.info.n_agents:
+        if msg.agent >= info.n_agents:
             return "wrong_key"
-        if (msg.schema_name, msg.schema_version) != (self.schema.name, self.schema.version):
+        if msg.schema_name != schema.name or msg.schema_version != schema.version:
             return "wrong_schema"
-        fields = self.schema.obs if isinstance(msg, Observation) else self.schema.share
+        fields = schema.obs if observation else schema.share
         why = check(msg.data, fields)
-        if why is None and isinstance(msg, Share):
+        if why is None and isinstance(msg, Share) and msg.relayed:
             why = next((w for r in msg.relayed if (w := check(r.data, fields))), None)
         if why is not None:
             self._tell(msg, f"{msg.kind} {why}")
@@ -541,7 +542,7 @@ class AgentProcess:
         """Wait for the shares the links deliver at ``tick``; return how many are missing."""
         info = self._run_info()
         # Wait only for agents that are present: a dead one is not waited for.
-        expected = {e for e in box.expected(tick) if e[0] in self._present}
+        expected = box.expected(tick, self._present)
         if box.missing(tick, expected) == 0:
             return 0
         wait_s = info.peer_deadline_s
@@ -692,7 +693,8 @@ class AgentProcess:
         world steps); the agents hosted here get the forecast directly."""
         relayed = box.relayable(obs.tick) if decision.forecast is not None else ()
         action = encode(Action(
-            **_tag(me, obs), tick=obs.tick, data=decision.action,
+            schema_name=obs.schema_name, schema_version=obs.schema_version,
+            episode=obs.episode, agent=me.id, tick=obs.tick, data=decision.action,
             report=decision.report, stale_peers=missing,
             heard=box.used(obs.tick), joined=me.joined, checkpoint_tick=me.checkpoint_tick,
             link_events=box.take_events(obs.tick), forecast=decision.forecast, relayed=relayed))

@@ -304,7 +304,7 @@ def links_cost(ticks: int = 600, repeats: int = 3) -> dict[str, Any]:
                 box.arrive(Share(
                     schema_name="bench", schema_version=1, episode=0, tick=tick, agent=j,
                     data=data, relayed=()))
-            box.missing(tick, box.expected(tick))
+            box.missing(tick, box.expected(tick, set(range(n))))
             box.heard(tick)
             box.used(tick)
             if tick % 64 == 0:
