@@ -25,18 +25,24 @@ Payload = dict[str, Any]
 
 MAX_ARRAY_ITEMS = 1 << 16
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]{0,63}$")
-_DTYPES: dict[str, np.dtype[Any]] = {
-    d: np.dtype(d) for d in ("<f8", "<f4", "<i8", "<i4", "|i1", "|u1", "|b1", "<u4", "<u8")}
+#: The dtypes an array may have on the wire, by name: the dtype, its item size, whether
+#: it holds floats (checked finite).
+_DTYPES: dict[str, tuple[np.dtype[Any], int, bool]] = {
+    d: (np.dtype(d), np.dtype(d).itemsize, np.dtype(d).kind == "f")
+    for d in ("<f8", "<f4", "<i8", "<i4", "|i1", "|u1", "|b1", "<u4", "<u8")}
+#: The wire's name of each of those dtypes (little-endian, or without a byte order).
+_WIRE_NAMES: dict[np.dtype[Any], str] = {dt: name for name, (dt, _, _) in _DTYPES.items()}
 _KNOWN_NAMES: set[str] = set()  # names already checked (a run uses a few dozen)
 
 
 def _array_from_wire(value: Mapping[str, Any]) -> np.ndarray:
-    if len(value) != 3 or "dtype" not in value or "shape" not in value or "data" not in value:
+    name, shape, data = value.get("dtype"), value.get("shape"), value.get("data")
+    if len(value) != 3 or data is None or shape is None:
         raise ValueError("an array is a map of exactly dtype, shape and data")
-    name, shape, data = value["dtype"], value["shape"], value["data"]
-    dt = _DTYPES.get(name) if type(name) is str else None
-    if dt is None:
+    known = _DTYPES.get(name) if type(name) is str else None
+    if known is None:
         raise ValueError(f"array dtype {name!r} is not one of {sorted(_DTYPES)}")
+    dt, itemsize, floats = known
     if type(shape) is list and len(shape) == 1 and type(shape[0]) is int and shape[0] >= 0:
         items = shape[0]  # the common case: a vector
     elif type(shape) is list and all(type(s) is int and s >= 0 for s in shape):
@@ -45,10 +51,10 @@ def _array_from_wire(value: Mapping[str, Any]) -> np.ndarray:
         raise ValueError(f"array shape must be a list of sizes, got {shape!r}")
     if items > MAX_ARRAY_ITEMS:
         raise ValueError(f"array of {items} items is over the limit of {MAX_ARRAY_ITEMS}")
-    if type(data) is not bytes or len(data) != items * dt.itemsize:
-        raise ValueError(f"array data must be {items * dt.itemsize} raw bytes")
+    if type(data) is not bytes or len(data) != items * itemsize:
+        raise ValueError(f"array data must be {items * itemsize} raw bytes")
     arr = np.frombuffer(data, dtype=dt)
-    if dt.kind == "f" and not (all(map(math.isfinite, arr.tolist())) if items <= 16
+    if floats and not (all(map(math.isfinite, arr.tolist())) if items <= 16
                                else bool(np.isfinite(arr).all())):
         raise ValueError("array holds NaN or infinity")
     return arr if len(shape) == 1 else arr.reshape(shape)
@@ -56,10 +62,13 @@ def _array_from_wire(value: Mapping[str, Any]) -> np.ndarray:
 
 def array_to_wire(arr: np.ndarray) -> dict[str, Any]:
     """An array as the wire has it: dtype (little-endian), shape and raw bytes."""
-    a = np.ascontiguousarray(arr)
-    if a.dtype.byteorder == ">":
-        a = a.astype(a.dtype.newbyteorder("<"))
-    return {"dtype": a.dtype.str, "shape": list(a.shape), "data": a.tobytes()}
+    name = _WIRE_NAMES.get(arr.dtype)
+    if name is None or not arr.flags.c_contiguous:  # made so, then named
+        a = np.ascontiguousarray(arr)
+        if a.dtype.byteorder == ">":
+            a = a.astype(a.dtype.newbyteorder("<"))
+        return {"dtype": a.dtype.str, "shape": list(a.shape), "data": a.tobytes()}
+    return {"dtype": name, "shape": list(arr.shape), "data": arr.tobytes()}
 
 
 def _check_name(name: Any) -> None:

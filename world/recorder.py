@@ -19,6 +19,7 @@ import csv
 import io
 import os
 import re
+import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import IO, Any
@@ -158,11 +159,19 @@ def _texts(column: NDArray[np.generic]) -> list[str]:
     return [cell(v) for v in values.tolist()]
 
 
-class TraceWriter:
-    """Appends rows to ``trace.csv`` and flushes after every tick.
+#: How often, at most, the records are flushed to the files (seconds): a tick's rows
+#: are written at once, and flushed with the first tick that comes this long after the
+#: last flush (every tick of a real-time run at speed-up 1; a lock-step run's rows in
+#: blocks of a few dozen ticks, not two writes a tick).
+FLUSH_EVERY_S = 0.05
 
-    A run that is killed leaves every tick written before the kill readable; the file is
-    only ever appended to, and a partial last line is dropped when read.
+
+class TraceWriter:
+    """Appends rows to ``trace.csv``, flushed every :data:`FLUSH_EVERY_S` at most.
+
+    A run that is killed leaves every tick written up to the last flush before the kill
+    readable; the file is only ever appended to, and a partial last line is dropped when
+    read.
     """
 
     def __init__(self, path: Path, schema: Schema, n_agents: int, dt_s: float,
@@ -177,6 +186,7 @@ class TraceWriter:
         self._fh: IO[str] | None = path.open("w", encoding="utf-8", newline="")
         csv.writer(self._fh, lineterminator="\n").writerow(header)
         self.rows = 0
+        self._flush_at = 0.0  # time.monotonic() of the next flush
         self._blank_ages = [""] * n_agents
         # Whether a cell may need quoting: only a scenario's text fields can.
         self._texts = any(f.kind == "s" for fields in (schema.record, schema.action,
@@ -258,9 +268,12 @@ class TraceWriter:
         self.rows += len(actions)
         if decisions and self._decisions_fh is not None:
             self._decisions_fh.write(_lines(decisions, self._texts))
-        for fh in (self._fh, self._links_fh, self._decisions_fh):
-            if fh is not None:
-                fh.flush()
+        now = time.monotonic()
+        if now >= self._flush_at:
+            self._flush_at = now + FLUSH_EVERY_S
+            for fh in (self._fh, self._links_fh, self._decisions_fh):
+                if fh is not None:
+                    fh.flush()
 
     def close(self) -> None:
         """Flush to disk and close."""
