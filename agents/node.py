@@ -538,13 +538,16 @@ class AgentProcess:
                 log.warning("agents %s of run %s wait for agents %s to join", self.ids,
                             self.keys.run, missing)
 
-    async def _wait_peers(self, box: Inbox, tick: int) -> int:
-        """Wait for the shares the links deliver at ``tick``; return how many are missing."""
-        info = self._run_info()
-        # Wait only for agents that are present: a dead one is not waited for.
+    def _missing(self, box: Inbox, tick: int) -> tuple[int, set[tuple[int, int]]]:
+        """How many of the shares the links deliver at ``tick`` are missing, of those
+        expected (only from agents present: a dead one is not waited for)."""
         expected = box.expected(tick, self._present)
-        if box.missing(tick, expected) == 0:
-            return 0
+        return box.missing(tick, expected), expected
+
+    async def _wait_peers(self, box: Inbox, tick: int, expected: set[tuple[int, int]]) -> int:
+        """Wait for the ``expected`` shares the links deliver at ``tick``; return how many
+        are missing."""
+        info = self._run_info()
         wait_s = info.peer_deadline_s
         if info.realtime:
             # Real time: never wait past half a tick; a peer that skipped this tick will
@@ -618,9 +621,13 @@ class AgentProcess:
         # Just (re)joined mid-episode: what the others sent before now never reached this
         # agent. At an episode's first tick they all share after this agent subscribed.
         waits = info.n_agents > 1 and (not fresh or obs.tick == 0)
-        missing = await self._wait_peers(box, obs.tick) if waits else 0
+        missing, expected = self._missing(box, obs.tick) if waits else (0, set())
+        if missing:
+            missing = await self._wait_peers(box, obs.tick, expected)
         self.stats.stale_peer_ticks += missing > 0
-        decision = await self._act(me, Call(obs.tick, obs.data, box.heard(obs.tick)))
+        call = Call(obs.tick, obs.data, box.heard(obs.tick))
+        decision = (self._act(me, call) if len(self._hosted) == 1
+                    else await self._act_together(me, call))
         self._send(me, obs, decision, box, missing)
         # Saved after the action is sent: a checkpoint never holds an act the world's
         # record lacks.
@@ -629,12 +636,14 @@ class AgentProcess:
         if obs.tick % 64 == 0:
             box.forget(obs.tick - 64)
 
-    async def _act(self, me: _Hosted, call: Call) -> Decision:
-        """``me``'s act; with several agents hosted here, those ready at the same moment
+    def _act(self, me: _Hosted, call: Call) -> Decision:
+        """``me``'s act, hosted alone here."""
+        with self._in["act"]:
+            return me.agent.act(*call)
+
+    async def _act_together(self, me: _Hosted, call: Call) -> Decision:
+        """``me``'s act, with several agents hosted here: those ready at the same moment
         act together (:func:`agents.protocol.act_together`), each as it would alone."""
-        if len(self._hosted) == 1:
-            with self._in["act"]:
-                return me.agent.act(*call)
         done: asyncio.Future[Decision] = asyncio.get_running_loop().create_future()
         self._acting.append((me.agent, call, done))
         if len(self._acting) == 1:
