@@ -12,7 +12,6 @@ shares then carry the field the scenario locates an agent by (``position_field``
 
 from __future__ import annotations
 
-import bisect
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -53,8 +52,10 @@ class Inbox:
     n: int
     network: NetworkParams
     impairment: UnreliableLinks | None
-    history: dict[int, dict[int, Kept]] = field(default_factory=dict)
-    heard_ticks: dict[int, list[int]] = field(default_factory=dict)  # sorted keys of history
+    # Per sender, the freshest share kept for a tick no later than this agent's; and the
+    # shares kept for a later tick (a forecast said ahead), in the order they were kept.
+    fresh: dict[int, Kept] = field(default_factory=dict)
+    ahead: list[Kept] = field(default_factory=list)
     arrived: set[tuple[int, int]] = field(default_factory=set)
     seen: dict[tuple[int, int], Payload] = field(default_factory=dict)  # off the network
     pending: list[tuple[int, Share]] = field(default_factory=list)
@@ -166,31 +167,40 @@ class Inbox:
         self._keep(msg)
         if self.network.relay:
             for peer in msg.relayed:
-                if peer.agent != self.me:
-                    self._keep(peer)
+                self._keep(peer)
         return True
 
     def _keep(self, heard: Kept) -> None:
-        states = self.history.get(heard.agent)
-        if states is None:
-            states = self.history[heard.agent] = {}
-            self.heard_ticks[heard.agent] = []
-        if heard.tick not in states:
-            bisect.insort(self.heard_ticks[heard.agent], heard.tick)
-        states[heard.tick] = heard
+        if heard.agent == self.me:  # its own share, relayed back
+            return
+        if heard.tick > self.tick:
+            self.ahead.append(heard)  # not used before its time
+        else:
+            self._freshen(heard)
         self._version += 1
 
+    def _freshen(self, heard: Kept) -> None:
+        """``heard`` is its sender's freshest share, unless one for a later tick is kept
+        (of the same tick, the one kept last)."""
+        known = self.fresh.get(heard.agent)
+        if known is None or known.tick <= heard.tick:
+            self.fresh[heard.agent] = heard
+
     def latest(self, j: int, tick: int) -> Kept | None:
-        """The freshest share of agent j heard for a tick no later than ``tick``.
+        """The freshest share of agent j heard for a tick no later than ``tick`` (this
+        agent's tick or a later one).
 
         An agent may already have shared its forecast for the next tick; it is not used
         before its time, so what an agent knows at a tick never depends on scheduling.
         """
-        ticks = self.heard_ticks.get(j)
-        if not ticks:
-            return None
-        k = bisect.bisect_right(ticks, tick)
-        return self.history[j][ticks[k - 1]] if k else None
+        if tick < self.tick:
+            raise ValueError(f"tick {tick} has passed: the inbox is at tick {self.tick}")
+        best = self.fresh.get(j)
+        if tick > self.tick:
+            for k in self.ahead:
+                if k.agent == j and k.tick <= tick and (best is None or best.tick <= k.tick):
+                    best = k
+        return best
 
     def advance(self, tick: int) -> None:
         """Move to ``tick``: deliver what the links held back until now."""
@@ -198,10 +208,17 @@ class Inbox:
         for reached in [t for t in self.untallied if t <= tick]:
             for src, verdict in self.untallied.pop(reached):
                 self._tally(reached, src, verdict)
+        if self.ahead:  # the shares said ahead for the ticks reached
+            now = [k for k in self.ahead if k.tick <= tick]
+            if now:
+                self.ahead = [k for k in self.ahead if k.tick > tick]
+                for k in sorted(now, key=_tick_of):  # of a tick, in the order kept
+                    self._freshen(k)
+                self._version += 1
         if self.pending:
             due = [m for at, m in self.pending if at <= tick]
             self.pending = [(at, m) for at, m in self.pending if at > tick]
-            for msg in sorted(due, key=lambda m: m.tick):
+            for msg in sorted(due, key=_tick_of):
                 self._deliver(msg)
 
     def expected(self, tick: int, present: set[int]) -> set[tuple[int, int]]:
@@ -245,8 +262,11 @@ class Inbox:
         (made once per tick and set of shares kept: an agent asks it thrice a tick)."""
         at, version, out = self._latest
         if (at, version) != (tick, self._version):
-            out = [(j, k) for j in sorted(self.history)
-                   if j != self.me and (k := self.latest(j, tick)) is not None]
+            if tick == self.tick:
+                out = sorted(self.fresh.items())
+            else:
+                heard = sorted({*self.fresh, *(k.agent for k in self.ahead)})
+                out = [(j, k) for j in heard if (k := self.latest(j, tick)) is not None]
             self._latest = (tick, self._version, out)
         return out
 
@@ -262,15 +282,12 @@ class Inbox:
         return out
 
     def forget(self, before: int) -> None:
-        """Drop bookkeeping older than tick ``before`` (keeping each agent's latest)."""
-        self._version += 1
+        """Drop bookkeeping older than tick ``before`` (each agent's freshest share stays)."""
         if self.impairment is not None:
             self.impairment.forget(before)
         self.arrived = {a for a in self.arrived if a[1] >= before}
         self.seen = {a: d for a, d in self.seen.items() if a[1] >= before}
-        for j, states in self.history.items():
-            ticks = self.heard_ticks[j]
-            k = max(0, bisect.bisect_left(ticks, before) - 1)  # keep the latest before
-            for t in ticks[:k]:
-                del states[t]
-            del ticks[:k]
+
+
+def _tick_of(kept: Kept) -> int:
+    return kept.tick

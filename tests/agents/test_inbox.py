@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from agents.inbox import Inbox
 from comms.links import FaultParams, UnreliableLinks
@@ -26,22 +27,37 @@ def test_the_freshest_state_no_later_than_the_tick_whatever_the_arrival_order() 
         box.arrive(_state(1, tick))
     latest = box.latest(1, 5)
     assert latest is not None and latest.tick == 5  # tick 6 is not used before its time
-    assert box.latest(1, 0) is None and box.latest(2, 5) is None
+    assert box.latest(2, 5) is None
     assert box.used(5) == ((1, 5, False),)
     heard = box.heard(5)
     assert list(heard) == [1] and heard[1].tick == 5 and heard[1].data == {"x": 5.0}
     assert box.heard(7)[1].age == 1  # tick 6 is the freshest by tick 7
 
 
-def test_forgetting_keeps_each_peers_latest_state_before_the_cut() -> None:
+def test_a_forecast_is_used_from_its_tick_on_and_never_for_a_past_tick() -> None:
+    box = _ideal()
+    box.advance(4)
+    box.arrive(_state(1, 4))
+    box.arrive(_state(1, 5))  # said ahead
+    box.arrive(_state(2, 3))
+    assert [(j, k.tick) for j, k in box.heard_latest(4)] == [(1, 4), (2, 3)]
+    box.advance(5)
+    assert [(j, k.tick) for j, k in box.heard_latest(5)] == [(1, 5), (2, 3)]
+    box.arrive(_state(1, 2))  # late, and older than what it knows
+    assert box.used(5) == ((1, 5, False), (2, 3, False))
+    with pytest.raises(ValueError, match="tick 4 has passed"):
+        box.latest(1, 4)
+
+
+def test_forgetting_keeps_each_peers_latest_state() -> None:
     box = _ideal()
     box.advance(10)
     for tick in range(11):
         box.arrive(_state(1, tick))
     box.forget(8)
-    assert sorted(box.history[1]) == [7, 8, 9, 10] == box.heard_ticks[1]
-    latest = box.latest(1, 7)
-    assert latest is not None and latest.tick == 7
+    assert box.arrived == {(1, 8), (1, 9), (1, 10)}
+    latest = box.latest(1, 10)
+    assert latest is not None and latest.tick == 10
 
 
 def test_a_state_sent_ahead_is_counted_when_its_tick_comes() -> None:
