@@ -69,12 +69,14 @@ class Inbox:
     position_field: str = ""  # the scenario's, for a range-limited topology
     senders: list[int] = field(init=False)  # the other ends of the incoming links
     ranged: bool = field(init=False)  # the topology is range-limited
+    relay: bool = field(init=False)  # the run relays the shares heard
     _latest: tuple[int, int, list[tuple[int, Kept]]] = field(  # tick, version, out
         init=False, default=(-1, -1, []))
     _version: int = field(init=False, default=0)  # changes with every share kept
 
     def __post_init__(self) -> None:
         self.ranged = self.network.topology.name == "range"
+        self.relay = self.network.relay
         if self.impairment is None:
             self.senders = [j for j in range(self.n) if j != self.me]
         else:
@@ -165,7 +167,7 @@ class Inbox:
             self._count(msg.agent).delivered += 1
         self.arrived.add((msg.agent, msg.tick))
         self._keep(msg)
-        if self.network.relay:
+        if self.relay:
             for peer in msg.relayed:
                 self._keep(peer)
         return True
@@ -212,7 +214,7 @@ class Inbox:
             now = [k for k in self.ahead if k.tick <= tick]
             if now:
                 self.ahead = [k for k in self.ahead if k.tick > tick]
-                for k in sorted(now, key=_tick_of):  # of a tick, in the order kept
+                for k in now:  # the freshest wins whatever the order; of a tick, the last
                     self._freshen(k)
                 self._version += 1
         if self.pending:
@@ -252,7 +254,7 @@ class Inbox:
 
     def relayable(self, tick: int) -> tuple[Relayed, ...]:
         """The freshest shares of the others, to forward when the run relays."""
-        if not self.network.relay:
+        if not self.relay:
             return ()
         return tuple(Relayed(tick=k.tick, agent=j, data=k.data, said_ahead=k.said_ahead)
                      for j, k in self.heard_latest(tick))

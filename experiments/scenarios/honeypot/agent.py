@@ -155,24 +155,31 @@ class HoneypotDecoy:
         init = self._initial
         ft, att = init.ft.copy(), init.attacker.copy()
         heading, gamma, los = init.heading.copy(), init.gamma.copy(), init.los.copy()
-        for j, heard in peers.items():
-            ft[j], att[j] = self._estimate(j, heard)
-            d = heard.data
-            heading[j], gamma[j], los[j] = d["heading"], d["gamma"], d["los"]
+        if peers:
+            ids = list(peers)
+            data = [heard.data for heard in peers.values()]
+            ft[ids] = [d["ft"] for d in data]
+            att[ids] = [d["attacker"] for d in data]
+            heading[ids] = [d["heading"] for d in data]
+            gamma[ids] = [d["gamma"] for d in data]
+            los[ids] = [d["los"] for d in data]
+            if self.learner.peer_estimate == "dead_reckoning":
+                for j, heard in peers.items():
+                    if heard.age > 0:
+                        ft[j], att[j] = self._estimate(j, heard)
         i = int(self._me[0])
         ft[i], att[i] = obs["ft"], obs["attacker"]
         heading[i], gamma[i], los[i] = obs["heading"], obs["gamma"], obs["los"]
         return _Known(ft, att, heading, gamma, los)
 
     def _estimate(self, j: int, heard: Heard) -> tuple[np.ndarray, np.ndarray]:
-        """A peer's FT and attacker now: as heard, or extrapolated ``age`` ticks along its
-        last heading and speed (dead reckoning)."""
+        """A peer's FT and attacker ``age`` ticks after it shared them, extrapolated
+        along its last heading and speed (dead reckoning)."""
         d = heard.data
-        ft, att = d["ft"], d["attacker"]
-        if heard.age > 0 and self.learner.peer_estimate == "dead_reckoning":
-            ft = ft + heard.age * dyn.ft_steps(self.world)[j, d["heading"]]
-            v = self.world.dt_s * self.world.attacker_speed_mps
-            att = att + heard.age * v * np.array([math.cos(d["gamma"]), math.sin(d["gamma"])])
+        ft = d["ft"] + heard.age * dyn.ft_steps(self.world)[j, d["heading"]]
+        v = self.world.dt_s * self.world.attacker_speed_mps
+        att = d["attacker"] + heard.age * v * np.array([math.cos(d["gamma"]),
+                                                        math.sin(d["gamma"])])
         return ft, att
 
     def _forecast(self, memory: decoy.DecoyMemory, heading: int) -> Payload | None:
