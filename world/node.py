@@ -403,9 +403,11 @@ class WorldNode:
         why = check(msg.report, self.schema.report, partial=True)
         if why is not None:
             return "bad_payload", f"report {why}"
-        if any(p >= self.n_agents or p == msg.agent or t > msg.tick for p, t, _ in msg.heard):
-            # a peer the run lacks, itself, or a share from its future
-            return "bad_heard", f"heard {list(msg.heard)} at tick {msg.tick}"
+        if msg.heard:
+            peers, ticks, _ = zip(*msg.heard, strict=True)
+            if max(peers) >= self.n_agents or msg.agent in peers or max(ticks) > msg.tick:
+                # a peer the run lacks, itself, or a share from its future
+                return "bad_heard", f"heard {list(msg.heard)} at tick {msg.tick}"
         return None
 
     def _say_progress(self, episode: int, tick: int) -> None:
