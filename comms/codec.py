@@ -67,10 +67,11 @@ def _payloads_from_wire(message: Tagged) -> None:
     (:func:`~comms.payload.from_wire`); raises ValueError."""
     from_wire(message.data, in_place=True)
     if isinstance(message, Action):
-        from_wire(message.report, in_place=True)
+        if message.report:
+            from_wire(message.report, in_place=True)
         if message.forecast is not None:
             from_wire(message.forecast, in_place=True)
-    if isinstance(message, Action | Share):
+    if isinstance(message, Action | Share) and message.relayed:
         for r in message.relayed:
             from_wire(r.data, in_place=True)
 
