@@ -14,21 +14,27 @@ import os
 import time
 from collections import deque
 from collections.abc import AsyncIterator
-from dataclasses import dataclass, field
 from typing import Protocol
 
 DEFAULT_QUEUE = 4096
 
 
-@dataclass(frozen=True, slots=True)
 class Delivery:
     """One received sample: its key, its payload, for token watches whether alive, and
-    when it was received (``time.monotonic()``, the event loop's clock)."""
+    when it was received (``time.monotonic()``, the event loop's clock). Made on a
+    transport's receiving thread for every sample, and never changed after (a plain class
+    with slots: a third of a frozen dataclass's cost to make)."""
 
-    key: str
-    payload: bytes = b""
-    alive: bool = True
-    at: float = field(default_factory=time.monotonic)
+    __slots__ = ("alive", "at", "key", "payload")
+
+    def __init__(self, key: str, payload: bytes = b"", alive: bool = True,
+                 at: float | None = None) -> None:
+        self.key, self.payload, self.alive = key, payload, alive
+        self.at = time.monotonic() if at is None else at
+
+    def __repr__(self) -> str:
+        return (f"Delivery(key={self.key!r}, payload=<{len(self.payload)} bytes>, "
+                f"alive={self.alive}, at={self.at})")
 
 
 #: What :meth:`Subscription.get` returns after :meth:`Subscription.wake`: no sample, a cue
