@@ -485,6 +485,73 @@ async def null_in_memory(ticks: int = 20_000) -> dict[str, Any]:
             "overhead_us_per_node_tick": 1e3 * cpu_ms / nodes}
 
 
+async def null_from_scratch(ticks: int = 20_000) -> dict[str, Any]:
+    """The null scenario's tick in memory written from scratch, none of the runtime: the
+    world and 4 agents as tasks on one event loop, with the same messages (encoded once,
+    decoded once per publication as the in-memory run does), each payload checked against
+    the schema, each agent keeping its peers' forecasts and reporting which it used, and
+    the trace written a row per agent and tick. What the in-memory null run's work costs
+    without its inbox, links, refusals by key and tick, decisions and wake-up machinery."""
+    import tempfile
+    from pathlib import Path
+
+    from comms.codec import decode, encode
+    from comms.messages import Action, Observation
+    from comms.payload import check
+    from comms.transport import process_cpu_s
+    from experiments.scenarios.null import SCHEMA
+
+    n = 4
+    tag: dict[str, Any] = {"schema_name": SCHEMA.name, "schema_version": SCHEMA.version,
+                           "episode": 0}
+    inboxes: list[asyncio.Queue[bytes | None]] = [asyncio.Queue() for _ in range(n)]
+    actions: asyncio.Queue[bytes] = asyncio.Queue()
+    peers: list[list[bytes]] = [[] for _ in range(n)]
+
+    async def agent(i: int) -> None:
+        heard: dict[int, int] = {}
+        while (payload := await inboxes[i].get()) is not None:
+            obs = decode(payload)
+            assert isinstance(obs, Observation) and check(obs.data, SCHEMA.obs) is None
+            for p in peers[i]:
+                a = decode(p)
+                if isinstance(a, Action) and a.forecast is not None and check(
+                        a.forecast, SCHEMA.share) is None:
+                    heard[a.agent] = a.tick + 1
+            peers[i].clear()
+            out = encode(Action(**tag, tick=obs.tick, agent=i, data={"a": 0},
+                                heard=tuple((j, t, True) for j, t in sorted(heard.items())),
+                                forecast={"x": float(i)}))
+            for j in range(n):
+                if j != i:
+                    peers[j].append(out)
+            actions.put_nowait(out)
+
+    tasks = [asyncio.create_task(agent(i)) for i in range(n)]
+    with tempfile.TemporaryDirectory(prefix="decoynet-bench-") as tmp:
+        trace = (Path(tmp) / "trace.csv").open("w", encoding="utf-8")
+        t0, cpu0 = time.perf_counter(), process_cpu_s()
+        for tick in range(ticks):
+            for i in range(n):
+                inboxes[i].put_nowait(encode(Observation(**tag, tick=tick, agent=i,
+                                                         data={"x": float(i)})))
+            got: dict[int, Action] = {}
+            while len(got) < n:
+                a = decode(await actions.get())
+                if isinstance(a, Action) and check(a.data, SCHEMA.action) is None:
+                    got[a.agent] = a
+            trace.write("".join(f"0,{tick},{i},{float(i)!r},{got[i].data['a']},"
+                                f"{got[i].stale_peers}\n" for i in range(n)))
+        wall, cpu = time.perf_counter() - t0, process_cpu_s() - cpu0
+        trace.close()
+    for q in inboxes:
+        q.put_nowait(None)
+    await asyncio.gather(*tasks)
+    return {"mode": "memory, from scratch", "nodes": n + 1, "ticks": ticks,
+            "ticks_per_s": ticks / wall, "cpu_ms_per_tick": 1e3 * cpu / ticks,
+            "us_per_node_tick": 1e6 * cpu / ticks / (n + 1)}
+
+
 def runtime_null(runs: list[dict[str, Any]], floor: dict[str, Any],
                  memory: dict[str, Any]) -> dict[str, Any]:
     """The null scenario's lock-step runs over Zenoh (the median beside every run) against
@@ -610,6 +677,7 @@ def run_bench(seeds: int = 100, scale: bool = True,
     result["bare"] = bare
     result["runtime_null"] = runtime_null(nulls, floors[-1],
                                           event_loop.run(null_in_memory()))
+    result["runtime_null"]["memory"]["from_scratch"] = event_loop.run(null_from_scratch())
     on_progress("the work of a tick; the links; deliveries per topology; a soak")
     result["work"] = _median_work([work_per_tick() for _ in range(3)])
     result["work_in_memory"] = event_loop.run(work_in_memory(4))
@@ -743,6 +811,13 @@ def _format_new(result: dict[str, Any]) -> list[str]:
         lines.append(f"the work of a tick, no runtime: a decoy "
                      f"{work['decoy_us_per_tick']['alone']:.0f} us, the world "
                      f"{work['world_us_per_tick']:.0f} us")
+    if (mem := result.get("runtime_null", {}).get("memory")) is not None:
+        scratch = mem.get("from_scratch")
+        lines.append(f"the null scenario in memory, 5 nodes: {mem['ticks_per_s']:.0f} ticks/s, "
+                     f"{mem['overhead_us_per_node_tick']:.0f} us per node-tick"
+                     + (f"; from scratch (its messages, checks and trace, none of the "
+                        f"runtime) {scratch['ticks_per_s']:.0f} ticks/s, "
+                        f"{scratch['us_per_node_tick']:.0f} us" if scratch else ""))
     if (cost := result.get("links_cost")) is not None:
         us = cost["us_per_decoy_tick"]
         lines.append(f"links under Gilbert-Elliott loss, 2 +- 2 ticks: {us['tick_100']:.0f} us "

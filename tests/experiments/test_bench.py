@@ -119,6 +119,12 @@ async def test_the_null_scenario_is_timed_through_the_runtime() -> None:
     assert null["memory"] is memory and null["runs_ticks_per_s"] == [run["ticks_per_s"]]
 
 
+async def test_the_null_tick_from_scratch_runs_every_tick() -> None:
+    scratch = await bench.null_from_scratch(ticks=200)
+    assert scratch["ticks"] == 200 and scratch["nodes"] == 5
+    assert scratch["ticks_per_s"] > 0 and scratch["us_per_node_tick"] > 0
+
+
 async def test_a_swarm_is_timed_in_real_time_on_its_topology() -> None:
     """The swarm's measurement on a small swarm: its late fraction, jitter and CPU per
     decoy-tick come from a real-time run of the whole team."""
