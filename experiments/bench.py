@@ -655,13 +655,15 @@ def run_bench(seeds: int = 100, scale: bool = True,
     on_progress("Zenoh round trip; lock-step episodes; the no-work tick")
     rtt = event_loop.run(zenoh_rtt())
     result["zenoh_rtt_us"] = rtt
-    # The paper episode, the no-work tick and the bare tick, interleaved 3 times: medians.
-    episodes, floors4, bares, nulls = [], [], [], []
+    # The paper episode (one process per decoy, and 4 in one), the no-work tick, the bare
+    # tick and the null scenario, interleaved 3 times: medians.
+    episodes, floors4, bares, nulls, hosted = [], [], [], [], []
     for _ in range(3):
         episodes.append(event_loop.run(lockstep(4), loop=LAUNCHER_LOOP))
         floors4.append(event_loop.run(tick_floor(4)))
         bares.append(event_loop.run(tick_floor(4, bare=True)))
         nulls.append(event_loop.run(launched(null_config(3000)), loop=LAUNCHER_LOOP))
+        hosted.append(event_loop.run(lockstep(4, agents_per_process=4), loop=LAUNCHER_LOOP))
     ls = _median_run(episodes)
     ls["tick_over_rtt"] = (1e6 / ls["ticks_per_s"]) / rtt["median"]
     floors = [event_loop.run(tick_floor(n)) for n in (1, 2)] + [_median_run(floors4)]
@@ -684,7 +686,7 @@ def run_bench(seeds: int = 100, scale: bool = True,
     result["links_cost"] = links_cost()
     result["deliveries_per_tick"] = deliveries_per_tick()
     result["soak"] = event_loop.run(soak(), loop=LAUNCHER_LOOP)
-    tasks = event_loop.run(lockstep(4, agents_per_process=4), loop=LAUNCHER_LOOP)
+    tasks = _median_run(hosted)
     tasks["tick_over_rtt"] = (1e6 / tasks["ticks_per_s"]) / rtt["median"]
     result["lockstep_tasks"] = tasks
     on_progress("real-time episodes at speed-up 1 and 10")
