@@ -702,8 +702,7 @@ class AgentProcess:
         world steps); the agents hosted here get the forecast directly."""
         relayed = box.relayable(obs.tick) if decision.forecast is not None else ()
         action = encode(Action(
-            schema_name=obs.schema_name, schema_version=obs.schema_version,
-            episode=obs.episode, agent=me.id, tick=obs.tick, data=decision.action,
+            **_tag(me, obs), tick=obs.tick, data=decision.action,
             report=decision.report, stale_peers=missing,
             heard=box.used(obs.tick), joined=me.joined, checkpoint_tick=me.checkpoint_tick,
             link_events=box.take_events(obs.tick), forecast=decision.forecast, relayed=relayed))

@@ -71,7 +71,7 @@ def _payloads_from_wire(message: Tagged) -> None:
             from_wire(message.report, in_place=True)
         if message.forecast is not None:
             from_wire(message.forecast, in_place=True)
-    if isinstance(message, Action | Share) and message.relayed:
+    if isinstance(message, Action | Share):
         for r in message.relayed:
             from_wire(r.data, in_place=True)
 

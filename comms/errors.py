@@ -55,8 +55,7 @@ class Blame:
 
     def __exit__(self, kind: type[BaseException] | None, error: BaseException | None,
                  tb: object) -> None:
-        if error is not None and isinstance(error, Exception) and not isinstance(
-                error, DecoynetError):
+        if isinstance(error, Exception) and not isinstance(error, DecoynetError):
             raise ScenarioFailed(self.scenario, self.function, error) from error
 
 

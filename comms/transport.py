@@ -27,10 +27,9 @@ class Delivery:
 
     __slots__ = ("alive", "at", "key", "payload")
 
-    def __init__(self, key: str, payload: bytes = b"", alive: bool = True,
-                 at: float | None = None) -> None:
+    def __init__(self, key: str, payload: bytes = b"", alive: bool = True) -> None:
         self.key, self.payload, self.alive = key, payload, alive
-        self.at = time.monotonic() if at is None else at
+        self.at = time.monotonic()
 
     def __repr__(self) -> str:
         return (f"Delivery(key={self.key!r}, payload=<{len(self.payload)} bytes>, "
