@@ -41,6 +41,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal, TypeVar
 
+from pydantic import BaseModel
+
 from agents.node import AgentProcess
 from agents.protocol import Agent
 from comms.codec import decode
@@ -175,12 +177,26 @@ def world_node(cfg: ExperimentConfig, run: str, transport: Transport,
 
 
 def make_agent(info: Info, agent: int) -> Agent:
-    """Agent ``agent`` of the run ``info`` describes, made by its scenario's plug-in."""
+    """Agent ``agent`` of the run ``info`` describes, made by its scenario's plug-in. The
+    agents of one process share their (frozen) parameters: read once, not once each."""
     plugin = resolve(info.scenario)
-    world = plugin.world_params.model_validate(info.world)
-    learner = plugin.learner_params.model_validate(info.learner)
+    world, learner = _params(info)
     with Blame(info.scenario, "agent (made from its [world] and [learner] tables)"):
         return plugin.agent(world, learner, agent)
+
+
+_read: tuple[Info, tuple[BaseModel, BaseModel]] | None = None
+
+
+def _params(info: Info) -> tuple[BaseModel, BaseModel]:
+    """The world and learner parameters of the run ``info`` describes (those of the last
+    ``info`` read, when it is the same)."""
+    global _read
+    if _read is None or _read[0] != info:
+        plugin = resolve(info.scenario)
+        _read = info, (plugin.world_params.model_validate(info.world),
+                       plugin.learner_params.model_validate(info.learner))
+    return _read[1]
 
 
 async def frozen_once_set_up(set_up: asyncio.Event, serving: Awaitable[T]) -> T:

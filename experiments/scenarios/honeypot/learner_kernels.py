@@ -103,6 +103,7 @@ def _payoffs(model: int, coop: bool, w1: float, w2: float, speed: float, ship_sp
             d_all[b, j] = _miss(model, ship[b, 0], ship[b, 1], 0.0, ship_speed, att[b, j, 0],
                                 att[b, j, 1], gamma[b, j], speed, ft[b, j, 0], ft[b, j, 1])
         widest[b], ends[b, 0], ends[b, 1] = _widest(ft, b, n, -1)
+    far = np.empty(n, dtype=np.int64)
     for row in range(rows):
         b, i = row_b[row], row_i[row]
         others_min = np.inf
@@ -111,6 +112,7 @@ def _payoffs(model: int, coop: bool, w1: float, w2: float, speed: float, ship_sp
                 others_min = min(others_min, d_all[b, j])
         # The others' widest separation is the team's, unless agent i is one of its ends.
         others_sep = widest[b] if i != ends[b, 0] and i != ends[b, 1] else _widest(ft, b, n, i)[0]
+        n_far = _farthest_candidates(ft, b, n, i, lft, row, far) if coop else 0
         for k in range(k_count):
             ox, oy = lft[row, k, 0], lft[row, k, 1]
             own = _miss(model, ship[b, 0], ship[b, 1], 0.0, ship_speed, latt[row, k, 0],
@@ -119,14 +121,43 @@ def _payoffs(model: int, coop: bool, w1: float, w2: float, speed: float, ship_sp
                 u[row, k] = own
                 continue
             sq = 0.0
-            for j in range(n):
-                if j != i:
-                    dx, dy = ox - ft[b, j, 0], oy - ft[b, j, 1]
-                    sq = max(sq, dx * dx + dy * dy)
+            for e in range(n_far):
+                j = far[e]
+                dx, dy = ox - ft[b, j, 0], oy - ft[b, j, 1]
+                sq = max(sq, dx * dx + dy * dy)
             sep = _maximum(math.sqrt(sq), others_sep)
             to_hp = math.hypot(ox - hp[b, 0], oy - hp[b, 1])
             u[row, k] = _minimum(own, others_min) - w1 * sep - w2 * to_hp
     return u
+
+
+@jit
+def _farthest_candidates(ft: Any, b: int, n: int, i: int, lft: Any, row: int, out: Any
+                         ) -> int:
+    """The FTs of episode ``b`` but agent ``i``'s that can be the farthest from one of row
+    ``row``'s look-ahead positions, written to ``out``; how many. The max of eq. (2)'s
+    separations taken over them alone is the max over all the others, bit for bit.
+
+    The positions lie within ``r`` of the first, ``c``: an FT nearer to ``c`` than the
+    farthest one by more than ``2r`` (and a margin far above rounding) is nearer to every
+    position than that one is, so it is never the max. A team held together keeps only the
+    rim opposite: a look-ahead costs ``K`` times a few, not ``K`` times ``N``."""
+    k_count = lft.shape[1]
+    cx, cy = lft[row, 0, 0], lft[row, 0, 1]
+    r = 0.0
+    for k in range(k_count):
+        r = max(r, math.hypot(lft[row, k, 0] - cx, lft[row, k, 1] - cy))
+    best = 0.0
+    for j in range(n):
+        if j != i:
+            best = max(best, math.hypot(cx - ft[b, j, 0], cy - ft[b, j, 1]))
+    bound = best - 2.0 * r - 1e-7 * (best + r) - 1e-9
+    count = 0
+    for j in range(n):
+        if j != i and math.hypot(cx - ft[b, j, 0], cy - ft[b, j, 1]) >= bound:
+            out[count] = j
+            count += 1
+    return count
 
 
 @jit
@@ -137,8 +168,9 @@ def _widest(ft: Any, b: int, n: int, without: int) -> Any:
 
     Only FTs that can reach past a separation already found are paired: a pair of the
     bounding box's extreme FTs gives a lower bound, and an FT whose farthest corner of the
-    box is nearer than it (by a margin far above rounding) is in no wider pair. What is
-    left is the team's rim: a team held together pairs a few FTs, not all of them."""
+    box is nearer than it (by a margin far above rounding) is in no wider pair. Nor is an
+    FT inside the team's convex hull by more than that margin (:func:`_inside`). What is
+    left is the team's rim: a team pairs a few FTs, not all of them."""
     x0, x1, y0, y1 = np.inf, -np.inf, np.inf, -np.inf
     extreme = np.full(4, -1, dtype=np.int64)  # the FTs at x0, x1, y0, y1
     for j in range(n):
@@ -162,12 +194,17 @@ def _widest(ft: Any, b: int, n: int, without: int) -> Any:
                 if d > best:
                     best, one, other = d, j, q
     rim = np.empty(n, dtype=np.int64)
+    order = _by_position(ft, b, n, without)
+    hull = np.empty(2 * n + 1, dtype=np.int64)
+    h = _hull(ft, b, order, hull)
     count = 0
-    for j in range(n):
-        if j == without:
-            continue
+    for e in range(order.size):
+        j = order[e]
         x, y = ft[b, j, 0], ft[b, j, 1]
-        if math.hypot(max(x - x0, x1 - x), max(y - y0, y1 - y)) >= best * (1.0 - 1e-9):
+        if e > 0 and x == ft[b, order[e - 1], 0] and y == ft[b, order[e - 1], 1]:
+            continue  # an FT where another is: in pairs as wide as that one's
+        if (math.hypot(max(x - x0, x1 - x), max(y - y0, y1 - y)) >= best * (1.0 - 1e-9)
+                and not _inside(ft, b, j, hull, h, 1e-9 * best)):
             rim[count] = j
             count += 1
     for e in range(count):
@@ -178,6 +215,59 @@ def _widest(ft: Any, b: int, n: int, without: int) -> Any:
             if d > best:
                 best, one, other = d, j, q
     return best, one, other
+
+
+@jit
+def _cross(ft: Any, b: int, o: int, a: int, q: int) -> float:
+    """The cross product of ``a - o`` and ``q - o``, FTs of episode ``b``."""
+    ax, ay = ft[b, a, 0] - ft[b, o, 0], ft[b, a, 1] - ft[b, o, 1]
+    return ax * (ft[b, q, 1] - ft[b, o, 1]) - ay * (ft[b, q, 0] - ft[b, o, 0])
+
+
+@jit
+def _by_position(ft: Any, b: int, n: int, without: int) -> Any:
+    """The agents of episode ``b`` but ``without``, their FTs in order of x, then y."""
+    ids = np.array([j for j in range(n) if j != without], dtype=np.int64)
+    by_y = ids[np.argsort(ft[b, ids, 1], kind="mergesort")]
+    return by_y[np.argsort(ft[b, by_y, 0], kind="mergesort")]
+
+
+@jit
+def _hull(ft: Any, b: int, order: Any, out: Any) -> int:
+    """The convex hull of the FTs of episode ``b`` of the agents ``order`` (in the order of
+    :func:`_by_position`), its vertices counter-clockwise in ``out`` (Andrew's monotone
+    chain); how many (under 3: none)."""
+    if order.size < 3:
+        return 0
+    h = 0
+    for chain in range(2):
+        floor = 2 if chain == 0 else h + 1
+        for e in range(order.size):
+            q = order[e] if chain == 0 else order[order.size - 1 - e]
+            while h >= floor and _cross(ft, b, out[h - 2], out[h - 1], q) <= 0.0:
+                h -= 1
+            out[h] = q
+            h += 1
+    h -= 1  # the last vertex is the first
+    return h if h >= 3 else 0
+
+
+@jit
+def _inside(ft: Any, b: int, j: int, hull: Any, h: int, margin: float) -> bool:
+    """Whether FT ``j`` lies inside the hull (``h`` vertices) by more than ``margin``.
+
+    Such an FT is in no widest pair: for any FT p, the point of the hull beyond it as
+    seen from p is farther from p by at least ``margin``, and that point lies on an edge,
+    one of whose ends is farther still. The vertices are FTs, so the hull found lies
+    within the true one whatever the rounding of its turns."""
+    if h < 3 or margin <= 0.0:
+        return False
+    for e in range(h):
+        a, c = hull[e], hull[(e + 1) % h]
+        ex, ey = ft[b, c, 0] - ft[b, a, 0], ft[b, c, 1] - ft[b, a, 1]
+        if _cross(ft, b, a, c, j) < margin * math.hypot(ex, ey):
+            return False
+    return True
 
 
 @jit

@@ -177,12 +177,15 @@ def _widest_by_every_pair(ft: np.ndarray, without: int) -> float:
     return best
 
 
-@pytest.mark.parametrize("shape", ["cluster", "ring", "line", "same", "pair", "one"])
+@pytest.mark.parametrize("shape", ["cluster", "crowd", "ring", "line", "same", "pair", "one"])
 def test_the_widest_separation_is_that_of_every_pair(shape: str) -> None:
     rng = np.random.default_rng(7)
     n = {"pair": 2, "one": 1}.get(shape, 60)
     if shape == "cluster":
         ft = rng.normal(0.0, 300.0, (n, 2)) + 2000.0
+    elif shape == "crowd":  # most FTs where none was heard of, a few spread
+        ft = np.zeros((n, 2))
+        ft[::9] = rng.normal(0.0, 2.0, (len(ft[::9]), 2))
     elif shape == "ring":  # every FT on the rim: none can be left out
         angle = np.linspace(0.0, 2 * np.pi, n, endpoint=False)
         ft = 1000.0 * np.stack([np.cos(angle), np.sin(angle)], axis=1)
@@ -197,3 +200,36 @@ def test_the_widest_separation_is_that_of_every_pair(shape: str) -> None:
         if best > 0.0:
             assert without not in (one, other)
             assert best == float(np.hypot(*(ft[one] - ft[other])))
+
+
+@pytest.mark.parametrize("shape", ["cluster", "ring", "line", "same", "pair", "one"])
+def test_the_farthest_candidates_hold_the_farthest_ft_of_every_heading(shape: str) -> None:
+    """Eq. (2)'s separation of each look-ahead position from the others' FTs, taken over
+    the candidates alone, is the max over every other FT, bit for bit."""
+    rng = np.random.default_rng(11)
+    n = {"pair": 2, "one": 1}.get(shape, 80)
+    if shape == "cluster":
+        ft = rng.normal(0.0, 300.0, (n, 2)) + 2000.0
+    elif shape == "ring":
+        angle = np.linspace(0.0, 2 * np.pi, n, endpoint=False)
+        ft = 1000.0 * np.stack([np.cos(angle), np.sin(angle)], axis=1)
+    elif shape == "line":
+        ft = np.stack([np.linspace(-5.0, 5.0, n), np.zeros(n)], axis=1)
+    else:
+        ft = np.full((n, 2), 3.5)
+    k = 36
+    for i in {0, n // 2, n - 1}:
+        heading = np.linspace(0.0, 2 * np.pi, k, endpoint=False)
+        step = rng.uniform(0.0, 50.0)
+        lft = (ft[i] + step * np.stack([np.cos(heading), np.sin(heading)], axis=1))[None]
+        out = np.empty(n, dtype=np.int64)
+        count = compiled._farthest_candidates(ft[None], 0, n, i, lft, 0, out)
+        kept = out[:count]
+        assert i not in kept and len(set(kept.tolist())) == count
+        for q in lft[0]:
+            every = max([float(((q - ft[j]) ** 2).sum()) for j in range(n) if j != i],
+                        default=0.0)
+            some = max([float(((q - ft[j]) ** 2).sum()) for j in kept], default=0.0)
+            assert some == every, (shape, i)
+        if shape == "cluster":
+            assert count < n // 4  # a team's rim opposite, not the team
