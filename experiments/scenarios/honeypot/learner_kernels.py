@@ -218,7 +218,7 @@ def _widest(ft: Any, b: int, n: int, without: int) -> Any:
 
 
 @jit
-def _cross(ft: Any, b: int, o: int, a: int, q: int) -> float:
+def _cross(ft: Any, b: int, o: int, a: int, q: int) -> Any:
     """The cross product of ``a - o`` and ``q - o``, FTs of episode ``b``."""
     ax, ay = ft[b, a, 0] - ft[b, o, 0], ft[b, a, 1] - ft[b, o, 1]
     return ax * (ft[b, q, 1] - ft[b, o, 1]) - ay * (ft[b, q, 0] - ft[b, o, 0])
