@@ -143,6 +143,11 @@ class Verdict:
     reordered: bool = False
 
 
+_PERFECT = LinkParams()
+_DELIVERED = Verdict(True, "delivered")
+_NO_LINK = Verdict(False, "no_link")
+
+
 def uniform(seed: int, src: int, dst: int, seq: int, purpose: int) -> float:
     """A uniform in [0, 1) that depends only on its arguments (counter-based)."""
     digest = hashlib.blake2b(struct.pack("<qiiqi", seed, src, dst, seq, purpose),
@@ -192,6 +197,9 @@ class UnreliableLinks:
         ps += [LinkParams.model_validate({**faults.default.model_dump(), **e.params})
                for e in self._events if e.kind == "set"]
         self._max_delay = max(p.max_delay_ticks for p in ps)
+        # No fault anywhere, ever: every message on a link is delivered as sent.
+        self._perfect = not self._events and all(p == _PERFECT for p in ps)
+        self._linked: list[list[bool]] = adjacency.astype(bool).tolist()
 
     def params(self, src: int, dst: int, tick: int) -> tuple[LinkParams, str | None]:
         """The link's settings at ``tick``, and why it is down (None when up)."""
@@ -234,6 +242,8 @@ class UnreliableLinks:
 
     def decide(self, src: int, dst: int, seq: int) -> Verdict:
         """The fate of message ``seq`` (its tick) on the link ``src → dst``."""
+        if self._perfect:
+            return _DELIVERED if self._linked[src][dst] else _NO_LINK
         key = (src, dst, seq)
         verdict = self._verdicts.get(key)
         if verdict is None:
@@ -246,7 +256,7 @@ class UnreliableLinks:
 
     def _decide(self, src: int, dst: int, seq: int) -> Verdict:
         if not self.adj[src, dst]:
-            return Verdict(False, "no_link")
+            return _NO_LINK
         p, down = self.params(src, dst, seq)
         lost_ge = self._gilbert_elliott(src, dst, seq, p)
         if down is not None:

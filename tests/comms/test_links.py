@@ -120,3 +120,19 @@ def test_missing_links_and_bad_settings() -> None:
         LinkParams(gilbert_elliott=(0.1, 2.0, 1.0, 0.0))
     with pytest.raises(ValueError, match="exactly one of at_tick or at_s"):
         FaultParams.model_validate({"schedule": [{"kind": "heal"}]})
+
+
+@pytest.mark.parametrize("faults", [
+    FaultParams(),
+    FaultParams(default=LinkParams(drop_p=0.3)),
+    FaultParams.model_validate({"schedule": [{"kind": "link_down", "at_tick": 3}]}),
+])
+def test_a_network_without_faults_decides_as_the_full_rules_do(faults: FaultParams) -> None:
+    """Where no link has a fault (the fast path) and where some do, every verdict is the
+    one the full rules give."""
+    adj = np.random.default_rng(1).random((6, 6)) < 0.5
+    links = UnreliableLinks(faults, adj, None, seed=5, dt_s=0.1)
+    for src in range(6):
+        for dst in range(6):
+            for seq in range(8):
+                assert links.decide(src, dst, seq) == links._decide(src, dst, seq)
