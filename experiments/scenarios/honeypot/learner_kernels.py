@@ -147,15 +147,19 @@ def _farthest_candidates(ft: Any, b: int, n: int, i: int, lft: Any, row: int, ou
     r = 0.0
     for k in range(k_count):
         r = max(r, math.hypot(lft[row, k, 0] - cx, lft[row, k, 1] - cy))
+    sq = np.empty(n)
     best = 0.0
     for j in range(n):
+        dx, dy = cx - ft[b, j, 0], cy - ft[b, j, 1]
+        sq[j] = dx * dx + dy * dy
         if j != i:
-            best = max(best, math.hypot(cx - ft[b, j, 0], cy - ft[b, j, 1]))
-    bound = best - 2.0 * r - 1e-7 * (best + r) - 1e-9
+            best = max(best, sq[j])
+    bound = max(0.0, math.sqrt(best) - 2.0 * r - 1e-7 * (math.sqrt(best) + r) - 1e-9)
     count = 0
     for j in range(n):
-        if j != i and math.hypot(cx - ft[b, j, 0], cy - ft[b, j, 1]) >= bound:
-            out[count] = j
+        if j != i and sq[j] >= bound * bound and not (
+                count > 0 and _same_place(ft, b, j, out[count - 1])):
+            out[count] = j  # of a run of FTs in one place (those not heard of), the first
             count += 1
     return count
 
@@ -201,7 +205,7 @@ def _widest(ft: Any, b: int, n: int, without: int) -> Any:
     for e in range(order.size):
         j = order[e]
         x, y = ft[b, j, 0], ft[b, j, 1]
-        if e > 0 and x == ft[b, order[e - 1], 0] and y == ft[b, order[e - 1], 1]:
+        if e > 0 and _same_place(ft, b, j, order[e - 1]):
             continue  # an FT where another is: in pairs as wide as that one's
         if (math.hypot(max(x - x0, x1 - x), max(y - y0, y1 - y)) >= best * (1.0 - 1e-9)
                 and not _inside(ft, b, j, hull, h, 1e-9 * best)):
@@ -225,9 +229,22 @@ def _cross(ft: Any, b: int, o: int, a: int, q: int) -> Any:
 
 
 @jit
+def _same_place(ft: Any, b: int, j: int, q: int) -> bool:
+    """Whether the FTs of agents ``j`` and ``q`` of episode ``b`` are in one place."""
+    return ft[b, j, 0] == ft[b, q, 0] and ft[b, j, 1] == ft[b, q, 1]  # type: ignore[no-any-return]
+
+
+@jit
 def _by_position(ft: Any, b: int, n: int, without: int) -> Any:
-    """The agents of episode ``b`` but ``without``, their FTs in order of x, then y."""
-    ids = np.array([j for j in range(n) if j != without], dtype=np.int64)
+    """The agents of episode ``b`` but ``without``, their FTs in order of x, then y; of a
+    run of agents with their FT in one place (those not heard of), only the first."""
+    ids = np.empty(n, dtype=np.int64)
+    m = 0
+    for j in range(n):
+        if j != without and not (m > 0 and _same_place(ft, b, j, ids[m - 1])):
+            ids[m] = j
+            m += 1
+    ids = ids[:m]
     by_y = ids[np.argsort(ft[b, ids, 1], kind="mergesort")]
     return by_y[np.argsort(ft[b, by_y, 0], kind="mergesort")]
 
