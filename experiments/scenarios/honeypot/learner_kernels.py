@@ -44,6 +44,9 @@ from experiments.scenarios.honeypot.world_params import WorldParams
 _MISS_MODELS: tuple[str, ...] = get_args(MissModel)
 _VELOCITY_LINE, _LOS_LINE = _MISS_MODELS.index("velocity_line"), _MISS_MODELS.index("los_line")
 _RHO_CONSTANT, _RHO_GLOBAL, _RHO_PER_HEADING = 0, 1, 2  # how ρ is chosen
+#: Up to this many FTs, a kernel pairs them all: sifting out those in no widest or
+#: farthest pair costs more than it saves.
+_FEW = 16
 
 
 @jit
@@ -103,7 +106,7 @@ def _payoffs(model: int, coop: bool, w1: float, w2: float, speed: float, ship_sp
             d_all[b, j] = _miss(model, ship[b, 0], ship[b, 1], 0.0, ship_speed, att[b, j, 0],
                                 att[b, j, 1], gamma[b, j], speed, ft[b, j, 0], ft[b, j, 1])
         widest[b], ends[b, 0], ends[b, 1] = _widest(ft, b, n, -1)
-    far = np.empty(n, dtype=np.int64)
+    far, far_sq = np.empty(n, dtype=np.int64), np.empty(n)
     for row in range(rows):
         b, i = row_b[row], row_i[row]
         others_min = np.inf
@@ -112,7 +115,7 @@ def _payoffs(model: int, coop: bool, w1: float, w2: float, speed: float, ship_sp
                 others_min = min(others_min, d_all[b, j])
         # The others' widest separation is the team's, unless agent i is one of its ends.
         others_sep = widest[b] if i != ends[b, 0] and i != ends[b, 1] else _widest(ft, b, n, i)[0]
-        n_far = _farthest_candidates(ft, b, n, i, lft, row, far) if coop else 0
+        n_far = _farthest_candidates(ft, b, n, i, lft, row, far, far_sq) if coop else 0
         for k in range(k_count):
             ox, oy = lft[row, k, 0], lft[row, k, 1]
             own = _miss(model, ship[b, 0], ship[b, 1], 0.0, ship_speed, latt[row, k, 0],
@@ -132,8 +135,8 @@ def _payoffs(model: int, coop: bool, w1: float, w2: float, speed: float, ship_sp
 
 
 @jit
-def _farthest_candidates(ft: Any, b: int, n: int, i: int, lft: Any, row: int, out: Any
-                         ) -> int:
+def _farthest_candidates(ft: Any, b: int, n: int, i: int, lft: Any, row: int, out: Any,
+                         sq: Any) -> int:
     """The FTs of episode ``b`` but agent ``i``'s that can be the farthest from one of row
     ``row``'s look-ahead positions, written to ``out``; how many. The max of eq. (2)'s
     separations taken over them alone is the max over all the others, bit for bit.
@@ -141,13 +144,20 @@ def _farthest_candidates(ft: Any, b: int, n: int, i: int, lft: Any, row: int, ou
     The positions lie within ``r`` of the first, ``c``: an FT nearer to ``c`` than the
     farthest one by more than ``2r`` (and a margin far above rounding) is nearer to every
     position than that one is, so it is never the max. A team held together keeps only the
-    rim opposite: a look-ahead costs ``K`` times a few, not ``K`` times ``N``."""
+    rim opposite: a look-ahead costs ``K`` times a few, not ``K`` times ``N`` (a team of
+    :data:`_FEW` or fewer pairs every FT). ``sq``: room for ``N`` squared distances."""
+    if n <= _FEW:
+        count = 0
+        for j in range(n):
+            if j != i:
+                out[count] = j
+                count += 1
+        return count
     k_count = lft.shape[1]
     cx, cy = lft[row, 0, 0], lft[row, 0, 1]
     r = 0.0
     for k in range(k_count):
         r = max(r, math.hypot(lft[row, k, 0] - cx, lft[row, k, 1] - cy))
-    sq = np.empty(n)
     best = 0.0
     for j in range(n):
         dx, dy = cx - ft[b, j, 0], cy - ft[b, j, 1]
@@ -198,19 +208,16 @@ def _widest(ft: Any, b: int, n: int, without: int) -> Any:
                 if d > best:
                     best, one, other = d, j, q
     rim = np.empty(n, dtype=np.int64)
-    order = _by_position(ft, b, n, without)
-    hull = np.empty(2 * n + 1, dtype=np.int64)
-    h = _hull(ft, b, order, hull)
     count = 0
-    for e in range(order.size):
-        j = order[e]
+    for j in range(n):
+        if j == without:
+            continue
         x, y = ft[b, j, 0], ft[b, j, 1]
-        if e > 0 and _same_place(ft, b, j, order[e - 1]):
-            continue  # an FT where another is: in pairs as wide as that one's
-        if (math.hypot(max(x - x0, x1 - x), max(y - y0, y1 - y)) >= best * (1.0 - 1e-9)
-                and not _inside(ft, b, j, hull, h, 1e-9 * best)):
+        if math.hypot(max(x - x0, x1 - x), max(y - y0, y1 - y)) >= best * (1.0 - 1e-9):
             rim[count] = j
             count += 1
+    if count > _FEW:
+        count = _off_the_hull(ft, b, rim, count, 1e-9 * best)
     for e in range(count):
         j = rim[e]
         for f in range(e + 1, count):
@@ -235,13 +242,31 @@ def _same_place(ft: Any, b: int, j: int, q: int) -> bool:
 
 
 @jit
-def _by_position(ft: Any, b: int, n: int, without: int) -> Any:
-    """The agents of episode ``b`` but ``without``, their FTs in order of x, then y; of a
-    run of agents with their FT in one place (those not heard of), only the first."""
-    ids = np.empty(n, dtype=np.int64)
+def _off_the_hull(ft: Any, b: int, rim: Any, count: int, margin: float) -> int:
+    """Of the ``count`` agents ``rim`` of episode ``b``, keep in ``rim`` those whose FT is
+    not inside their convex hull by more than ``margin`` (:func:`_inside`), one of each
+    place (an FT where another is makes pairs as wide as that one's); how many."""
+    order = _by_position(ft, b, rim[:count])
+    hull = np.empty(2 * order.size + 1, dtype=np.int64)
+    h = _hull(ft, b, order, hull)
+    kept = 0
+    for e in range(order.size):
+        j = order[e]
+        if not (e > 0 and _same_place(ft, b, j, order[e - 1])) and not _inside(
+                ft, b, j, hull, h, margin):
+            rim[kept] = j
+            kept += 1
+    return kept
+
+
+@jit
+def _by_position(ft: Any, b: int, agents: Any) -> Any:
+    """``agents`` of episode ``b`` in the order of their FTs' x, then y; of a run of them
+    with their FT in one place (those not heard of), only the first."""
+    ids = np.empty(agents.size, dtype=np.int64)
     m = 0
-    for j in range(n):
-        if j != without and not (m > 0 and _same_place(ft, b, j, ids[m - 1])):
+    for j in agents:
+        if not (m > 0 and _same_place(ft, b, j, ids[m - 1])):
             ids[m] = j
             m += 1
     ids = ids[:m]

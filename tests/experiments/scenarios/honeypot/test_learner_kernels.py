@@ -120,6 +120,7 @@ SWITCHES: list[tuple[dict[str, Any], dict[str, Any]]] = [
     ({}, {"initial_policy": "dirichlet"}), ({}, {"miss": "los_line"}),
     ({}, {"miss": "closest_approach"}), ({"gate_sides": "one_sided"}, {}),
     ({"fov_boresight": "line_of_sight"}, {}), ({"n_agents": 1}, {}), ({"n_agents": 6}, {}),
+    ({"n_agents": 40, "max_time_s": 8.0}, {}),  # more FTs than the kernels pair all of
     ({"turn_limits_deg": (10.0, 20.0, 30.0, 40.0), "speed_factors": (1.0, 0.9, 1.1, 1.0)},
      {}),
     ({"n_headings": 300, "max_time_s": 20.0}, {"rho_adaptive": True}),
@@ -223,7 +224,7 @@ def test_the_farthest_candidates_hold_the_farthest_ft_of_every_heading(shape: st
         step = rng.uniform(0.0, 50.0)
         lft = (ft[i] + step * np.stack([np.cos(heading), np.sin(heading)], axis=1))[None]
         out = np.empty(n, dtype=np.int64)
-        count = compiled._farthest_candidates(ft[None], 0, n, i, lft, 0, out)
+        count = compiled._farthest_candidates(ft[None], 0, n, i, lft, 0, out, np.empty(n))
         kept = out[:count]
         assert i not in kept and len(set(kept.tolist())) == count
         for q in lft[0]:
