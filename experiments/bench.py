@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import asyncio
+import os
 import platform
 import time
 from collections.abc import Callable
@@ -594,10 +595,11 @@ def scaling(ns: tuple[int, ...] = (4, 8, 16, 32, 64), max_time_s: float = 5.0,
 
 
 async def swarm(n_agents: int = 256, degree: int = 6, agents_per_process: int = 64,
-                max_time_s: float = 31.0) -> dict[str, Any]:
+                max_time_s: float = 31.0, lockstep_s: float = 5.0) -> dict[str, Any]:
     """A swarm: the honeypot with ``n_agents`` decoys on a k-regular topology of ``degree``,
     hosted ``agents_per_process`` to a process, in real time at speed-up 1 for
-    ``max_time_s`` of simulated time: late actions, tick jitter, CPU per decoy-tick."""
+    ``max_time_s`` of simulated time: late actions, tick jitter, CPU per decoy-tick; and
+    its demand, ``lockstep_s`` of it in lock-step (:func:`_swarm_demand`)."""
     cfg = ExperimentConfig.model_validate({
         "world": {"n_agents": n_agents, "max_time_s": max_time_s},
         "network": {"topology": {"name": "k_regular", "k": degree}},
@@ -605,8 +607,33 @@ async def swarm(n_agents: int = 256, degree: int = 6, agents_per_process: int = 
     out = await launched(cfg, agents_per_process)
     out.update(degree=degree, simulated_s=out["ticks"] * cfg.world.dt_s,
                late_fraction=out["late_actions"] / (out["ticks"] * n_agents),
-               cpu_ms_per_decoy_tick=out["cpu_ms_per_tick"] / n_agents)
+               cpu_ms_per_decoy_tick=out["cpu_ms_per_tick"] / n_agents,
+               demand=await _swarm_demand(cfg, agents_per_process, lockstep_s))
     return out
+
+
+async def _swarm_demand(cfg: ExperimentConfig, agents_per_process: int, max_time_s: float
+                        ) -> dict[str, Any]:
+    """What a tick of the swarm ``cfg`` asks of the machine: its CPU per tick in lock-step
+    (nothing late, no tick waiting for the clock, none asked again), for ``max_time_s`` of
+    simulated time. Real time at speed-up 1 keeps up only where this fits in a tick's
+    ``dt_s`` on the cores there are."""
+    lock = cfg.model_validate({**cfg.model_dump(), "world": {
+        **cfg.world.model_dump(), "max_time_s": max_time_s}, "runtime": {
+        "resend_after_s": _SWARM_RESEND_S}})
+    run = await launched(lock, agents_per_process)
+    cores = os.cpu_count() or 1
+    return {"ticks": run["ticks"], "tick_ms": run["tick_ms"],
+            "cpu_ms_per_tick": run["cpu_ms_per_tick"],
+            "world_cpu_ms_per_tick": run["world_cpu_ms_per_tick"],
+            "agent_cpu_ms_per_tick": run["agent_cpu_ms_per_tick"],
+            "cores": cores, "of_real_time": run["cpu_ms_per_tick"] / (
+                1e3 * cfg.world.dt_s * cores)}
+
+
+#: The swarm's lock-step ticks outlast the default ``resend_after_s``: long enough that its
+#: demand is measured with nothing asked again.
+_SWARM_RESEND_S = 10.0
 
 
 def _quiet(line: str) -> None:
@@ -843,7 +870,11 @@ def _format_new(result: dict[str, Any]) -> list[str]:
                      f", k-regular of degree {sw['degree']}, real time, {sw['simulated_s']:.0f} s"
                      f": {100 * sw['late_fraction']:.2f} % late, jitter p50 "
                      f"{sw['jitter_p50_ms']:.1f} ms p99 {sw['jitter_p99_ms']:.1f} ms, "
-                     f"{sw['cpu_ms_per_decoy_tick']:.3f} ms CPU per decoy-tick")
+                     f"{sw['cpu_ms_per_decoy_tick']:.3f} ms CPU per decoy-tick; its demand "
+                     f"(lock-step): {sw['demand']['cpu_ms_per_tick']:.0f} ms CPU per tick "
+                     f"(the world {sw['demand']['world_cpu_ms_per_tick']:.0f}), "
+                     f"{sw['demand']['of_real_time']:.2f} of {sw['demand']['cores']} cores' "
+                     f"real time")
     if (soaked := result.get("soak")) is not None:
         growth = max(r["growth"] for r in soaked["rss_mib"].values())
         lines.append(f"soak: {soaked['completed']} of {soaked['episodes']} episodes completed, "

@@ -128,8 +128,13 @@ async def test_the_null_tick_from_scratch_runs_every_tick() -> None:
 async def test_a_swarm_is_timed_in_real_time_on_its_topology() -> None:
     """The swarm's measurement on a small swarm: its late fraction, jitter and CPU per
     decoy-tick come from a real-time run of the whole team."""
-    swarm = await bench.swarm(n_agents=8, degree=2, agents_per_process=4, max_time_s=1.0)
+    swarm = await bench.swarm(n_agents=8, degree=2, agents_per_process=4, max_time_s=1.0,
+                              lockstep_s=0.5)
     assert swarm["n_agents"] == 8 and swarm["degree"] == 2 and swarm["ticks"] >= 10
     assert swarm["simulated_s"] == pytest.approx(swarm["ticks"] * 0.1)
     assert 0.0 <= swarm["late_fraction"] <= 1.0 and swarm["jitter_p99_ms"] >= 0.0
     assert swarm["cpu_ms_per_decoy_tick"] == pytest.approx(swarm["cpu_ms_per_tick"] / 8)
+    demand = swarm["demand"]  # the same team in lock-step: its CPU per tick, every tick
+    assert demand["ticks"] >= 5 and demand["cpu_ms_per_tick"] > 0.0
+    assert demand["of_real_time"] == pytest.approx(
+        demand["cpu_ms_per_tick"] / (100.0 * demand["cores"]))
