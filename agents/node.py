@@ -168,6 +168,7 @@ class AgentProcess:
         self._present: set[int] = set()
         self.set_up = asyncio.Event()
         self._acting: list[tuple[Agent, Call, asyncio.Future[Decision]]] = []
+        self._between: set[int] = set()  # hosted agents waiting for their next observation
         self._obs: dict[int, Subscription] = {}  # each hosted agent's observations
         self._done = asyncio.Event()
         self._tokens: list[Token] = []
@@ -565,7 +566,11 @@ class AgentProcess:
         a tick); what comes before the run's configuration is refused (``early``)."""
         sub = self._obs[i]
         while True:
-            obs = self._observation(await sub.get())
+            self._between.add(i)
+            try:
+                obs = self._observation(await sub.get())
+            finally:
+                self._between.discard(i)
             if obs is None:
                 continue
             me = self._hosted[i]
@@ -651,11 +656,17 @@ class AgentProcess:
         return await done
 
     def _act_ready(self, seen: int) -> None:
-        """Act for the agents waiting, once a turn of the event loop brought no more (the
-        others already woken come here within a few turns)."""
-        if seen < len(self._acting) < len(self._hosted):
-            asyncio.get_running_loop().call_soon(self._act_ready, len(self._acting))
-            return
+        """Act for the agents waiting, once a turn of the event loop brought no more and no
+        hosted agent between ticks has an observation waiting: those come here within a
+        few turns (one in the middle of its tick, waiting for its peers, is not waited
+        for). The transport's thread is let hand over what it holds first: it needs the
+        interpreter, which a tick holds (without, the 4 decoys of one process acted all
+        together at 42 % of the paper's ticks, in 1.9 calls a tick; with, at 98 %)."""
+        if len(self._acting) < len(self._hosted):
+            time.sleep(0)
+            if seen < len(self._acting) or self._observed_between_ticks():
+                asyncio.get_running_loop().call_soon(self._act_ready, len(self._acting))
+                return
         ready, self._acting = self._acting, []
         try:
             with self._in["act"]:
@@ -669,6 +680,11 @@ class AgentProcess:
         for (_, _, done), decision in zip(ready, decisions, strict=True):
             if not done.cancelled():
                 done.set_result(decision)
+
+    def _observed_between_ticks(self) -> bool:
+        """Whether a hosted agent between two ticks has an observation waiting (it is woken
+        for it)."""
+        return any(self._obs[i].pending() for i in self._between)
 
     def _begin_episode(self, me: _Hosted, obs: Observation) -> None:
         """A new episode for ``me``: its randomness, and its checkpoint when it joins the
