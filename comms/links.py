@@ -199,7 +199,8 @@ class UnreliableLinks:
         self._max_delay = max(p.max_delay_ticks for p in ps)
         # No fault anywhere, ever: every message on a link is delivered as sent.
         self._perfect = not self._events and all(p == _PERFECT for p in ps)
-        self._linked: list[list[bool]] = adjacency.astype(bool).tolist()
+        self._linked: list[list[bool]] = (adjacency.astype(bool).tolist() if self._perfect
+                                          else [])  # read only where perfect
 
     def params(self, src: int, dst: int, tick: int) -> tuple[LinkParams, str | None]:
         """The link's settings at ``tick``, and why it is down (None when up)."""

@@ -178,22 +178,28 @@ def _widest_by_every_pair(ft: np.ndarray, without: int) -> float:
     return best
 
 
-@pytest.mark.parametrize("shape", ["cluster", "crowd", "ring", "line", "same", "pair", "one"])
-def test_the_widest_separation_is_that_of_every_pair(shape: str) -> None:
-    rng = np.random.default_rng(7)
-    n = {"pair": 2, "one": 1}.get(shape, 60)
+def _team(shape: str, many: int, rng: np.random.Generator) -> np.ndarray:
+    """FT positions ``(n, 2)`` of a team of ``shape`` (``many`` FTs but for ``pair`` and
+    ``one``)."""
+    n = {"pair": 2, "one": 1}.get(shape, many)
     if shape == "cluster":
-        ft = rng.normal(0.0, 300.0, (n, 2)) + 2000.0
-    elif shape == "crowd":  # most FTs where none was heard of, a few spread
+        return rng.normal(0.0, 300.0, (n, 2)) + 2000.0
+    if shape == "crowd":  # most FTs where none was heard of, a few spread
         ft = np.zeros((n, 2))
         ft[::9] = rng.normal(0.0, 2.0, (len(ft[::9]), 2))
-    elif shape == "ring":  # every FT on the rim: none can be left out
+        return ft
+    if shape == "ring":  # every FT on the rim: none can be left out
         angle = np.linspace(0.0, 2 * np.pi, n, endpoint=False)
-        ft = 1000.0 * np.stack([np.cos(angle), np.sin(angle)], axis=1)
-    elif shape == "line":
-        ft = np.stack([np.linspace(-5.0, 5.0, n), np.zeros(n)], axis=1)
-    else:
-        ft = np.full((n, 2), 3.5)
+        return 1000.0 * np.stack([np.cos(angle), np.sin(angle)], axis=1)
+    if shape == "line":
+        return np.stack([np.linspace(-5.0, 5.0, n), np.zeros(n)], axis=1)
+    return np.full((n, 2), 3.5)
+
+
+@pytest.mark.parametrize("shape", ["cluster", "crowd", "ring", "line", "same", "pair", "one"])
+def test_the_widest_separation_is_that_of_every_pair(shape: str) -> None:
+    ft = _team(shape, 60, np.random.default_rng(7))
+    n = len(ft)
     batch = ft[None]
     for without in (-1, 0, n // 2, n - 1):
         best, one, other = compiled._widest(batch, 0, n, without)
@@ -208,16 +214,8 @@ def test_the_farthest_candidates_hold_the_farthest_ft_of_every_heading(shape: st
     """Eq. (2)'s separation of each look-ahead position from the others' FTs, taken over
     the candidates alone, is the max over every other FT, bit for bit."""
     rng = np.random.default_rng(11)
-    n = {"pair": 2, "one": 1}.get(shape, 80)
-    if shape == "cluster":
-        ft = rng.normal(0.0, 300.0, (n, 2)) + 2000.0
-    elif shape == "ring":
-        angle = np.linspace(0.0, 2 * np.pi, n, endpoint=False)
-        ft = 1000.0 * np.stack([np.cos(angle), np.sin(angle)], axis=1)
-    elif shape == "line":
-        ft = np.stack([np.linspace(-5.0, 5.0, n), np.zeros(n)], axis=1)
-    else:
-        ft = np.full((n, 2), 3.5)
+    ft = _team(shape, 80, rng)
+    n = len(ft)
     k = 36
     for i in {0, n // 2, n - 1}:
         heading = np.linspace(0.0, 2 * np.pi, k, endpoint=False)
