@@ -303,7 +303,12 @@ class AgentProcess:
         self._in = {name: Blame(msg.scenario, f"Agent.{name}")
                     for name in ("start", "share", "act", "save", "load")}
         self.info = msg
-        self._peers = self.t.subscribe(*self._peer_keys(msg.n_agents))
+        keys = self._peer_keys(msg.n_agents)
+        # Lock-step takes a tick's shares at the tick: on every agent's keys they wait in
+        # the transport until then (pulled); in real time, or on the keys of a few senders
+        # (a subscription each), they are handed over as they come.
+        pulled = not msg.realtime and keys == [self.keys.states, self.keys.actions]
+        self._peers = self.t.subscribe(*keys, pulled=pulled)
         self.set_up.set()
 
     def _peer_keys(self, n: int) -> list[str]:

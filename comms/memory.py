@@ -78,7 +78,9 @@ class MemoryTransport:
                 if key_matches(expr, key) and not (remote_only and sub in self._mine)]
         return route
 
-    def subscribe(self, *key_exprs: str, maxsize: int = DEFAULT_QUEUE) -> Subscription:
+    def subscribe(self, *key_exprs: str, maxsize: int = DEFAULT_QUEUE, pulled: bool = False
+                  ) -> Subscription:
+        # ``pulled`` changes nothing here: every delivery is made on the loop's thread.
         sub = Subscription(asyncio.get_running_loop(), maxsize)
         self._hub.subs.extend((expr, sub) for expr in key_exprs)
         self._hub.generation += 1

@@ -13,10 +13,14 @@ import contextlib
 import os
 import time
 from collections import deque
-from collections.abc import AsyncIterator
+from collections.abc import AsyncIterator, Callable
 from typing import Protocol
 
 DEFAULT_QUEUE = 4096
+
+#: How long the reader of a :class:`Pulled` subscription that waits sleeps before it looks
+#: again: first, and at most (doubling in between).
+PULL_FIRST_S, PULL_MOST_S = 1e-4, 2e-3
 
 
 class Delivery:
@@ -150,6 +154,53 @@ class Subscription:
             yield await self.get()
 
 
+class Pulled(Subscription):
+    """A subscription whose samples wait in the transport until read (``fetch`` gives
+    those come since it last did): no thread hands each one over, so a sample costs no
+    interpreter hand-off and no wake-up. A reader that waits looks again after
+    :data:`PULL_FIRST_S`, twice as long each time up to :data:`PULL_MOST_S`, or at once at
+    a :meth:`wake`. What the transport could not hold meanwhile it dropped, the oldest
+    first (uncounted: ``dropped`` counts only what this queue refused)."""
+
+    def __init__(self, loop: asyncio.AbstractEventLoop, fetch: Callable[[], list[Delivery]],
+                 maxsize: int = DEFAULT_QUEUE) -> None:
+        super().__init__(loop, maxsize)
+        self._fetch = fetch
+
+    def _pull(self) -> None:
+        for d in self._fetch():
+            self._append(d)
+
+    async def wait(self, at_least: int = 1) -> None:
+        pause = PULL_FIRST_S
+        while True:
+            self._pull()
+            if len(self._items) >= at_least or self._wakes:
+                return
+            self._arrived.clear()
+            with contextlib.suppress(TimeoutError):
+                async with asyncio.timeout(pause):
+                    await self._arrived.wait()  # set by a wake
+            pause = min(2 * pause, PULL_MOST_S)
+
+    def get_nowait(self) -> Delivery | None:
+        self._pull()
+        return super().get_nowait()
+
+    def take(self) -> list[Delivery]:
+        self._pull()
+        return super().take()
+
+    def pending(self) -> int:
+        self._pull()
+        return super().pending()
+
+    @property
+    def received(self) -> int:
+        self._pull()
+        return super().received
+
+
 class Token(Protocol):
     """A liveliness token; closing it withdraws it."""
 
@@ -166,9 +217,11 @@ class Transport(Protocol):
         """Send ``payload`` on ``key``; with ``remote_only``, not to this transport's own
         subscriptions (a process that hears itself wastes a wake-up per message)."""
 
-    def subscribe(self, *key_exprs: str, maxsize: int = DEFAULT_QUEUE) -> Subscription:
+    def subscribe(self, *key_exprs: str, maxsize: int = DEFAULT_QUEUE, pulled: bool = False
+                  ) -> Subscription:
         """Deliver every payload published on a key matching any of ``key_exprs`` (non
-        overlapping) to one queue."""
+        overlapping) to one queue; ``pulled``: one that the reader pulls (:class:`Pulled`),
+        where the transport hands samples over on a thread of its own."""
 
     def declare_token(self, key: str) -> Token:
         """Announce a liveliness token on ``key``."""

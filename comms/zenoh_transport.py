@@ -26,7 +26,7 @@ import zenoh
 
 from comms.errors import TransportError
 from comms.session import SessionConfig
-from comms.transport import DEFAULT_QUEUE, Delivery, Subscription
+from comms.transport import DEFAULT_QUEUE, Delivery, Pulled, Subscription
 
 log = logging.getLogger(__name__)
 
@@ -147,9 +147,13 @@ class ZenohTransport:
         self.published += 1
         self.published_bytes += len(payload)
 
-    def subscribe(self, *key_exprs: str, maxsize: int = DEFAULT_QUEUE) -> Subscription:
+    def subscribe(self, *key_exprs: str, maxsize: int = DEFAULT_QUEUE, pulled: bool = False
+                  ) -> Subscription:
         """Deliver every sample on keys matching any of ``key_exprs`` to one bounded
-        queue."""
+        queue; ``pulled``: the samples wait in Zenoh's ring of ``maxsize`` per key
+        expression until read (:class:`~comms.transport.Pulled`)."""
+        if pulled:
+            return self._pulled(key_exprs, maxsize)
         sub = Subscription(self._loop, maxsize)
 
         def on_sample(sample: Any) -> None:
@@ -161,6 +165,24 @@ class ZenohTransport:
                     key_expr, zenoh.handlers.Callback(on_sample, indirect=False)))
             except zenoh.ZError as exc:
                 raise TransportError(f"cannot subscribe to {key_expr}: {_said(exc)}") from exc
+        self._subs.append(sub)
+        return sub
+
+    def _pulled(self, key_exprs: tuple[str, ...], maxsize: int) -> Subscription:
+        rings = []
+        for key_expr in key_exprs:
+            try:
+                rings.append(self._session.declare_subscriber(
+                    key_expr, zenoh.handlers.RingChannel(maxsize)))
+            except zenoh.ZError as exc:
+                raise TransportError(f"cannot subscribe to {key_expr}: {_said(exc)}") from exc
+        self._declared.extend(rings)
+
+        def fetch() -> list[Delivery]:
+            return [Delivery(str(sample.key_expr), sample.payload.to_bytes())
+                    for ring in rings for sample in iter(ring.try_recv, None)]
+
+        sub = Pulled(self._loop, fetch, maxsize)
         self._subs.append(sub)
         return sub
 

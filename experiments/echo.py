@@ -119,7 +119,7 @@ async def tick_agent(endpoint: str, prefix: str, i: int, n: int, message_bytes: 
     decoy = BareDecoy(i, n) if bare else None
     async with ZenohTransport.open(session) as t:
         obs = t.subscribe(f"{prefix}/obs/{i}")
-        peers = t.subscribe(*(f"{prefix}/action/{j}" for j in range(n) if j != i))
+        peers = t.subscribe(f"{prefix}/action/*", pulled=True)  # as a lock-step run's
         token = t.declare_token(f"{prefix}/ready/{i}")
         message = b"a" * message_bytes
         cpu0, ticks = 0.0, 0

@@ -11,7 +11,7 @@ import pytest
 
 from comms.memory import MemoryHub, MemoryTransport
 from comms.session import SessionConfig
-from comms.transport import Delivery, Subscription, Transport
+from comms.transport import WAKE, Delivery, Subscription, Transport
 from comms.zenoh_transport import ZenohTransport
 
 Pair = Callable[[], Any]
@@ -89,6 +89,55 @@ async def test_full_queue_counts_drops(kind: str, free_endpoint: str, run_id: st
         assert sub.received - base == 10
         assert sub.dropped == 40
         assert [(await _next(sub)).payload for _ in range(10)] == [bytes([k]) for k in range(10)]
+
+
+@pytest.mark.parametrize("kind", sorted(PAIRS))
+async def test_pulled_subscription_in_order_and_woken(kind: str, free_endpoint: str,
+                                                      run_id: str) -> None:
+    """A pulled subscription gives what was published, in order, when read; a reader
+    waiting for more gets it as it comes, and a wake ends its wait at once."""
+    async with PAIRS[kind](free_endpoint) as (a, b):
+        sub = b.subscribe(f"{run_id}/s/*", f"{run_id}/a/*", pulled=True)
+        await _settle(a, f"{run_id}/s/probe", sub)
+        base = sub.received
+        for k in range(30):
+            a.publish(f"{run_id}/{'sa'[k % 2]}/{k % 3}", bytes([k]))
+        await asyncio.wait_for(sub.wait(30), 5.0)
+        got = sub.take()
+        assert sorted(d.payload for d in got) == [bytes([k]) for k in range(30)]
+        assert [d.payload for d in got if d.key.startswith(f"{run_id}/s/")] == [
+            bytes([k]) for k in range(0, 30, 2)]  # in order on each key expression
+        assert sub.received - base == 30
+        later = asyncio.get_running_loop().call_later(0.05, a.publish, f"{run_id}/a/0", b"late")
+        await asyncio.wait_for(sub.wait(), 5.0)
+        assert [d.payload for d in sub.take()] == [b"late"]
+        later.cancel()
+        asyncio.get_running_loop().call_later(0.05, sub.wake)
+        t0 = asyncio.get_running_loop().time()
+        await asyncio.wait_for(sub.wait(), 5.0)
+        assert asyncio.get_running_loop().time() - t0 < 4.0
+        assert sub.get_nowait() is WAKE
+
+
+async def test_pulled_ring_keeps_the_newest(free_endpoint: str, run_id: str) -> None:
+    """Over Zenoh, what a pulled subscription's ring cannot hold is dropped there, the
+    oldest first; the newest are read, in order."""
+    async with zenoh_pair(free_endpoint) as (a, b):
+        sub = b.subscribe(f"{run_id}/**", maxsize=10, pulled=True)
+        await _settle(a, f"{run_id}/probe", sub)
+        sent = [bytes([k]) for k in range(50)] + [b"end"]
+        for payload in sent:
+            a.publish(f"{run_id}/k", payload)
+        await asyncio.sleep(0.5)  # nothing read meanwhile: the ring overflows
+        got: list[bytes] = []
+        for _ in range(500):
+            got += [d.payload for d in sub.take()]
+            if got and got[-1] == b"end":
+                break
+            await asyncio.sleep(0.01)
+        assert 10 <= len(got) < len(sent)
+        assert got == sent[-len(got):]  # the oldest dropped; the rest in order
+        assert sub.dropped == 0  # dropped by the ring, not by the queue
 
 
 @pytest.mark.parametrize("kind", sorted(PAIRS))

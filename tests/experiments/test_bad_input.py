@@ -79,21 +79,26 @@ async def test_garbage_everywhere_changes_nothing(tmp_path: Path, free_endpoint:
         rogue = await stack.enter_async_context(
             ZenohTransport.open(SessionConfig(connect=(free_endpoint,))))
         junk = _garbage(keys, rng)
+        under_way = rogue.subscribe(keys.obs(0))
+        over = asyncio.Event()
 
         async def attack() -> int:
-            sent = 0
-            await asyncio.sleep(0.3)  # once the run is under way
-            for _ in range(5):
+            """Rounds of garbage on every key, from the run's first observation on (a
+            round's first message arrives long before the last tick) until its end."""
+            await under_way.get()
+            rounds = 0
+            while rounds < 5 and not over.is_set():
                 for key, payload in junk:
                     rogue.publish(key, payload)
-                    sent += 1
+                rounds += 1
                 await asyncio.sleep(0.05)
-            return sent
+            return rounds
 
         attacker = asyncio.ensure_future(attack())
         report, trace = await run_nodes(cfg, run_id, world_t, agents, [[0], [1], [2], [3]],
                                         tmp_path)
-        assert await attacker > 1000
+        over.set()
+        assert await attacker >= 1  # rounds of garbage on every key
     assert report.complete
     clean = run_inprocess(cfg.world, cfg.learner, [9])
     for name in ("ft", "attacker", "heading", "reward", "end_tick"):
