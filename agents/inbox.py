@@ -80,8 +80,8 @@ class Inbox:
         if self.impairment is None:
             self.senders = [j for j in range(self.n) if j != self.me]
         else:
-            adj = self.impairment.adj
-            self.senders = [j for j in range(self.n) if j != self.me and adj[j, self.me]]
+            linked = np.flatnonzero(self.impairment.adj[:, self.me]).tolist()
+            self.senders = [j for j in linked if j != self.me]
 
     def _count(self, src: int) -> LinkCount:
         c = self.counts.get(src)

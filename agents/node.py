@@ -157,6 +157,7 @@ class AgentProcess:
         self._hosted: dict[int, _Hosted] = {}
         self._adjacency: tuple[Adjacency, dict[tuple[int, int], dict[str, object]]] | None = None
         self._inboxes: dict[tuple[int, int], Inbox] = {}
+        self._links: dict[int, UnreliableLinks] = {}  # by episode
         self._receivers_of: dict[int, list[int]] = {}  # by sender (see _receivers)
         self._episode_seeds: tuple[int, RunSeeds] | None = None
         self._changed = asyncio.Condition()
@@ -309,6 +310,9 @@ class AgentProcess:
         # (a subscription each), they are handed over as they come.
         pulled = not msg.realtime and keys == [self.keys.states, self.keys.actions]
         self._peers = self.t.subscribe(*keys, pulled=pulled)
+        for i in self.ids:  # declared before the first tick, which would wait for them
+            self.t.advertise(self.keys.state(i), remote_only=True)
+            self.t.advertise(self.keys.action(i), remote_only=True)
         self.set_up.set()
 
     def _peer_keys(self, n: int) -> list[str]:
@@ -327,18 +331,27 @@ class AgentProcess:
         box = self._inboxes.get((i, episode))
         if box is None:
             info = self._run_info()
-            impairment = None
-            if self._adjacency is not None:
-                seq = self._seeds(episode).links
-                seed = int(seq.generate_state(1, dtype=np.uint64)[0] >> np.uint64(1))
-                adj, settings = self._adjacency
-                impairment = UnreliableLinks(self.network.faults, adj, settings, seed,
-                                             info.dt_s)
+            impairment = None if self._adjacency is None else self._links_of(episode)
             box = Inbox(me=i, n=info.n_agents, network=self.network, impairment=impairment,
                         hold=self._hold if info.realtime else None,
                         position_field=info.position_field)
             self._inboxes[(i, episode)] = box
         return box
+
+    def _links_of(self, episode: int) -> UnreliableLinks:
+        """The run's links in ``episode``, shared by the inboxes of the agents hosted here
+        (each verdict is a function of the link and the message alone)."""
+        links = self._links.get(episode)
+        if links is None:
+            assert self._adjacency is not None
+            seq = self._seeds(episode).links
+            seed = int(seq.generate_state(1, dtype=np.uint64)[0] >> np.uint64(1))
+            adj, settings = self._adjacency
+            links = UnreliableLinks(self.network.faults, adj, settings, seed,
+                                    self._run_info().dt_s)
+            self._links = {e: k for e, k in self._links.items() if e >= episode - 1}
+            self._links[episode] = links
+        return links
 
     def _seeds(self, episode: int) -> RunSeeds:
         """The seed sequences of ``episode`` (spawned once per episode in this process: one
@@ -643,7 +656,7 @@ class AgentProcess:
         # record lacks.
         if self.checkpoints is not None and obs.tick % info.checkpoint_every == 0:
             self._save(me, obs)
-        if obs.tick % 64 == 0:
+        if (obs.tick + me.id) % 64 == 0:  # the agents hosted here in turn
             box.forget(obs.tick - 64)
 
     def _act(self, me: _Hosted, call: Call) -> Decision:

@@ -191,6 +191,7 @@ class UnreliableLinks:
         self._ge: dict[tuple[int, int], bytearray] = {}
         # Every verdict is a pure function of (link, seq): each is worked out once.
         self._verdicts: dict[tuple[int, int, int], Verdict] = {}
+        self._forgotten = -1  # the verdicts before this tick are dropped
         # (link, events passed) → the link's settings: they change only at events.
         self._settings: dict[tuple[int, int, int], tuple[LinkParams, str | None]] = {}
         ps = [faults.default, *self._base.values()]
@@ -252,8 +253,11 @@ class UnreliableLinks:
         return verdict
 
     def forget(self, before: int) -> None:
-        """Drop the verdicts of messages older than ``before`` (they are not asked again)."""
-        self._verdicts = {k: v for k, v in self._verdicts.items() if k[2] >= before}
+        """Drop the verdicts of messages older than ``before`` (they are not asked again;
+        the links of several agents may be shared, each forgetting)."""
+        if before > self._forgotten:
+            self._forgotten = before
+            self._verdicts = {k: v for k, v in self._verdicts.items() if k[2] >= before}
 
     def _decide(self, src: int, dst: int, seq: int) -> Verdict:
         if not self.adj[src, dst]:

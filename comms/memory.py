@@ -65,6 +65,9 @@ class MemoryTransport:
         for sub in self._route(key, remote_only):
             sub.push(delivery)
 
+    def advertise(self, key: str, remote_only: bool = False) -> None:
+        pass  # nothing to declare in memory
+
     def _route(self, key: str, remote_only: bool) -> list[Subscription]:
         """The subscriptions a publication on ``key`` reaches (made once per key and set of
         subscriptions)."""

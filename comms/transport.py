@@ -217,6 +217,10 @@ class Transport(Protocol):
         """Send ``payload`` on ``key``; with ``remote_only``, not to this transport's own
         subscriptions (a process that hears itself wastes a wake-up per message)."""
 
+    def advertise(self, key: str, remote_only: bool = False) -> None:
+        """Make ready to publish on ``key`` (a process's first publication on a key costs
+        it a declaration, which a real-time tick had better not wait for)."""
+
     def subscribe(self, *key_exprs: str, maxsize: int = DEFAULT_QUEUE, pulled: bool = False
                   ) -> Subscription:
         """Deliver every payload published on a key matching any of ``key_exprs`` (non

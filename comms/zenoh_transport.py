@@ -132,20 +132,31 @@ class ZenohTransport:
         :data:`RUN_PRIORITY`); with ``remote_only``, to other sessions only. Not
         ``express``: through a router it lost a message and hung a lock-step tick, in
         every one of three runs measured."""
-        pub = self._publishers.get((key, remote_only))
+        pub = self._publishers.get((key, remote_only)) or self._declare(key, remote_only)
         try:
-            if pub is None:
-                where = zenoh.Locality.REMOTE if remote_only else zenoh.Locality.ANY
-                pub = self._session.declare_publisher(
-                    key, congestion_control=zenoh.CongestionControl.BLOCK,
-                    priority=RUN_PRIORITY, allowed_destination=where,
-                )
-                self._publishers[(key, remote_only)] = pub
             pub.put(payload)
         except zenoh.ZError as exc:
             raise TransportError(f"cannot publish on {key}: {_said(exc)}") from exc
         self.published += 1
         self.published_bytes += len(payload)
+
+    def advertise(self, key: str, remote_only: bool = False) -> None:
+        """Declare the publisher of ``key`` now (half a millisecond each, measured: the
+        256 observations of a swarm's first tick waited for 256 of them)."""
+        if (key, remote_only) not in self._publishers:
+            self._declare(key, remote_only)
+
+    def _declare(self, key: str, remote_only: bool) -> Any:
+        where = zenoh.Locality.REMOTE if remote_only else zenoh.Locality.ANY
+        try:
+            pub = self._session.declare_publisher(
+                key, congestion_control=zenoh.CongestionControl.BLOCK,
+                priority=RUN_PRIORITY, allowed_destination=where,
+            )
+        except zenoh.ZError as exc:
+            raise TransportError(f"cannot publish on {key}: {_said(exc)}") from exc
+        self._publishers[(key, remote_only)] = pub
+        return pub
 
     def subscribe(self, *key_exprs: str, maxsize: int = DEFAULT_QUEUE, pulled: bool = False
                   ) -> Subscription:

@@ -244,6 +244,8 @@ class WorldNode:
         ready = self.t.watch_tokens(self.keys.ready_agents)
         reports = self.t.subscribe(self.keys.link_reports)
         self.t.declare_token(self.keys.alive_world)
+        for i in range(n):  # declared before the first tick, which would wait for them
+            self.t.advertise(self.keys.obs(i))
         async with asyncio.TaskGroup() as tg:
             announcer = tg.create_task(self._announce(alive), name="world-announce")
             counter = tg.create_task(self._count_links(reports), name="world-links")

@@ -89,6 +89,10 @@ def test_decisions_depend_only_on_seed_link_and_sequence() -> None:
     assert mixed == forward
     other = UnreliableLinks(a.faults, FULL, None, seed=1, dt_s=0.1)
     assert [other.decide(0, 1, s) for s in range(500)] != forward
+    # Shared by several inboxes, each forgetting in turn: the same verdicts after it.
+    for before in (200, 200, 100, 300):
+        b.forget(before)
+    assert [b.decide(0, 1, s) for s in range(500)] == forward
 
 
 def test_schedule_of_events() -> None:

@@ -75,6 +75,20 @@ async def test_publish_subscribe_in_order(kind: str, free_endpoint: str, run_id:
 
 
 @pytest.mark.parametrize("kind", sorted(PAIRS))
+async def test_advertised_keys_publish_as_any(kind: str, free_endpoint: str, run_id: str
+                                              ) -> None:
+    """A key made ready ahead (twice, both ways) publishes as one that is not."""
+    async with PAIRS[kind](free_endpoint) as (a, b):
+        sub = b.subscribe(f"{run_id}/**")
+        for remote_only in (False, True, True):
+            a.advertise(f"{run_id}/ahead", remote_only=remote_only)
+        await _settle(a, f"{run_id}/probe", sub)
+        a.publish(f"{run_id}/ahead", b"1")
+        a.publish(f"{run_id}/ahead", b"2", remote_only=True)
+        assert [(await _next(sub)).payload for _ in range(2)] == [b"1", b"2"]
+
+
+@pytest.mark.parametrize("kind", sorted(PAIRS))
 async def test_full_queue_counts_drops(kind: str, free_endpoint: str, run_id: str) -> None:
     async with PAIRS[kind](free_endpoint) as (a, b):
         sub = b.subscribe(f"{run_id}/**", maxsize=10)
