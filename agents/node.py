@@ -161,7 +161,10 @@ class AgentProcess:
         self._receivers_of: dict[int, list[int]] = {}  # by sender (see _receivers)
         self._episode_seeds: tuple[int, RunSeeds] | None = None
         self._changed = asyncio.Condition()
-        self._waiting = 0
+        # The agents waiting for their peers' shares (each its test and its wake-up), and
+        # the task that takes the peers' messages in for them (see _wait_for_shares).
+        self._share_waits: list[tuple[Callable[[], bool], asyncio.Future[None]]] = []
+        self._pump: asyncio.Task[None] | None = None
         self._held: asyncio.Queue[tuple[Share, int]] = asyncio.Queue()
         self._reported: Counter[str] = Counter()
         self._sent = (0, 0, 0)  # published, their bytes, peer messages received
@@ -385,19 +388,46 @@ class AgentProcess:
     def _wake_waiters(self) -> None:
         """A share reached an inbox without the network (handed over in this process, or
         held back by the links in real time): the agents waiting for shares look again."""
-        if self._waiting and self._peers is not None:
+        if self._share_waits and self._peers is not None:
             self._peers.wake()
 
     async def _wait_for_shares(self, done: Callable[[], bool]) -> None:
-        """Take the peers' messages in as they come until ``done()`` holds."""
-        assert self._peers is not None
-        self._waiting += 1
+        """Return once ``done()`` holds, looked at as the peers' messages come in. One task
+        takes them in for all the agents waiting (:meth:`_pump_shares`), and wakes each
+        once its shares are in: where each took them in itself, every message woke every
+        one (at a swarm's first tick, 64 decoys of one process each woken for each of
+        hundreds of shares)."""
+        if done():
+            return
+        waiting = (done, asyncio.get_running_loop().create_future())
+        self._share_waits.append(waiting)
+        if self._pump is None or self._pump.done():
+            self._pump = asyncio.create_task(self._pump_shares(), name="agent-shares")
         try:
-            while not done():
+            await waiting[1]
+        finally:
+            if waiting in self._share_waits:  # given up (the deadline): not woken
+                self._share_waits.remove(waiting)
+                if not self._share_waits and self._peers is not None:
+                    self._peers.wake()  # the pump stops
+
+    async def _pump_shares(self) -> None:
+        """Take the peers' messages in while agents wait for them, and wake those whose
+        shares are in (an error is theirs: each waiting agent's task fails with it)."""
+        assert self._peers is not None
+        try:
+            while self._share_waits:
                 await self._peers.wait()
                 self._take_peers()
-        finally:
-            self._waiting -= 1
+                for done, woken in self._share_waits:
+                    if not woken.done() and done():  # (done: given up, being removed)
+                        woken.set_result(None)
+                self._share_waits = [w for w in self._share_waits if not w[1].done()]
+        except Exception as exc:
+            for _, woken in self._share_waits:
+                if not woken.done():
+                    woken.set_exception(exc)
+            self._share_waits = []
 
     async def _notify(self) -> None:
         async with self._changed:

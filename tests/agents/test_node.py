@@ -54,3 +54,42 @@ async def test_world_leaving_mid_run_stops_the_decoy(run_id: str) -> None:
 def test_a_process_needs_a_decoy() -> None:
     with pytest.raises(BadAssignment):
         AgentProcess(MemoryTransport(MemoryHub()), "r", [], make_agent)
+
+
+async def test_agents_waiting_for_shares_are_woken_each_once_theirs_are_in(run_id: str
+                                                                            ) -> None:
+    """The agents of a process waiting for their peers' shares are each woken when what
+    they wait for is in, whatever the order they began to wait in; one that gives up does
+    not hold the others, and once no agent waits the messages wait unread."""
+    hub = MemoryHub()
+    world, keys = MemoryTransport(hub), Keys(run_id)
+    proc = AgentProcess(MemoryTransport(hub), run_id, [0, 1, 2], make_agent)
+    task = asyncio.ensure_future(proc.serve())
+    await asyncio.sleep(0.01)
+    world.publish(keys.info, _info(run_id))
+    await asyncio.wait_for(proc.set_up.wait(), 5)
+    peers = proc._peers
+    assert peers is not None
+    woken: list[tuple[int, int]] = []
+
+    async def wait_for(k: int) -> None:
+        await proc._wait_for_shares(lambda: peers.received >= k)
+        woken.append((k, peers.received))
+
+    waits = [asyncio.ensure_future(wait_for(k)) for k in (3, 1, 2)]
+    gives_up = asyncio.ensure_future(asyncio.wait_for(proc._wait_for_shares(lambda: False),
+                                                      0.05))
+    await asyncio.sleep(0.01)
+    for _ in range(3):
+        world.publish(keys.state(3), b"not a message")  # counted and dropped
+        await asyncio.sleep(0.02)
+    await asyncio.wait_for(asyncio.gather(*waits), 5)
+    assert woken == [(1, 1), (2, 2), (3, 3)]
+    with pytest.raises(TimeoutError):
+        await gives_up
+    await asyncio.sleep(0.01)
+    assert proc._pump is not None and proc._pump.done()
+    assert proc.stats.rejected["msgpack"] == 3
+    task.cancel()
+    with pytest.raises((asyncio.CancelledError, ExceptionGroup)):
+        await task
