@@ -683,8 +683,9 @@ class AgentProcess:
                     else await self._act_together(me, call))
         self._send(me, obs, decision, box, missing)
         # Saved after the action is sent: a checkpoint never holds an act the world's
-        # record lacks.
-        if self.checkpoints is not None and obs.tick % info.checkpoint_every == 0:
+        # record lacks. Each agent every checkpoint_every ticks, those hosted here in turn
+        # (64 checkpoints synced to disk at one tick took 50-80 ms).
+        if self.checkpoints is not None and (obs.tick + me.id) % info.checkpoint_every == 0:
             self._save(me, obs)
         if (obs.tick + me.id) % 64 == 0:  # the agents hosted here in turn
             box.forget(obs.tick - 64)
