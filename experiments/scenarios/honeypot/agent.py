@@ -149,28 +149,14 @@ class HoneypotDecoy:
         return compiled.resume(self.learner, self.world, state, self._me, saved["regret"],
                             saved["count"], int(saved["t"]))
 
-    def _know(self, obs: Payload, peers: Mapping[int, Heard]) -> _Known:
-        """The team as this decoy knows it: itself as sensed, each peer as last heard (or
-        dead-reckoned); a peer never heard stays at its initial state."""
-        init = self._initial
-        ft, att = init.ft.copy(), init.attacker.copy()
-        heading, gamma, los = init.heading.copy(), init.gamma.copy(), init.los.copy()
-        if peers:
-            ids = list(peers)
-            data = [heard.data for heard in peers.values()]
-            ft[ids] = [d["ft"] for d in data]
-            att[ids] = [d["attacker"] for d in data]
-            heading[ids] = [d["heading"] for d in data]
-            gamma[ids] = [d["gamma"] for d in data]
-            los[ids] = [d["los"] for d in data]
-            if self.learner.peer_estimate == "dead_reckoning":
-                for j, heard in peers.items():
-                    if heard.age > 0:
-                        ft[j], att[j] = self._estimate(j, heard)
-        i = int(self._me[0])
-        ft[i], att[i] = obs["ft"], obs["attacker"]
-        heading[i], gamma[i], los[i] = obs["heading"], obs["gamma"], obs["los"]
-        return _Known(ft, att, heading, gamma, los)
+    def _heard_row(self, j: int, heard: Heard) -> tuple[object, ...]:
+        """Peer ``j``'s FT, attacker, FT heading, attacker heading and line of sight as
+        this decoy knows them from ``heard`` (dead-reckoned when it is old)."""
+        d = heard.data
+        ft, att = d["ft"], d["attacker"]
+        if heard.age > 0 and self.learner.peer_estimate == "dead_reckoning":
+            ft, att = self._estimate(j, heard)
+        return ft, att, d["heading"], d["gamma"], d["los"]
 
     def _estimate(self, j: int, heard: Heard) -> tuple[np.ndarray, np.ndarray]:
         """A peer's FT and attacker ``age`` ticks after it shared them, extrapolated
@@ -195,6 +181,10 @@ class HoneypotDecoy:
                 "position": decoy_position(ft, att, self.world.decoy_offset_m)}
 
 
+#: What a decoy senses of itself, in the order of :class:`_Known`'s fields.
+_SENSED = ("ft", "attacker", "heading", "gamma", "los")
+
+
 class _Known(NamedTuple):
     """Each agent's FT, attacker, FT heading, attacker heading and line of sight, as one
     decoy knows them: arrays indexed by agent (``(N, 2)`` or ``(N,)``)."""
@@ -208,11 +198,35 @@ class _Known(NamedTuple):
 
 def _team_states(decoys: Sequence[HoneypotDecoy], calls: Sequence[Call]) -> dyn.WorldState:
     """The team as each decoy knows it, decoy k's in row k of one batch (the rows the
-    compiled learner takes at once), each field one array of the decoys' arrays."""
-    known = [d._know(call.obs, call.peers) for d, call in zip(decoys, calls, strict=True)]
+    compiled learner takes at once): itself as sensed, each peer as last heard (or
+    dead-reckoned), a peer never heard at its initial state. The decoys of one process
+    mostly hold the same shares (one message handed to each): a share is read once for
+    all that hold it, and only what a decoy knows otherwise is written in its own row."""
+    first, rows = decoys[0], len(decoys)
+    init = first._initial
+    common: dict[int, Heard] = {}
+    for call in calls:
+        for j, heard in call.peers.items():
+            common.setdefault(j, heard)
+    base = [field.copy() for field in init]
+    if common:
+        heard_rows = [first._heard_row(j, heard) for j, heard in common.items()]
+        for field, values in zip(base, zip(*heard_rows, strict=True), strict=True):
+            field[list(common)] = values
+    team = [field[None] if rows == 1 else np.repeat(field[None], rows, axis=0)
+            for field in base]
+    for k, (d, call) in enumerate(zip(decoys, calls, strict=True)):
+        for j, heard in common.items():
+            mine = call.peers.get(j)
+            if mine is None or mine.data is not heard.data or mine.age != heard.age:
+                row = tuple(f[j] for f in init) if mine is None else d._heard_row(j, mine)
+                for field, value in zip(team, row, strict=True):
+                    field[k, j] = value
+        i, obs = int(d._me[0]), call.obs
+        for field, name in zip(team, _SENSED, strict=True):
+            field[k, i] = obs[name]
+    ft, attacker, heading, gamma, los = team
     return dyn.WorldState(
         tick=calls[0].tick, ship=np.array([call.obs["ship"] for call in calls]),
         honeypot=np.array([call.obs["honeypot"] for call in calls]),
-        ft=np.array([k.ft for k in known]), ft_heading=np.array([k.heading for k in known]),
-        attacker=np.array([k.attacker for k in known]),
-        gamma=np.array([k.gamma for k in known]), los=np.array([k.los for k in known]))
+        ft=ft, ft_heading=heading, attacker=attacker, gamma=gamma, los=los)
