@@ -132,7 +132,9 @@ class ZenohTransport:
         :data:`RUN_PRIORITY`); with ``remote_only``, to other sessions only. Not
         ``express``: through a router it lost a message and hung a lock-step tick, in
         every one of three runs measured."""
-        pub = self._publishers.get((key, remote_only)) or self._declare(key, remote_only)
+        pub = self._publishers.get((key, remote_only))
+        if pub is None:
+            pub = self._declare(key, remote_only)
         try:
             pub.put(payload)
         except zenoh.ZError as exc:
@@ -171,23 +173,22 @@ class ZenohTransport:
             sub.push_threadsafe(Delivery(str(sample.key_expr), sample.payload.to_bytes()))
 
         for key_expr in key_exprs:
-            try:
-                self._declared.append(self._session.declare_subscriber(
-                    key_expr, zenoh.handlers.Callback(on_sample, indirect=False)))
-            except zenoh.ZError as exc:
-                raise TransportError(f"cannot subscribe to {key_expr}: {_said(exc)}") from exc
+            self._subscriber(key_expr, zenoh.handlers.Callback(on_sample, indirect=False))
         self._subs.append(sub)
         return sub
 
+    def _subscriber(self, key_expr: str, handler: Any) -> Any:
+        """A subscriber of ``key_expr`` with ``handler``, undeclared at :meth:`close`."""
+        try:
+            subscriber = self._session.declare_subscriber(key_expr, handler)
+        except zenoh.ZError as exc:
+            raise TransportError(f"cannot subscribe to {key_expr}: {_said(exc)}") from exc
+        self._declared.append(subscriber)
+        return subscriber
+
     def _pulled(self, key_exprs: tuple[str, ...], maxsize: int) -> Subscription:
-        rings = []
-        for key_expr in key_exprs:
-            try:
-                rings.append(self._session.declare_subscriber(
-                    key_expr, zenoh.handlers.RingChannel(maxsize)))
-            except zenoh.ZError as exc:
-                raise TransportError(f"cannot subscribe to {key_expr}: {_said(exc)}") from exc
-        self._declared.extend(rings)
+        rings = [self._subscriber(key_expr, zenoh.handlers.RingChannel(maxsize))
+                 for key_expr in key_exprs]
 
         def fetch() -> list[Delivery]:
             return [Delivery(str(sample.key_expr), sample.payload.to_bytes())
