@@ -123,6 +123,9 @@ class _Hosted:
     acted: tuple[int, bytes] | None = None
     joined: bool = True  # its next action is the first of this process
     checkpoint_tick: int = -1  # the tick of the checkpoint it resumed from, until it acts
+    tag: dict[str, Any] = field(default_factory=dict)  # what its messages of this episode carry
+    state_key: str = ""  # where it publishes its shares, and its actions
+    action_key: str = ""
 
 
 class AgentProcess:
@@ -302,7 +305,8 @@ class AgentProcess:
         self.network = NetworkParams.model_validate(msg.network)
         if not self.network.ideal:
             self._adjacency = adjacency(self.network.topology, msg.n_agents, msg.seed)
-        self._hosted = {i: _Hosted(i, self.make_agent(msg, i)) for i in self.ids}
+        self._hosted = {i: _Hosted(i, self.make_agent(msg, i), state_key=self.keys.state(i),
+                                   action_key=self.keys.action(i)) for i in self.ids}
         self.schema = self._hosted[self.ids[0]].agent.schema
         self._in = {name: Blame(msg.scenario, f"Agent.{name}")
                     for name in ("start", "share", "act", "save", "load")}
@@ -510,24 +514,23 @@ class AgentProcess:
             self._receivers_of[src] = out
         return out
 
-    def _share(self, me: _Hosted, obs: Observation, tick: int, data: Payload,
+    def _share(self, me: _Hosted, tick: int, data: Payload,
                relayed: tuple[Relayed, ...]) -> None:
         """Send a hosted agent's share for ``tick`` to the others: over the network to
         other processes, directly to the agents hosted here (the same links and faults
         apply to both). A forecast travels with the action instead (:meth:`_send`)."""
         me.said[tick] = (data, relayed, False)
-        self.t.publish(self.keys.state(me.id), encode(Share(**_tag(me, obs), tick=tick,
-                                                            data=data, relayed=relayed)),
-                       remote_only=True)
-        self._share_here(me, obs, tick, data, relayed, forecast=False)
+        self.t.publish(me.state_key, encode(Share(**me.tag, tick=tick, data=data,
+                                                  relayed=relayed)), remote_only=True)
+        self._share_here(me, tick, data, relayed, forecast=False)
 
-    def _share_here(self, me: _Hosted, obs: Observation, tick: int, data: Payload,
+    def _share_here(self, me: _Hosted, tick: int, data: Payload,
                     relayed: tuple[Relayed, ...], forecast: bool) -> None:
         """Hand a hosted agent's share for ``tick`` (said ahead: ``forecast``) to the
         other agents hosted here."""
         if self._receivers(me.id):
-            share = Share(**_tag(me, obs), tick=tick, data=data,
-                              relayed=relayed, said_ahead=forecast)
+            share = Share(**me.tag, tick=tick, data=data, relayed=relayed,
+                          said_ahead=forecast)
             if self._arrive(share):
                 self._wake_waiters()
 
@@ -741,6 +744,8 @@ class AgentProcess:
         for key in [k for k in self._inboxes if k[0] == me.id and k[1] < obs.episode]:
             del self._inboxes[key]
         me.episode, me.forecast, me.acted = obs.episode, None, None
+        me.tag = {"schema_name": obs.schema_name, "schema_version": obs.schema_version,
+                  "episode": obs.episode, "agent": me.id}
         me.said.clear()
         with self._in["start"]:
             me.agent.start(self._seeds(obs.episode).agents[me.id])
@@ -759,7 +764,7 @@ class AgentProcess:
         box.own_position = data.get(box.position_field)
         told = me.forecast
         if told is None or told[0] != obs.tick or not same(told[1], data):
-            self._share(me, obs, obs.tick, data, box.relayable(obs.tick))
+            self._share(me, obs.tick, data, box.relayable(obs.tick))
 
     def _send(self, me: _Hosted, obs: Observation, decision: Decision, box: Inbox,
               missing: int) -> None:
@@ -767,17 +772,17 @@ class AgentProcess:
         world steps); the agents hosted here get the forecast directly."""
         relayed = box.relayable(obs.tick) if decision.forecast is not None else ()
         action = encode(Action(
-            **_tag(me, obs), tick=obs.tick, data=decision.action,
+            **me.tag, tick=obs.tick, data=decision.action,
             report=decision.report, stale_peers=missing,
             heard=box.used(obs.tick), joined=me.joined, checkpoint_tick=me.checkpoint_tick,
             link_events=box.take_events(obs.tick), forecast=decision.forecast, relayed=relayed))
-        self.t.publish(self.keys.action(me.id), action, remote_only=True)
+        self.t.publish(me.action_key, action, remote_only=True)
         me.acted, me.forecast = (obs.tick, action), None
         me.joined, me.checkpoint_tick = False, -1
         if decision.forecast is not None:
             me.forecast = (obs.tick + 1, decision.forecast)
             me.said[obs.tick + 1] = (decision.forecast, relayed, True)
-            self._share_here(me, obs, obs.tick + 1, decision.forecast, relayed,
+            self._share_here(me, obs.tick + 1, decision.forecast, relayed,
                              forecast=True)
 
     def _save(self, me: _Hosted, obs: Observation) -> None:
@@ -809,8 +814,3 @@ class AgentProcess:
         log.warning("agent %d rejoins from its checkpoint of tick %d", i, tick)
         return tick, state
 
-
-def _tag(me: _Hosted, obs: Observation) -> dict[str, Any]:
-    """The fields every message of ``me`` about ``obs``'s episode carries."""
-    return {"schema_name": obs.schema_name, "schema_version": obs.schema_version,
-            "episode": obs.episode, "agent": me.id}

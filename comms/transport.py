@@ -60,8 +60,8 @@ class Subscription:
         self._loop = loop
         self._items: deque[Delivery] = deque()
         self._maxsize = maxsize
-        self._arrived = asyncio.Event()
-        self._armed = False  # a reader waits: the delivery that makes _want sets _arrived
+        self._waiter: asyncio.Future[None] | None = None  # the reader's, while it waits
+        self._armed = False  # a reader waits: the delivery that makes _want wakes it
         self._want = 1
         self._taken = 0  # deliveries taken by the reader
         self._wakes = 0  # wakes waiting
@@ -77,12 +77,19 @@ class Subscription:
         """Hand ``item`` over from any thread (a no-op once closed)."""
         if self._append(item):
             with contextlib.suppress(RuntimeError):  # the loop is closing
-                self._loop.call_soon_threadsafe(self._arrived.set)
+                self._loop.call_soon_threadsafe(self._wake_reader)
 
     def push(self, item: Delivery) -> None:
         """Hand ``item`` over from the event loop's thread."""
         if self._append(item):
-            self._arrived.set()
+            self._wake_reader()
+
+    def _wake_reader(self) -> None:
+        """Wake the reader if it waits (on the event loop's thread; a reader woken for
+        nothing looks again and waits on)."""
+        waiter = self._waiter
+        if waiter is not None and not waiter.done():
+            waiter.set_result(None)
 
     def _append(self, item: Delivery) -> bool:
         """Queue ``item`` (or count a drop); whether the waiting reader is to be woken."""
@@ -103,19 +110,31 @@ class Subscription:
             self._items.append(WAKE)  # past the bound: a wake is never dropped
             self._wakes += 1
             self._armed = False
-            self._arrived.set()
+            self._wake_reader()
 
     async def wait(self, at_least: int = 1) -> None:
         """Return once ``at_least`` deliveries are waiting, or a :meth:`wake`: a reader that
         needs several (a lock-step tick's actions) is woken once for all of them."""
         while len(self._items) < at_least and not self._wakes:
-            self._arrived.clear()
             self._want = at_least
             self._armed = True  # armed before looking again: a delivery in between is seen
             if len(self._items) >= at_least:
                 break
-            await self._arrived.wait()
+            await self._sleep()
         self._armed = False
+
+    async def _sleep(self, timeout_s: float | None = None) -> None:
+        """Wait for :meth:`_wake_reader` (a future of its own, not an :class:`asyncio.Event`:
+        a wait a tick, the cheaper), or ``timeout_s``."""
+        self._waiter = waiter = self._loop.create_future()
+        timer = None if timeout_s is None else self._loop.call_later(timeout_s,
+                                                                     self._wake_reader)
+        try:
+            await waiter
+        finally:
+            self._waiter = None
+            if timer is not None:
+                timer.cancel()
 
     async def get(self) -> Delivery:
         """The next delivery (or :data:`WAKE`)."""
@@ -177,10 +196,7 @@ class Pulled(Subscription):
             self._pull()
             if len(self._items) >= at_least or self._wakes:
                 return
-            self._arrived.clear()
-            with contextlib.suppress(TimeoutError):
-                async with asyncio.timeout(pause):
-                    await self._arrived.wait()  # set by a wake
+            await self._sleep(pause)  # or woken by a wake
             pause = min(2 * pause, PULL_MOST_S)
 
     def get_nowait(self) -> Delivery | None:

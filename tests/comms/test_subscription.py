@@ -21,6 +21,9 @@ class _CountingLoop:
         self.scheduled += 1
         return self.loop.call_soon_threadsafe(*args)  # type: ignore[arg-type]
 
+    def create_future(self) -> asyncio.Future[None]:
+        return self.loop.create_future()
+
 
 def _push(sub: Subscription, n: int) -> None:
     for i in range(n):
