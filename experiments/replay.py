@@ -41,6 +41,7 @@ from world.recorder import (
     decision_columns,
     output_cells,
     output_columns,
+    snapshot,
 )
 
 
@@ -234,7 +235,7 @@ class Replay:
             acts[i] = self._act(ep, tick, i, d, obs[i])
         self.actions += len(rows)
         self.on_time += sum(a is not None for a in acts)
-        self.trace.write_tick(ep.index, tick, self.world.record(), acts,
+        self.trace.write_tick(ep.index, tick, snapshot(self.world.record()), acts,
                               [a is None for a in acts])
         if self.world.done():
             return True

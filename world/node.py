@@ -18,8 +18,6 @@ from collections.abc import Hashable
 from dataclasses import dataclass, field
 from typing import Any
 
-import numpy as np
-
 from comms.codec import decode, encode
 from comms.errors import (
     Blame,
@@ -56,7 +54,7 @@ from comms.transport import (
     rss_mib,
 )
 from world.protocol import World
-from world.recorder import TraceWriter
+from world.recorder import TraceWriter, snapshot
 
 log = logging.getLogger(__name__)
 
@@ -584,7 +582,7 @@ class WorldNode:
         if self.trace is None:
             return None
         with self._in["record"]:
-            record = {k: np.array(v) for k, v in self.world.record().items()}
+            record = snapshot(self.world.record())
         return episode, tick, record, [got.get(i) for i in range(self.n_agents)], late
 
     def _write(self, recorded: _Recorded | None) -> None:

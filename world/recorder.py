@@ -20,7 +20,7 @@ import io
 import os
 import re
 import time
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import IO, Any
 
@@ -95,6 +95,12 @@ def decision_row(action: Action, on_time: bool, cells: list[str], n_agents: int)
             str(action.stale_peers), *cells, *heard, *forecast]
 
 
+def snapshot(record: Mapping[str, Any]) -> dict[str, NDArray[np.generic]]:
+    """A world's record of a tick, its columns copied (a world may step its arrays in
+    place, and the trace writes the tick later)."""
+    return {k: np.array(v) for k, v in record.items()}
+
+
 #: What makes a CSV cell need quoting (the ``csv`` module's minimal quoting).
 _QUOTED = re.compile(r'[,"\r\n]')
 
@@ -159,15 +165,22 @@ def _texts(column: NDArray[np.generic]) -> list[str]:
     return [cell(v) for v in values.tolist()]
 
 
-#: How often, at most, the records are flushed to the files (seconds): a tick's rows
-#: are written at once, and flushed with the first tick that comes this long after the
-#: last flush (every tick of a real-time run at speed-up 1; a lock-step run's rows in
-#: blocks of a few dozen ticks, not two writes a tick).
+#: How often, at most, the records are written to the files (seconds): the ticks wait,
+#: as the world gave them, until the first tick that comes this long after the last
+#: flush, and are then made text, written and flushed together (every tick of a real-time
+#: run at speed-up 1; a lock-step run's in blocks of a few dozen ticks: made text in one
+#: go, the formatting runs warm, not once a tick between the world's other work).
 FLUSH_EVERY_S = 0.05
+
+#: What waits to be written: a tick (as :meth:`TraceWriter.write_tick` takes it), or an
+#: action that missed its tick.
+_Waiting = tuple[int, int, dict[str, NDArray[np.generic]], Sequence[Action | None],
+                 Sequence[bool]] | Action
 
 
 class TraceWriter:
-    """Appends rows to ``trace.csv``, flushed every :data:`FLUSH_EVERY_S` at most.
+    """Appends rows to ``trace.csv``, written and flushed every :data:`FLUSH_EVERY_S` at
+    most.
 
     A run that is killed leaves every tick written up to the last flush before the kill
     readable; the file is only ever appended to, and a partial last line is dropped when
@@ -185,7 +198,7 @@ class TraceWriter:
         header = trace_columns(schema, n_agents)  # refused before a file is opened
         self._fh: IO[str] | None = path.open("w", encoding="utf-8", newline="")
         csv.writer(self._fh, lineterminator="\n").writerow(header)
-        self.rows = 0
+        self._waiting: list[_Waiting] = []  # in the order given, until the next flush
         self._flush_at = 0.0  # time.monotonic() of the next flush
         self._blank_ages = [""] * n_agents
         # Whether a cell may need quoting: only a scenario's text fields can.
@@ -211,11 +224,10 @@ class TraceWriter:
             decision_columns(self.schema, self.n_agents))
 
     def write_late(self, action: Action) -> None:
-        """An action that missed its tick (once, however often it arrives; flushed with
+        """An action that missed its tick (once, however often it arrives; written with
         the next tick)."""
-        row = self._decision(action, False, output_cells(self.schema, action))
-        if row is not None and self._decisions_fh is not None:
-            self._decisions_fh.write(_lines([row], self._texts))
+        if self._decisions_fh is not None:
+            self._waiting.append(action)
 
     def _decision(self, action: Action, on_time: bool, cells: list[str]) -> list[str] | None:
         """``action``'s row of ``decisions.csv``, or None when its decisions are not
@@ -232,7 +244,8 @@ class TraceWriter:
 
     def write_tick(self, episode: int, tick: int, record: dict[str, NDArray[np.generic]],
                    actions: Sequence[Action | None], late: Sequence[bool]) -> None:
-        """Write one tick, one row per agent (and its decisions), each file at once.
+        """One tick, one row per agent (and its decisions), written with the ticks before
+        it at the next flush (:data:`FLUSH_EVERY_S`). What it is given must not change.
 
         Args:
             episode: the episode number.
@@ -243,11 +256,40 @@ class TraceWriter:
         """
         if self._fh is None:
             raise ValueError(f"{self.path}: trace already closed")
+        self._waiting.append((episode, tick, record, actions, late))
+        now = time.monotonic()
+        if now >= self._flush_at:
+            self._flush_at = now + FLUSH_EVERY_S
+            self._write_waiting()
+            for fh in (self._fh, self._links_fh, self._decisions_fh):
+                if fh is not None:
+                    fh.flush()
+
+    def _write_waiting(self) -> None:
+        """Write what waits, in order, each file at once."""
+        rows: list[list[str]] = []
+        decisions: list[list[str]] = []
+        for item in self._waiting:
+            if isinstance(item, Action):
+                row = self._decision(item, False, output_cells(self.schema, item))
+                if row is not None:
+                    decisions.append(row)
+            else:
+                self._tick_rows(*item, rows, decisions)
+        self._waiting = []
+        if rows and self._fh is not None:
+            self._fh.write(_lines(rows, self._texts))
+        if decisions and self._decisions_fh is not None:
+            self._decisions_fh.write(_lines(decisions, self._texts))
+
+    def _tick_rows(self, episode: int, tick: int, record: dict[str, NDArray[np.generic]],
+                   actions: Sequence[Action | None], late: Sequence[bool],
+                   rows: list[list[str]], decisions: list[list[str]]) -> None:
+        """Add a tick's rows of the trace and of ``decisions.csv``; log its link events."""
         if tick == 0:  # an action is never more than an episode late
             self._decided = {e: d for e, d in self._decided.items() if e >= episode - 1}
         columns = [_texts(record[k]) for k in self.schema.record]
         head = [str(episode), str(tick), repr(round(tick * self.dt_s, 10))]  # as series.csv
-        rows, decisions = [], []
         for i, act in enumerate(actions):
             row = [*head, str(i), *[column[i] for column in columns], "1" if late[i] else "0"]
             if act is None:
@@ -264,19 +306,11 @@ class TraceWriter:
             if act.link_events and self._links is not None:
                 self._links.writerows((episode, tick, src, i, msg_tick, reason, delay)
                                       for msg_tick, src, reason, delay in act.link_events)
-        self._fh.write(_lines(rows, self._texts))
-        self.rows += len(actions)
-        if decisions and self._decisions_fh is not None:
-            self._decisions_fh.write(_lines(decisions, self._texts))
-        now = time.monotonic()
-        if now >= self._flush_at:
-            self._flush_at = now + FLUSH_EVERY_S
-            for fh in (self._fh, self._links_fh, self._decisions_fh):
-                if fh is not None:
-                    fh.flush()
 
     def close(self) -> None:
-        """Flush to disk and close."""
+        """Write what waits, flush to disk and close."""
+        if self._fh is not None:
+            self._write_waiting()
         for fh in (self._fh, self._links_fh, self._decisions_fh):
             if fh is not None:
                 fh.flush()
