@@ -140,8 +140,10 @@ class AgentProcess:
             rejoin (None: no checkpoints).
 
     Attributes:
-        set_up: set once the run's configuration came and the hosted agents are made:
-            what the setup made lives as long as the run.
+        set_up: set once the run's configuration came and the hosted agents are made.
+        warm: set once every hosted agent has acted once: what the set-up and the first
+            tick made (the agents, and whatever they compile or load as they start) lives
+            as long as the run.
     """
 
     def __init__(self, transport: Transport, run: str, ids: Sequence[int],
@@ -174,6 +176,8 @@ class AgentProcess:
         self._cpu_mark = process_cpu_s()
         self._present: set[int] = set()
         self.set_up = asyncio.Event()
+        self.warm = asyncio.Event()
+        self._acted: set[int] = set()  # hosted agents that have acted, until all have
         self._acting: list[tuple[Agent, Call, asyncio.Future[Decision]]] = []
         self._between: set[int] = set()  # hosted agents waiting for their next observation
         self._obs: dict[int, Subscription] = {}  # each hosted agent's observations
@@ -778,6 +782,10 @@ class AgentProcess:
             link_events=box.take_events(obs.tick), forecast=decision.forecast, relayed=relayed))
         self.t.publish(me.action_key, action, remote_only=True)
         me.acted, me.forecast = (obs.tick, action), None
+        if not self.warm.is_set():
+            self._acted.add(me.id)
+            if len(self._acted) == len(self.ids):
+                self.warm.set()
         me.joined, me.checkpoint_tick = False, -1
         if decision.forecast is not None:
             me.forecast = (obs.tick + 1, decision.forecast)

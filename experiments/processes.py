@@ -199,15 +199,26 @@ def _params(info: Info) -> tuple[BaseModel, BaseModel]:
     return _read[1]
 
 
-async def frozen_once_set_up(set_up: asyncio.Event, serving: Awaitable[T]) -> T:
-    """Await ``serving``; once ``set_up`` is set, freeze what this process made so far out
-    of the garbage collector's sight (it lives for the whole run: a full collection then
-    never pauses a tick for long). For a process's entry point only: the freeze is the
-    whole process's."""
+#: The garbage collector's thresholds in a run's processes once they are warm: young
+#: objects are looked at every 50 000 allocations, not every 700 (Python's default), and
+#: the older generations as rarely in proportion. A tick makes thousands of objects that
+#: their references free; those the collector looked at each time cost a process of 64
+#: decoys 3.5 ms a tick (11 full collections in 200 ticks, measured).
+GC_THRESHOLDS = (50_000, 20, 100)
+
+
+async def frozen_once_warm(warm: asyncio.Event, serving: Awaitable[T]) -> T:
+    """Await ``serving``; once ``warm`` is set (the first tick played), freeze what this
+    process made so far out of the garbage collector's sight, and collect at
+    :data:`GC_THRESHOLDS`. What is frozen lives for the whole run (the modules, and the
+    kernels that agents load as they start, at their first tick): a full collection then
+    walks only what the run made since. For a process's entry point only: the freeze and
+    the thresholds are the whole process's."""
 
     async def freeze() -> None:
-        await set_up.wait()
+        await warm.wait()
         gc.freeze()
+        gc.set_threshold(*GC_THRESHOLDS)
 
     freezer = asyncio.ensure_future(freeze())
     try:
@@ -233,7 +244,7 @@ async def world_process(
     try:
         async with ZenohTransport.open(session) as transport:
             node = world_node(cfg, run, transport, out)
-            report = await frozen_once_set_up(node.set_up, node.serve())
+            report = await frozen_once_warm(node.warm, node.serve())
             status = "complete" if report.complete else "incomplete"
     except (asyncio.CancelledError, KeyboardInterrupt):
         status = "interrupted"
@@ -257,7 +268,7 @@ async def agent_process(run: str, ids: Sequence[int], session: SessionConfig,
     """``decoynet agent``: host agents ``ids`` until the world shuts the run down."""
     async with ZenohTransport.open(session) as transport:
         agents = AgentProcess(transport, run, ids, make_agent, checkpoint_dir)
-        stats = await frozen_once_set_up(agents.set_up, agents.serve())
+        stats = await frozen_once_warm(agents.warm, agents.serve())
     return {"rejected": dict(stats.rejected), "stale_peer_ticks": stats.stale_peer_ticks,
             "episodes": stats.episodes, "acts_together": dict(stats.acts_together)}
 

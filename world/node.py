@@ -196,8 +196,10 @@ class WorldNode:
         trace: where each tick is recorded (None: nowhere).
 
     Attributes:
-        set_up: set once every agent is ready, before the first episode: what the setup
-            made lives as long as the run.
+        set_up: set once every agent is ready, before the first episode.
+        warm: set once the first tick is played: what the set-up and that tick made (the
+            world, and whatever it compiles or loads as it starts) lives as long as the
+            run.
     """
 
     def __init__(self, transport: Transport, world: World, info: Info,
@@ -223,6 +225,7 @@ class WorldNode:
         self._refusal_news = False  # a reason of refusal not yet said in a progress
         self._all_left = asyncio.Event()
         self.set_up = asyncio.Event()
+        self.warm = asyncio.Event()
         self._someone_back = asyncio.Event()
         self._link_report = asyncio.Event()
         self._reported: dict[int, set[int]] = {}
@@ -554,6 +557,7 @@ class WorldNode:
                 rep.late_actions += sum(late)
                 recorded = self._record(episode, tick, got, late)
                 rep.ticks = tick + 1  # ticks played, the first being tick 0
+                self.warm.set()
                 with self._in["done"]:
                     over = w.done()
                 if not over:
