@@ -56,8 +56,10 @@ class Inbox:
     # shares kept for a later tick (a forecast said ahead), in the order they were kept.
     fresh: dict[int, Kept] = field(default_factory=dict)
     ahead: list[Kept] = field(default_factory=list)
-    arrived: set[tuple[int, int]] = field(default_factory=set)
-    seen: dict[tuple[int, int], Payload] = field(default_factory=dict)  # off the network
+    # By tick, the senders of the messages that arrived, and the data of the last message
+    # of each off the network (by tick: forgetting a tick is one deletion).
+    arrived_at: dict[int, set[int]] = field(default_factory=dict)
+    seen: dict[int, dict[int, Payload]] = field(default_factory=dict)
     pending: list[tuple[int, Share]] = field(default_factory=list)
     counts: dict[int, LinkCount] = field(default_factory=dict)
     # By tick, the (src, verdict) of messages for a tick this agent has not reached.
@@ -98,13 +100,21 @@ class Inbox:
         counts never depend on how late in an episode's last tick a message arrived. In
         real time a latency runs from the message's receipt, however late it is taken in.
         """
-        src = msg.agent
-        before = self.seen.get((src, msg.tick))
+        src, tick = msg.agent, msg.tick
+        seen = self.seen.get(tick)
+        if seen is None:
+            seen = self.seen[tick] = {}
+        before = seen.get(src)
         if before is not None and same(before, msg.data):
             return False  # sent again on request: the links saw it once
-        self.seen[(src, msg.tick)] = msg.data
-        if self.impairment is None:
-            self._tally(msg.tick, src, None)
+        seen[src] = msg.data
+        if self.impairment is None:  # delivered as sent, counted once its tick is reached
+            if tick > self.tick:
+                self._tally(tick, src, None)
+            else:
+                count = self._count(src)
+                count.sent += 1
+                count.delivered += 1
             return self._deliver(msg, count=False)
         if not self.impairment.adj[src, self.me]:
             return False
@@ -165,7 +175,10 @@ class Inbox:
     def _deliver(self, msg: Share, count: bool = True) -> bool:
         if count:
             self._count(msg.agent).delivered += 1
-        self.arrived.add((msg.agent, msg.tick))
+        arrived = self.arrived_at.get(msg.tick)
+        if arrived is None:
+            arrived = self.arrived_at[msg.tick] = set()
+        arrived.add(msg.agent)
         self._keep(msg)
         if self.relay:
             for peer in msg.relayed:
@@ -209,13 +222,21 @@ class Inbox:
         self.tick = tick
         for reached in [t for t in self.untallied if t <= tick]:
             for src, verdict in self.untallied.pop(reached):
-                self._tally(reached, src, verdict)
+                if verdict is None:  # the ideal network (as _tally counts it)
+                    count = self._count(src)
+                    count.sent += 1
+                    count.delivered += 1
+                else:
+                    self._tally(reached, src, verdict)
         if self.ahead:  # the shares said ahead for the ticks reached
             now = [k for k in self.ahead if k.tick <= tick]
             if now:
                 self.ahead = [k for k in self.ahead if k.tick > tick]
+                fresh = self.fresh
                 for k in now:  # the freshest wins whatever the order; of a tick, the last
-                    self._freshen(k)
+                    known = fresh.get(k.agent)  # (as _freshen)
+                    if known is None or known.tick <= k.tick:
+                        fresh[k.agent] = k
                 self._version += 1
         if self.pending:
             due = [m for at, m in self.pending if at <= tick]
@@ -239,9 +260,15 @@ class Inbox:
 
     def missing(self, tick: int, expected: set[tuple[int, int]]) -> int:
         """How many expected messages have not arrived."""
-        if self.ranged:
-            expected = {e for e in expected if e[1] < tick}  # range is decided on arrival
-        return len(expected - self.arrived)
+        arrived, none = self.arrived_at, frozenset[int]()
+        return sum(1 for src, seq in expected
+                   if src not in arrived.get(seq, none)
+                   and not (self.ranged and seq >= tick))  # range is decided on arrival
+
+    @property
+    def arrived(self) -> set[tuple[int, int]]:
+        """The (src, tick) of every message that arrived (and is not forgotten)."""
+        return {(src, t) for t, srcs in self.arrived_at.items() for src in srcs}
 
     def heard(self, tick: int) -> dict[int, Heard]:
         """Each peer's freshest share for a tick no later than ``tick``, with its age."""
@@ -287,8 +314,9 @@ class Inbox:
         """Drop bookkeeping older than tick ``before`` (each agent's freshest share stays)."""
         if self.impairment is not None:
             self.impairment.forget(before)
-        self.arrived = {a for a in self.arrived if a[1] >= before}
-        self.seen = {a: d for a, d in self.seen.items() if a[1] >= before}
+        for book in (self.arrived_at, self.seen):
+            for tick in [t for t in book if t < before]:
+                del book[tick]
 
 
 def _tick_of(kept: Kept) -> int:
