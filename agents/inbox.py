@@ -26,6 +26,8 @@ from comms.payload import Payload, same
 from comms.topology import in_range
 
 Kept = Share | Relayed
+#: The messages an agent expects at a tick: by the tick they are for (seq), their senders.
+Expected = dict[int, set[int]]
 
 
 @dataclass
@@ -244,26 +246,25 @@ class Inbox:
             for msg in sorted(due, key=_tick_of):
                 self._deliver(msg)
 
-    def expected(self, tick: int, present: set[int]) -> set[tuple[int, int]]:
-        """The (src, seq) messages the links deliver at ``tick`` from the agents
-        ``present`` (lock-step)."""
+    def expected(self, tick: int, present: set[int]) -> Expected:
+        """The messages the links deliver at ``tick`` from the agents ``present``
+        (lock-step): the senders of each message tick (seq)."""
         if self.impairment is None:
-            return {(j, tick) for j in self.senders if j in present}
-        out: set[tuple[int, int]] = set()
+            return {tick: present.intersection(self.senders)}
+        out: Expected = {}
         horizon = self.impairment.max_delay_ticks()
         for src in (j for j in self.senders if j in present):
             for seq in range(max(0, tick - horizon), tick + 1):
                 v = self.impairment.decide(src, self.me, seq)
                 if v.deliver and seq + v.delay_ticks == tick:
-                    out.add((src, seq))
+                    out.setdefault(seq, set()).add(src)
         return out
 
-    def missing(self, tick: int, expected: set[tuple[int, int]]) -> int:
+    def missing(self, tick: int, expected: Expected) -> int:
         """How many expected messages have not arrived."""
         arrived, none = self.arrived_at, frozenset[int]()
-        return sum(1 for src, seq in expected
-                   if src not in arrived.get(seq, none)
-                   and not (self.ranged and seq >= tick))  # range is decided on arrival
+        return sum(len(srcs - arrived.get(seq, none)) for seq, srcs in expected.items()
+                   if not (self.ranged and seq >= tick))  # range is decided on arrival
 
     @property
     def arrived(self) -> set[tuple[int, int]]:

@@ -34,7 +34,7 @@ from typing import Any
 import numpy as np
 
 from agents.checkpoints import Checkpoints
-from agents.inbox import Inbox
+from agents.inbox import Expected, Inbox
 from agents.protocol import Agent, Call, Decision, act_together
 from agents.seeding import RunSeeds, run_seeds
 from comms.codec import decode, encode
@@ -162,6 +162,7 @@ class AgentProcess:
         self._hosted: dict[int, _Hosted] = {}
         self._adjacency: tuple[Adjacency, dict[tuple[int, int], dict[str, object]]] | None = None
         self._inboxes: dict[tuple[int, int], Inbox] = {}
+        self._receiving: dict[tuple[int, int], list[Inbox]] = {}  # see _boxes_of
         self._links: dict[int, UnreliableLinks] = {}  # by episode
         self._receivers_of: dict[int, list[int]] = {}  # by sender (see _receivers)
         self._episode_seeds: tuple[int, RunSeeds] | None = None
@@ -458,6 +459,7 @@ class AgentProcess:
         self._sent = (self.t.published, self.t.published_bytes, received)
         cpu, rss = process_cpu_s(), rss_mib()
         cpu_s, self._cpu_mark = cpu - self._cpu_mark, cpu
+        self._receiving = {k: v for k, v in self._receiving.items() if k[1] != episode}
         for i in self.ids:
             box = self._inboxes.pop((i, episode), None)
             rows = () if box is None else tuple(
@@ -500,13 +502,21 @@ class AgentProcess:
         """A share from agent ``msg.agent``, received ``waited_ms`` ago, reaches the agents
         this process hosts; whether any of them got it now."""
         delivered = False
-        for i in self._receivers(msg.agent):
-            box = self._inbox(i, msg.episode)
+        for box in self._boxes_of(msg.agent, msg.episode):
             if msg.tick > box.tick + 2:  # no agent is more than a tick ahead
                 self.stats.rejected["future_tick"] += 1
                 continue
             delivered |= box.arrive(msg, waited_ms)
         return delivered
+
+    def _boxes_of(self, src: int, episode: int) -> list[Inbox]:
+        """The inboxes in ``episode`` of the agents hosted here that hear ``src`` (listed
+        once per sender and episode: every share of a tick goes to each)."""
+        boxes = self._receiving.get((src, episode))
+        if boxes is None:
+            boxes = [self._inbox(i, episode) for i in self._receivers(src)]
+            self._receiving[(src, episode)] = boxes
+        return boxes
 
     def _receivers(self, src: int) -> list[int]:
         """The agents hosted here at the end of a link from ``src`` (every one but ``src``
@@ -594,13 +604,13 @@ class AgentProcess:
                 log.warning("agents %s of run %s wait for agents %s to join", self.ids,
                             self.keys.run, missing)
 
-    def _missing(self, box: Inbox, tick: int) -> tuple[int, set[tuple[int, int]]]:
+    def _missing(self, box: Inbox, tick: int) -> tuple[int, Expected]:
         """How many of the shares the links deliver at ``tick`` are missing, of those
         expected (only from agents present: a dead one is not waited for)."""
         expected = box.expected(tick, self._present)
         return box.missing(tick, expected), expected
 
-    async def _wait_peers(self, box: Inbox, tick: int, expected: set[tuple[int, int]]) -> int:
+    async def _wait_peers(self, box: Inbox, tick: int, expected: Expected) -> int:
         """Wait for the ``expected`` shares the links deliver at ``tick``; return how many
         are missing."""
         info = self._run_info()
@@ -681,7 +691,7 @@ class AgentProcess:
         # Just (re)joined mid-episode: what the others sent before now never reached this
         # agent. At an episode's first tick they all share after this agent subscribed.
         waits = info.n_agents > 1 and (not fresh or obs.tick == 0)
-        missing, expected = self._missing(box, obs.tick) if waits else (0, set())
+        missing, expected = self._missing(box, obs.tick) if waits else (0, {})
         if missing:
             missing = await self._wait_peers(box, obs.tick, expected)
         self.stats.stale_peer_ticks += missing > 0
@@ -747,6 +757,7 @@ class AgentProcess:
         episode late."""
         for key in [k for k in self._inboxes if k[0] == me.id and k[1] < obs.episode]:
             del self._inboxes[key]
+        self._receiving = {k: v for k, v in self._receiving.items() if k[1] >= obs.episode}
         me.episode, me.forecast, me.acted = obs.episode, None, None
         me.tag = {"schema_name": obs.schema_name, "schema_version": obs.schema_version,
                   "episode": obs.episode, "agent": me.id}
