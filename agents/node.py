@@ -33,6 +33,7 @@ from typing import Any
 
 import numpy as np
 
+from agents.board import Board, BoardInbox
 from agents.checkpoints import Checkpoints
 from agents.inbox import Expected, Inbox
 from agents.protocol import Agent, Call, Decision, act_together
@@ -79,6 +80,9 @@ log = logging.getLogger(__name__)
 
 #: Makes agent ``i`` of the run that ``Info`` describes (the scenario's plug-in).
 AgentMaker = Callable[[Info, int], Agent]
+#: What a hosted agent hears through: an inbox of its own, or its view of the board its
+#: process keeps for all of them (the ideal network, see :mod:`agents.board`).
+Hearing = Inbox | BoardInbox
 
 
 class WorldGone(DecoynetError, RuntimeError):
@@ -164,6 +168,7 @@ class AgentProcess:
         self._inboxes: dict[tuple[int, int], Inbox] = {}
         self._receiving: dict[tuple[int, int], list[Inbox]] = {}  # see _boxes_of
         self._links: dict[int, UnreliableLinks] = {}  # by episode
+        self._boards: dict[int, Board] | None = None  # by episode, where they serve
         self._receivers_of: dict[int, list[int]] = {}  # by sender (see _receivers)
         self._episode_seeds: tuple[int, RunSeeds] | None = None
         self._changed = asyncio.Condition()
@@ -322,6 +327,8 @@ class AgentProcess:
         # (a subscription each), they are handed over as they come.
         pulled = not msg.realtime and keys == [self.keys.states, self.keys.actions]
         self._peers = self.t.subscribe(*keys, pulled=pulled)
+        if self._adjacency is None and not self.network.relay and len(self.ids) > 1:
+            self._boards = {}  # the hosted agents hear the same: see agents.board
         for i in self.ids:  # declared before the first tick, which would wait for them
             self.t.advertise(self.keys.state(i), remote_only=True)
             self.t.advertise(self.keys.action(i), remote_only=True)
@@ -339,7 +346,24 @@ class AgentProcess:
                         for key in (self.keys.state(j), self.keys.action(j))]
         return [self.keys.states, self.keys.actions]
 
-    def _inbox(self, i: int, episode: int) -> Inbox:
+    def _inbox(self, i: int, episode: int) -> Hearing:
+        """What agent ``i`` hears through in ``episode``."""
+        if self._boards is not None:
+            return self._board(episode).views[i]
+        return self._own_inbox(i, episode)
+
+    def _board(self, episode: int) -> Board:
+        """The board of ``episode`` (those of the episodes before the last dropped)."""
+        assert self._boards is not None
+        board = self._boards.get(episode)
+        if board is None:
+            board = Board(self._run_info().n_agents, self.ids)
+            self._boards = {e: b for e, b in self._boards.items() if e >= episode - 1}
+            self._boards[episode] = board
+        return board
+
+    def _own_inbox(self, i: int, episode: int) -> Inbox:
+        """Agent ``i``'s inbox of its own in ``episode``."""
         box = self._inboxes.get((i, episode))
         if box is None:
             info = self._run_info()
@@ -460,10 +484,12 @@ class AgentProcess:
         cpu, rss = process_cpu_s(), rss_mib()
         cpu_s, self._cpu_mark = cpu - self._cpu_mark, cpu
         self._receiving = {k: v for k, v in self._receiving.items() if k[1] != episode}
+        board = None if self._boards is None else self._boards.get(episode)
         for i in self.ids:
             box = self._inboxes.pop((i, episode), None)
-            rows = () if box is None else tuple(
-                c.row(src) for src, c in sorted(box.counts.items()))
+            counts = (board.views[i].counts if board is not None
+                      else {} if box is None else box.counts)
+            rows = tuple(c.row(src) for src, c in sorted(counts.items()))
             self.t.publish(self.keys.link_report(i), encode(LinkReport(
                 episode=episode, agent=i, rows=rows, rejected=dict(rejected),
                 published=sent, published_bytes=sent_bytes, received=heard,
@@ -501,6 +527,12 @@ class AgentProcess:
     def _arrive(self, msg: Share, waited_ms: float = 0.0) -> bool:
         """A share from agent ``msg.agent``, received ``waited_ms`` ago, reaches the agents
         this process hosts; whether any of them got it now."""
+        if self._boards is not None:
+            board = self._board(msg.episode)
+            if board.ahead_of_all(msg.tick):  # no agent is more than a tick ahead
+                self.stats.rejected["future_tick"] += len(self._receivers(msg.agent))
+                return False
+            return board.arrive(msg)
         delivered = False
         for box in self._boxes_of(msg.agent, msg.episode):
             if msg.tick > box.tick + 2:  # no agent is more than a tick ahead
@@ -514,7 +546,7 @@ class AgentProcess:
         once per sender and episode: every share of a tick goes to each)."""
         boxes = self._receiving.get((src, episode))
         if boxes is None:
-            boxes = [self._inbox(i, episode) for i in self._receivers(src)]
+            boxes = [self._own_inbox(i, episode) for i in self._receivers(src)]
             self._receiving[(src, episode)] = boxes
         return boxes
 
@@ -604,13 +636,13 @@ class AgentProcess:
                 log.warning("agents %s of run %s wait for agents %s to join", self.ids,
                             self.keys.run, missing)
 
-    def _missing(self, box: Inbox, tick: int) -> tuple[int, Expected]:
+    def _missing(self, box: Hearing, tick: int) -> tuple[int, Expected]:
         """How many of the shares the links deliver at ``tick`` are missing, of those
         expected (only from agents present: a dead one is not waited for)."""
         expected = box.expected(tick, self._present)
         return box.missing(tick, expected), expected
 
-    async def _wait_peers(self, box: Inbox, tick: int, expected: Expected) -> int:
+    async def _wait_peers(self, box: Hearing, tick: int, expected: Expected) -> int:
         """Wait for the ``expected`` shares the links deliver at ``tick``; return how many
         are missing."""
         info = self._run_info()
@@ -772,7 +804,7 @@ class AgentProcess:
                 with self._in["load"]:
                     me.agent.load(state)
 
-    def _share_sensed(self, me: _Hosted, obs: Observation, box: Inbox) -> None:
+    def _share_sensed(self, me: _Hosted, obs: Observation, box: Hearing) -> None:
         """Share what ``me`` senses at this tick, unless its forecast already said it."""
         with self._in["share"]:
             data = me.agent.share(obs.tick, obs.data)
@@ -781,7 +813,7 @@ class AgentProcess:
         if told is None or told[0] != obs.tick or not same(told[1], data):
             self._share(me, obs.tick, data, box.relayable(obs.tick))
 
-    def _send(self, me: _Hosted, obs: Observation, decision: Decision, box: Inbox,
+    def _send(self, me: _Hosted, obs: Observation, decision: Decision, box: Hearing,
               missing: int) -> None:
         """The action to the world, with the forecast for the peers (they have it while the
         world steps); the agents hosted here get the forecast directly."""
