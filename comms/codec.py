@@ -10,7 +10,7 @@ import msgspec
 
 from comms.errors import MalformedMessage
 from comms.messages import KINDS, SCHEMA_VERSION, Action, Message, Share, Tagged
-from comms.payload import from_wire, numpy_to_wire
+from comms.payload import arrays_from_wire, from_wire, numpy_to_wire
 
 #: Payloads larger than this are refused before decoding.
 MAX_PAYLOAD_BYTES = 1 << 20
@@ -63,17 +63,18 @@ def decode(payload: bytes, key: str = "") -> Message:
 
 
 def _payloads_from_wire(message: Tagged) -> None:
-    """The payloads of a decoded message checked, their arrays made NumPy arrays, in place
-    (:func:`~comms.payload.from_wire`); raises ValueError."""
-    from_wire(message.data, in_place=True)
+    """The arrays of a decoded message's payloads checked and made NumPy arrays, in place
+    (:func:`~comms.payload.arrays_from_wire`; the rest of each payload the decoder
+    checked); raises ValueError."""
+    arrays_from_wire(message.data)
     if isinstance(message, Action):
         if message.report:
-            from_wire(message.report, in_place=True)
+            arrays_from_wire(message.report)
         if message.forecast is not None:
-            from_wire(message.forecast, in_place=True)
+            arrays_from_wire(message.forecast)
     if isinstance(message, Action | Share):
         for r in message.relayed:
-            from_wire(r.data, in_place=True)
+            arrays_from_wire(r.data)
 
 
 def _refused(payload: bytes, key: str, exc: msgspec.DecodeError) -> MalformedMessage:
@@ -91,4 +92,24 @@ def _refused(payload: bytes, key: str, exc: msgspec.DecodeError) -> MalformedMes
         return MalformedMessage(key, "version", repr(data.get("v"))[:80])
     match = _AT.match(str(exc))
     what, where = (match.group(1), match.group(2)) if match else (str(exc), None)
+    if where is not None and where.endswith("[...]"):  # in a payload: which field, and why
+        what = _payload_refusal(data, where.removesuffix("[...]")) or what
+        where = where.removesuffix("[...]")
     return MalformedMessage(key, "schema", f"{where}: {what}" if where else what)
+
+
+def _payload_refusal(message: dict[Any, Any], path: str) -> str | None:
+    """Why the payload at ``path`` (``data``, ``forecast``, ``relayed[0].data``, ...) of a
+    refused message is refused, by the rules of :func:`~comms.payload.from_wire`, which
+    name the field (the decoder's own reason does not)."""
+    value: Any = message
+    for part in re.findall(r"[^.\[\]]+", path):
+        try:
+            value = value[int(part)] if part.isdigit() else value[part]
+        except (KeyError, IndexError, TypeError):
+            return None
+    try:
+        from_wire(value)
+    except ValueError as why:
+        return str(why)
+    return None

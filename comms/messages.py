@@ -18,11 +18,16 @@ against the scenario's schema by the receiver.
 from __future__ import annotations
 
 import sys
-from typing import Annotated, Any, ClassVar, Literal
+from typing import TYPE_CHECKING, Annotated, Any, ClassVar, Literal
 
 from msgspec import Meta, Struct
 
-from comms.payload import Payload
+from comms.payload import Payload, WirePayload
+
+if TYPE_CHECKING:
+    Data = Payload
+else:  # what the decoder makes of a payload, and checks, in C (arrays: WireArray)
+    Data = WirePayload
 
 SCHEMA_VERSION = 5  # 5: progress carries the world's refusals so far
 MAX_AGENTS = 4096
@@ -61,7 +66,7 @@ class Tagged(_Message, frozen=True, kw_only=True):
     episode: Natural
     tick: Tick
     agent: AgentId
-    data: Payload
+    data: Data
 
 
 class Info(_Message, frozen=True, kw_only=True, tag="info"):
@@ -109,7 +114,7 @@ class Relayed(Struct, frozen=True, kw_only=True, forbid_unknown_fields=True):
 
     tick: Tick
     agent: AgentId
-    data: Payload
+    data: Data
     said_ahead: bool = False
 
 
@@ -141,13 +146,13 @@ class Action(Tagged, frozen=True, kw_only=True, tag="action"):
     """
 
     kind: ClassVar[str] = "action"
-    report: Payload = {}
+    report: Data = {}
     stale_peers: Count = 0
     heard: tuple[tuple[AgentId, Tick, bool], ...] = ()
     joined: bool = False
     checkpoint_tick: Annotated[int, Meta(ge=-1)] = -1
     link_events: tuple[tuple[int, int, str, int], ...] = ()
-    forecast: Payload | None = None
+    forecast: Data | None = None
     relayed: tuple[Relayed, ...] = ()
 
     def forecast_share(self) -> Share | None:

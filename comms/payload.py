@@ -14,11 +14,13 @@ from __future__ import annotations
 
 import math
 import re
+import sys
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any
+from typing import Annotated, Any
 
 import numpy as np
+from msgspec import Meta, Struct
 
 #: A scenario's payload: named arrays and scalars.
 Payload = dict[str, Any]
@@ -35,10 +37,46 @@ _WIRE_NAMES: dict[np.dtype[Any], str] = {dt: name for name, (dt, _, _) in _DTYPE
 _KNOWN_NAMES: set[str] = set()  # names already checked (a run uses a few dozen)
 
 
+class WireArray(Struct, frozen=True, forbid_unknown_fields=True):
+    """An array as a message's payload has it on the wire, decoded by the codec (its
+    dtype, shape and bytes are checked as it becomes an array: :func:`arrays_from_wire`)."""
+
+    dtype: str
+    shape: list[int]
+    data: bytes
+
+
+#: A payload as the codec decodes it from a message: its values scalars (floats finite)
+#: or :class:`WireArray`, checked in C as the message's own fields are.
+WirePayload = dict[str, int | Annotated[float, Meta(ge=-sys.float_info.max,
+                                                    le=sys.float_info.max)]
+                   | bool | str | WireArray]
+
+
+def arrays_from_wire(payload: dict[str, Any]) -> None:
+    """Check the field names of a payload just decoded (:data:`WirePayload`) and make its
+    :class:`WireArray` values NumPy arrays, in place (read-only); raises ValueError for
+    a name that is not an identifier, or an array whose dtype, shape or size is wrong, or
+    that holds NaN or infinity."""
+    for name, v in payload.items():
+        if name not in _KNOWN_NAMES:
+            _check_name(name)
+        if type(v) is WireArray:
+            try:
+                payload[name] = _array(v.dtype, v.shape, v.data)
+            except ValueError as exc:
+                raise ValueError(f"{name}: {exc}") from exc
+
+
 def _array_from_wire(value: Mapping[str, Any]) -> np.ndarray:
     name, shape, data = value.get("dtype"), value.get("shape"), value.get("data")
     if len(value) != 3 or data is None or shape is None:
         raise ValueError("an array is a map of exactly dtype, shape and data")
+    return _array(name, shape, data)
+
+
+def _array(name: Any, shape: Any, data: Any) -> np.ndarray:
+    """The array of a wire's dtype name, shape and bytes, checked."""
     known = _DTYPES.get(name) if type(name) is str else None
     if known is None:
         raise ValueError(f"array dtype {name!r} is not one of {sorted(_DTYPES)}")
