@@ -46,10 +46,9 @@ class Board:
         # Messages taken in per sender, and of them those for a tick past ``settled``.
         self.total: dict[int, int] = {}
         self.later: dict[int, dict[int, int]] = {}
-        self._version = 0  # changes with every share kept
-        # By tick: the version it was made at, and each sender's freshest share with what
-        # an agent's call and its action take of it.
-        self._latest: dict[int, tuple[int, list[tuple[int, Share]], dict[int, Heard],
+        # By tick, each sender's freshest share with what an agent's call and its action
+        # take of it (until a share for that tick or an earlier one is kept).
+        self._latest: dict[int, tuple[list[tuple[int, Share]], dict[int, Heard],
                                       tuple[Used, ...]]] = {}
 
     def ahead_of_all(self, tick: int) -> bool:
@@ -80,7 +79,9 @@ class Board:
             self.recent.append(msg)
         else:
             self._freshen(msg)
-        self._version += 1
+        if self._latest:  # a forecast for the next tick leaves this tick's as it is
+            for made in [t for t in self._latest if t >= tick]:
+                del self._latest[made]
         return True
 
     def _freshen(self, msg: Share) -> None:
@@ -107,11 +108,12 @@ class Board:
     def latest(self, tick: int) -> tuple[list[tuple[int, Share]], dict[int, Heard],
                                          tuple[Used, ...]]:
         """Each sender's freshest share for a tick no later than ``tick`` (by sender), as
-        heard at ``tick`` and as an action reports it: made once per tick and set of
-        shares, for every agent here at that tick."""
+        heard at ``tick`` and as an action reports it: made once per tick for every agent
+        here at that tick, and again only once a share for that tick or an earlier one is
+        kept (not for the forecasts the agents send for the next tick as they act)."""
         made = self._latest.get(tick)
-        if made is not None and made[0] == self._version:
-            return made[1], made[2], made[3]
+        if made is not None:
+            return made
         best = dict(self.fresh)
         for k in self.recent:
             if k.tick <= tick:
@@ -121,7 +123,7 @@ class Board:
         shares = sorted(best.items())
         heard = {j: Heard(k.data, k.tick, tick - k.tick) for j, k in shares}
         used = tuple((j, k.tick, k.said_ahead) for j, k in shares)
-        self._latest[tick] = (self._version, shares, heard, used)
+        self._latest[tick] = (shares, heard, used)
         return shares, heard, used
 
     def count(self, src: int, tick: int) -> int:
