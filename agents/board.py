@@ -18,10 +18,18 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-from agents.inbox import Expected, LinkCount
+from agents.inbox import (
+    Expected,
+    LinkCount,
+    count_missing,
+    forget_ticks,
+    freshen,
+    note_arrival,
+    seen_first,
+)
 from agents.protocol import Heard
 from comms.messages import Relayed, Share
-from comms.payload import Payload, same
+from comms.payload import Payload
 
 #: Each entry of :meth:`BoardInbox.used`: the peer, the tick of its share, whether it was
 #: said ahead.
@@ -59,18 +67,10 @@ class Board:
         """Take in a share (of a peer, or of an agent hosted here for the others); False
         for one sent again (the same data for the same tick: the network saw it once)."""
         src, tick = msg.agent, msg.tick
-        seen = self.seen.get(tick)
-        if seen is None:
-            seen = self.seen[tick] = {}
-        before = seen.get(src)
-        if before is not None and same(before, msg.data):
+        if not seen_first(self.seen, msg):
             return False
-        seen[src] = msg.data
         self.total[src] = self.total.get(src, 0) + 1
-        arrived = self.arrived_at.get(tick)
-        if arrived is None:
-            arrived = self.arrived_at[tick] = set()
-        arrived.add(src)
+        note_arrival(self.arrived_at, msg)
         if tick > self.settled:
             later = self.later.get(tick)
             if later is None:
@@ -78,16 +78,11 @@ class Board:
             later[src] = later.get(src, 0) + 1
             self.recent.append(msg)
         else:
-            self._freshen(msg)
+            freshen(self.fresh, msg)
         if self._latest:  # a forecast for the next tick leaves this tick's as it is
             for made in [t for t in self._latest if t >= tick]:
                 del self._latest[made]
         return True
-
-    def _freshen(self, msg: Share) -> None:
-        known = self.fresh.get(msg.agent)
-        if known is None or known.tick <= msg.tick:
-            self.fresh[msg.agent] = msg
 
     def settle(self) -> None:
         """An agent moved on: what every agent here has reached joins the settled shares."""
@@ -99,7 +94,7 @@ class Board:
         if now:
             self.recent = [k for k in self.recent if k.tick > settled]
             for k in now:  # the freshest wins whatever the order; of a tick, the last
-                self._freshen(k)
+                freshen(self.fresh, k)
         for tick in [t for t in self.later if t <= settled]:
             del self.later[tick]
         for tick in [t for t in self._latest if t < settled]:
@@ -117,9 +112,7 @@ class Board:
         best = dict(self.fresh)
         for k in self.recent:
             if k.tick <= tick:
-                known = best.get(k.agent)
-                if known is None or known.tick <= k.tick:
-                    best[k.agent] = k
+                freshen(best, k)
         shares = sorted(best.items())
         heard = {j: Heard(k.data, k.tick, tick - k.tick) for j, k in shares}
         used = tuple((j, k.tick, k.said_ahead) for j, k in shares)
@@ -136,9 +129,7 @@ class Board:
         """Drop the bookkeeping of ticks before ``before`` (each agent's freshest share
         stays; each hosted agent asks in turn, 64 ticks back: a message older than that
         which comes again is taken for new, as by an inbox of its own)."""
-        for book in (self.arrived_at, self.seen):
-            for tick in [t for t in book if t < before]:
-                del book[tick]
+        forget_ticks(before, self.arrived_at, self.seen)
 
 
 class BoardInbox:
@@ -164,8 +155,7 @@ class BoardInbox:
 
     def missing(self, tick: int, expected: Expected) -> int:
         """How many expected messages have not arrived."""
-        arrived, none = self.board.arrived_at, frozenset[int]()
-        return sum(len(srcs - arrived.get(seq, none)) for seq, srcs in expected.items())
+        return count_missing(self.board.arrived_at, expected)
 
     def heard(self, tick: int) -> dict[int, Heard]:
         """Each peer's freshest share for a tick no later than ``tick``, with its age."""

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any, TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -26,6 +27,8 @@ from comms.payload import Payload, same
 from comms.topology import in_range
 
 Kept = Share | Relayed
+#: A share kept, of one kind or the other (see :func:`freshen`).
+K = TypeVar("K", bound=Kept)
 #: The messages an agent expects at a tick: by the tick they are for (seq), their senders.
 Expected = dict[int, set[int]]
 
@@ -39,6 +42,11 @@ class LinkCount:
     dropped: int = 0
     duplicated: int = 0
     delayed: int = 0
+
+    def as_sent(self) -> None:
+        """One message sent and delivered as sent (the ideal network)."""
+        self.sent += 1
+        self.delivered += 1
 
     def row(self, src: int) -> tuple[int, int, int, int, int, int]:
         """``(src, *LINK_COUNTS)``, a row of a :class:`~comms.messages.LinkReport`."""
@@ -103,20 +111,13 @@ class Inbox:
         real time a latency runs from the message's receipt, however late it is taken in.
         """
         src, tick = msg.agent, msg.tick
-        seen = self.seen.get(tick)
-        if seen is None:
-            seen = self.seen[tick] = {}
-        before = seen.get(src)
-        if before is not None and same(before, msg.data):
+        if not seen_first(self.seen, msg):
             return False  # sent again on request: the links saw it once
-        seen[src] = msg.data
         if self.impairment is None:  # delivered as sent, counted once its tick is reached
             if tick > self.tick:
                 self._tally(tick, src, None)
             else:
-                count = self._count(src)
-                count.sent += 1
-                count.delivered += 1
+                self._count(src).as_sent()
             return self._deliver(msg, count=False)
         if not self.impairment.adj[src, self.me]:
             return False
@@ -150,10 +151,10 @@ class Inbox:
             ahead.append((src, verdict))
             return
         count = self._count(src)
-        count.sent += 1
         if verdict is None:  # the ideal network: delivered as sent
-            count.delivered += 1
+            count.as_sent()
             return
+        count.sent += 1
         if not verdict.deliver:
             count.dropped += 1
             self.events.append((tick, src, verdict.reason, 0))
@@ -177,10 +178,7 @@ class Inbox:
     def _deliver(self, msg: Share, count: bool = True) -> bool:
         if count:
             self._count(msg.agent).delivered += 1
-        arrived = self.arrived_at.get(msg.tick)
-        if arrived is None:
-            arrived = self.arrived_at[msg.tick] = set()
-        arrived.add(msg.agent)
+        note_arrival(self.arrived_at, msg)
         self._keep(msg)
         if self.relay:
             for peer in msg.relayed:
@@ -193,15 +191,8 @@ class Inbox:
         if heard.tick > self.tick:
             self.ahead.append(heard)  # not used before its time
         else:
-            self._freshen(heard)
+            freshen(self.fresh, heard)
         self._version += 1
-
-    def _freshen(self, heard: Kept) -> None:
-        """``heard`` is its sender's freshest share, unless one for a later tick is kept
-        (of the same tick, the one kept last)."""
-        known = self.fresh.get(heard.agent)
-        if known is None or known.tick <= heard.tick:
-            self.fresh[heard.agent] = heard
 
     def latest(self, j: int, tick: int) -> Kept | None:
         """The freshest share of agent j heard for a tick no later than ``tick`` (this
@@ -225,20 +216,15 @@ class Inbox:
         for reached in [t for t in self.untallied if t <= tick]:
             for src, verdict in self.untallied.pop(reached):
                 if verdict is None:  # the ideal network (as _tally counts it)
-                    count = self._count(src)
-                    count.sent += 1
-                    count.delivered += 1
+                    self._count(src).as_sent()
                 else:
                     self._tally(reached, src, verdict)
         if self.ahead:  # the shares said ahead for the ticks reached
             now = [k for k in self.ahead if k.tick <= tick]
             if now:
                 self.ahead = [k for k in self.ahead if k.tick > tick]
-                fresh = self.fresh
                 for k in now:  # the freshest wins whatever the order; of a tick, the last
-                    known = fresh.get(k.agent)  # (as _freshen)
-                    if known is None or known.tick <= k.tick:
-                        fresh[k.agent] = k
+                    freshen(self.fresh, k)
                 self._version += 1
         if self.pending:
             due = [m for at, m in self.pending if at <= tick]
@@ -262,9 +248,9 @@ class Inbox:
 
     def missing(self, tick: int, expected: Expected) -> int:
         """How many expected messages have not arrived."""
-        arrived, none = self.arrived_at, frozenset[int]()
-        return sum(len(srcs - arrived.get(seq, none)) for seq, srcs in expected.items()
-                   if not (self.ranged and seq >= tick))  # range is decided on arrival
+        if self.ranged:  # range is decided on arrival
+            expected = {seq: srcs for seq, srcs in expected.items() if seq < tick}
+        return count_missing(self.arrived_at, expected)
 
     @property
     def arrived(self) -> set[tuple[int, int]]:
@@ -315,10 +301,50 @@ class Inbox:
         """Drop bookkeeping older than tick ``before`` (each agent's freshest share stays)."""
         if self.impairment is not None:
             self.impairment.forget(before)
-        for book in (self.arrived_at, self.seen):
-            for tick in [t for t in book if t < before]:
-                del book[tick]
+        forget_ticks(before, self.arrived_at, self.seen)
 
 
 def _tick_of(kept: Kept) -> int:
     return kept.tick
+
+
+def seen_first(seen: dict[int, dict[int, Payload]], msg: Share) -> bool:
+    """Keep ``msg``'s data as its sender's last for its tick in ``seen``; False for a
+    message sent again (the same data as that sender's last for that tick)."""
+    by_src = seen.get(msg.tick)
+    if by_src is None:
+        by_src = seen[msg.tick] = {}
+    before = by_src.get(msg.agent)
+    if before is not None and same(before, msg.data):
+        return False
+    by_src[msg.agent] = msg.data
+    return True
+
+
+def note_arrival(arrived_at: dict[int, set[int]], msg: Share) -> None:
+    """Note in ``arrived_at`` (senders by tick) that ``msg`` arrived."""
+    arrived = arrived_at.get(msg.tick)
+    if arrived is None:
+        arrived = arrived_at[msg.tick] = set()
+    arrived.add(msg.agent)
+
+
+def count_missing(arrived_at: dict[int, set[int]], expected: Expected) -> int:
+    """How many of the ``expected`` messages are not in ``arrived_at``."""
+    none = frozenset[int]()
+    return sum(len(srcs - arrived_at.get(seq, none)) for seq, srcs in expected.items())
+
+
+def freshen(fresh: dict[int, K], heard: K) -> None:
+    """``heard`` is its sender's freshest share in ``fresh``, unless one for a later
+    tick is there (of the same tick, the one given last)."""
+    known = fresh.get(heard.agent)
+    if known is None or known.tick <= heard.tick:
+        fresh[heard.agent] = heard
+
+
+def forget_ticks(before: int, *books: dict[int, Any]) -> None:
+    """Drop the entries of the ticks before ``before`` from each of ``books``."""
+    for book in books:
+        for tick in [t for t in book if t < before]:
+            del book[tick]
