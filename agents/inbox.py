@@ -292,6 +292,8 @@ class Inbox:
         before or after this agent's last act; by its next tick every message of the ticks
         before has come (lock-step), so an event is reported at the same tick in any
         process and over any transport."""
+        if not self.events:
+            return ()
         out = tuple(sorted(e for e in self.events if e[0] < tick))  # not arrival order
         if out:
             self.events = [e for e in self.events if e[0] >= tick]
@@ -329,10 +331,16 @@ def note_arrival(arrived_at: dict[int, set[int]], msg: Share) -> None:
     arrived.add(msg.agent)
 
 
+_NONE = frozenset[int]()  # no message of a tick arrived
+
+
 def count_missing(arrived_at: dict[int, set[int]], expected: Expected) -> int:
     """How many of the ``expected`` messages are not in ``arrived_at``."""
-    none = frozenset[int]()
-    return sum(len(srcs - arrived_at.get(seq, none)) for seq, srcs in expected.items())
+    if len(expected) == 1:  # the ideal network: the messages of one tick
+        for seq, srcs in expected.items():
+            got = arrived_at.get(seq)
+            return len(srcs) if got is None else len(srcs - got)
+    return sum(len(srcs - arrived_at.get(seq, _NONE)) for seq, srcs in expected.items())
 
 
 def freshen(fresh: dict[int, K], heard: K) -> None:

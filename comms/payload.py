@@ -183,16 +183,20 @@ _SCALAR_KINDS = {bool: "b", int: "i", float: "f", str: "s"}
 _ARRAY_KINDS = {"f": "f", "i": "i", "u": "i", "b": "b"}
 
 
-_Spec = tuple[str, tuple[int, ...] | None, int | None, int | None]
+#: A field as :func:`check` reads it: the Python type of its scalars (None for an array
+#: field), its kind, shape and range.
+_Spec = tuple[type | None, str, tuple[int, ...] | None, int | None, int | None]
 _Compiled = tuple[frozenset[str], dict[str, _Spec]]
 _COMPILED: dict[int, tuple[Fields, _Compiled]] = {}
+_SCALAR_TYPES: dict[str, type] = {kind: t for t, kind in _SCALAR_KINDS.items()}
 
 
 def _compiled(fields: Fields) -> _Compiled:
     """``fields`` as plain tuples, once per Fields object (checked on every message)."""
     hit = _COMPILED.get(id(fields))
     if hit is None or hit[0] is not fields:
-        specs = {k: (f.kind, f.shape, f.low, f.high) for k, f in fields.items()}
+        specs = {k: (_SCALAR_TYPES.get(f.kind) if f.shape == () else None, f.kind, f.shape,
+                     f.low, f.high) for k, f in fields.items()}
         hit = (fields, (frozenset(fields), specs))
         if len(_COMPILED) < 1024:
             _COMPILED[id(fields)] = hit
@@ -208,23 +212,36 @@ def check(payload: Payload, fields: Fields, partial: bool = False) -> str | None
         missing, extra = sorted(names - keys), sorted(keys - names)
         return f"fields: missing {missing}, unexpected {extra}"
     for name, value in payload.items():
-        want, want_shape, low, high = specs[name]
-        t = type(value)
-        if t is np.ndarray:
-            kind, shape = _ARRAY_KINDS.get(value.dtype.kind, "?"), value.shape
-        else:
-            kind, shape = _SCALAR_KINDS.get(t, "?"), ()
-        if kind != want and not (want == "f" and kind == "i" and not shape):
-            return f"{name}: expected kind {want!r}, got {kind!r}"
-        if shape != want_shape and not (want_shape is None and t is np.ndarray):
-            return f"{name}: expected shape {want_shape}, got {shape}"
-        if (low is None and high is None) or (shape and not value.size):
-            continue
-        least, most = (value, value) if not shape else (value.min(), value.max())
-        if low is not None and least < low:
-            return f"{name} = {least}: below {low} {_range(low, high)}"
-        if high is not None and most >= high:
-            return f"{name} = {most}: not below {high} {_range(low, high)}"
+        spec = specs[name]
+        if type(value) is spec[0]:  # a scalar of the field's own type: in range?
+            low, high = spec[3], spec[4]
+            if (low is None or value >= low) and (high is None or value < high):
+                continue
+        why = _refusal(name, value, spec)
+        if why is not None:
+            return why
+    return None
+
+
+def _refusal(name: str, value: Any, spec: _Spec) -> str | None:
+    """Why field ``name`` of a payload may not hold ``value``, or None."""
+    _, want, want_shape, low, high = spec
+    t = type(value)
+    if t is np.ndarray:
+        kind, shape = _ARRAY_KINDS.get(value.dtype.kind, "?"), value.shape
+    else:
+        kind, shape = _SCALAR_KINDS.get(t, "?"), ()
+    if kind != want and not (want == "f" and kind == "i" and not shape):
+        return f"{name}: expected kind {want!r}, got {kind!r}"
+    if shape != want_shape and not (want_shape is None and t is np.ndarray):
+        return f"{name}: expected shape {want_shape}, got {shape}"
+    if (low is None and high is None) or (shape and not value.size):
+        return None
+    least, most = (value, value) if not shape else (value.min(), value.max())
+    if low is not None and least < low:
+        return f"{name} = {least}: below {low} {_range(low, high)}"
+    if high is not None and most >= high:
+        return f"{name} = {most}: not below {high} {_range(low, high)}"
     return None
 
 
