@@ -213,7 +213,7 @@ def check(payload: Payload, fields: Fields, partial: bool = False) -> str | None
         return f"fields: missing {missing}, unexpected {extra}"
     for name, value in payload.items():
         spec = specs[name]
-        if type(value) is spec[0]:  # a scalar of the field's own type: in range?
+        if spec[0] is type(value):  # a scalar of the field's own type: in range?
             low, high = spec[3], spec[4]
             if (low is None or value >= low) and (high is None or value < high):
                 continue
