@@ -185,7 +185,7 @@ _ARRAY_KINDS = {"f": "f", "i": "i", "u": "i", "b": "b"}
 
 #: A field as :func:`check` reads it: the Python type of its scalars (None for an array
 #: field), its kind, shape and range.
-_Spec = tuple[type | None, str, tuple[int, ...] | None, int | None, int | None]
+_Spec = tuple[Any, str, tuple[int, ...] | None, int | None, int | None]
 _Compiled = tuple[frozenset[str], dict[str, _Spec]]
 _COMPILED: dict[int, tuple[Fields, _Compiled]] = {}
 _SCALAR_TYPES: dict[str, type] = {kind: t for t, kind in _SCALAR_KINDS.items()}
@@ -213,7 +213,7 @@ def check(payload: Payload, fields: Fields, partial: bool = False) -> str | None
         return f"fields: missing {missing}, unexpected {extra}"
     for name, value in payload.items():
         spec = specs[name]
-        if spec[0] is type(value):  # a scalar of the field's own type: in range?
+        if type(value) is spec[0]:  # a scalar of the field's own type: in range?
             low, high = spec[3], spec[4]
             if (low is None or value >= low) and (high is None or value < high):
                 continue
