@@ -184,39 +184,45 @@ _ARRAY_KINDS = {"f": "f", "i": "i", "u": "i", "b": "b"}
 
 
 #: A field as :func:`check` reads it: the Python type of its scalars (None for an array
-#: field), its kind, shape and range.
-_Spec = tuple[Any, str, tuple[int, ...] | None, int | None, int | None]
+#: field), the dtype kinds of its arrays (none for a scalar field), its kind, shape and
+#: range.
+_Spec = tuple[Any, str, str, tuple[int, ...] | None, int | None, int | None]
 _Compiled = tuple[frozenset[str], dict[str, _Spec]]
 _COMPILED: dict[int, tuple[Fields, _Compiled]] = {}
 _SCALAR_TYPES: dict[str, type] = {kind: t for t, kind in _SCALAR_KINDS.items()}
 
 
 def _compiled(fields: Fields) -> _Compiled:
-    """``fields`` as plain tuples, once per Fields object (checked on every message)."""
-    hit = _COMPILED.get(id(fields))
-    if hit is None or hit[0] is not fields:
-        specs = {k: (_SCALAR_TYPES.get(f.kind) if f.shape == () else None, f.kind, f.shape,
-                     f.low, f.high) for k, f in fields.items()}
-        hit = (fields, (frozenset(fields), specs))
-        if len(_COMPILED) < 1024:
-            _COMPILED[id(fields)] = hit
-    return hit[1]
+    """``fields`` as plain tuples, kept by Fields object (checked on every message)."""
+    specs = {k: (_SCALAR_TYPES.get(f.kind) if f.shape == () else None,
+                 "" if f.shape == () else "".join(a for a, k in _ARRAY_KINDS.items()
+                                                   if k == f.kind),
+                 f.kind, f.shape, f.low, f.high) for k, f in fields.items()}
+    made = (frozenset(fields), specs)
+    if len(_COMPILED) < 1024:
+        _COMPILED[id(fields)] = (fields, made)
+    return made
 
 
 def check(payload: Payload, fields: Fields, partial: bool = False) -> str | None:
     """Why ``payload`` does not fit ``fields`` (every field, nothing else; with
     ``partial``, some of them), or None."""
-    names, specs = _compiled(fields)
+    hit = _COMPILED.get(id(fields))
+    names, specs = hit[1] if hit is not None and hit[0] is fields else _compiled(fields)
     keys = payload.keys()
     if not (keys <= names if partial else keys == names):
         missing, extra = sorted(names - keys), sorted(keys - names)
         return f"fields: missing {missing}, unexpected {extra}"
     for name, value in payload.items():
         spec = specs[name]
-        if type(value) is spec[0]:  # a scalar of the field's own type: in range?
-            low, high = spec[3], spec[4]
+        t = type(value)
+        if t is spec[0]:  # a scalar of the field's own type: in range?
+            low, high = spec[4], spec[5]
             if (low is None or value >= low) and (high is None or value < high):
                 continue
+        elif (t is np.ndarray and value.dtype.kind in spec[1] and spec[4] is None
+              and spec[5] is None and (value.shape == spec[3] or spec[3] is None)):
+            continue  # an array of the field's kind and shape, without a range
         why = _refusal(name, value, spec)
         if why is not None:
             return why
@@ -225,7 +231,7 @@ def check(payload: Payload, fields: Fields, partial: bool = False) -> str | None
 
 def _refusal(name: str, value: Any, spec: _Spec) -> str | None:
     """Why field ``name`` of a payload may not hold ``value``, or None."""
-    _, want, want_shape, low, high = spec
+    _, _, want, want_shape, low, high = spec
     t = type(value)
     if t is np.ndarray:
         kind, shape = _ARRAY_KINDS.get(value.dtype.kind, "?"), value.shape
