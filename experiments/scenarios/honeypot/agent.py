@@ -201,7 +201,9 @@ def _team_states(decoys: Sequence[HoneypotDecoy], calls: Sequence[Call]) -> dyn.
     compiled learner takes at once): itself as sensed, each peer as last heard (or
     dead-reckoned), a peer never heard at its initial state. The decoys of one process
     mostly hold the same shares (one message handed to each): a share is read once for
-    all that hold it, and only what a decoy knows otherwise is written in its own row."""
+    all that hold it, and only what a decoy knows otherwise is written in its own row
+    (the peers that others here heard and it did not: at their initial state, all in one
+    go)."""
     first, rows = decoys[0], len(decoys)
     init = first._initial
     common: dict[int, Heard] = {}
@@ -215,13 +217,19 @@ def _team_states(decoys: Sequence[HoneypotDecoy], calls: Sequence[Call]) -> dyn.
             field[list(common)] = values
     team = [field[None] if rows == 1 else np.repeat(field[None], rows, axis=0)
             for field in base]
+    unheard = np.zeros((rows, first.world.n_agents), dtype=bool)
+    unheard[:, list(common)] = True
     for k, (d, call) in enumerate(zip(decoys, calls, strict=True)):
-        for j, heard in common.items():
-            mine = call.peers.get(j)
-            if mine is None or mine.data is not heard.data or mine.age != heard.age:
-                row = tuple(f[j] for f in init) if mine is None else d._heard_row(j, mine)
-                for field, value in zip(team, row, strict=True):
+        unheard[k, list(call.peers)] = False
+        for j, mine in call.peers.items():
+            heard = common[j]
+            if mine.data is not heard.data or mine.age != heard.age:
+                for field, value in zip(team, d._heard_row(j, mine), strict=True):
                     field[k, j] = value
+    ks, js = np.nonzero(unheard)
+    for field, initial in zip(team, init, strict=True):
+        field[ks, js] = initial[js]
+    for k, (d, call) in enumerate(zip(decoys, calls, strict=True)):
         i, obs = int(d._me[0]), call.obs
         for field, name in zip(team, _SENSED, strict=True):
             field[k, i] = obs[name]
