@@ -72,27 +72,34 @@ def decision_columns(schema: Schema, n_agents: int) -> tuple[str, ...]:
             *(f"forecast_{j}" for j in range(n_agents)))
 
 
-def ages_of(action: Action, n_agents: int) -> list[str]:
+def ages_of(action: Action, n_agents: int) -> str:
     """Per agent, how many ticks old the share ``action`` was taken on is (0: its own
-    agent, -1: never heard), as trace text."""
+    agent, -1: never heard), as trace text: the cells joined (a row's last cell)."""
     out = ["-1"] * n_agents
     out[action.agent] = "0"
     for peer, tick, _ in action.heard:
         out[peer] = str(action.tick - tick)
-    return out
+    return ",".join(out)
 
 
-def decision_row(action: Action, on_time: bool, cells: list[str], n_agents: int) -> list[str]:
-    """``action``'s row of ``decisions.csv`` as text (``cells``: its
-    :func:`output_cells`)."""
+def heard_of(action: Action, n_agents: int) -> str:
+    """Per agent, the tick of the share ``action`` was taken on (-1: never heard, empty:
+    its own agent), then whether it was that agent's forecast, as the text of
+    ``decisions.csv``: the cells joined (a row's last cell)."""
     heard = ["-1"] * n_agents
     forecast = ["0"] * n_agents
     heard[action.agent] = forecast[action.agent] = ""
     for peer, tick, said_ahead in action.heard:
         heard[peer], forecast[peer] = str(tick), "1" if said_ahead else "0"
+    return ",".join(heard) + "," + ",".join(forecast)
+
+
+def decision_row(action: Action, on_time: bool, cells: list[str], heard: str) -> list[str]:
+    """``action``'s row of ``decisions.csv`` as text (``cells``: its
+    :func:`output_cells`; ``heard``: its :func:`heard_of`, the row's last cell)."""
     return [str(action.episode), str(action.tick), str(action.agent), "1" if on_time else "0",
             "1" if action.joined else "0", str(action.checkpoint_tick),
-            str(action.stale_peers), *cells, *heard, *forecast]
+            str(action.stale_peers), *cells, heard]
 
 
 def snapshot(record: Mapping[str, Any]) -> dict[str, NDArray[np.generic]]:
@@ -106,13 +113,18 @@ _QUOTED = re.compile(r'[,"\r\n]')
 
 
 def _lines(rows: list[list[str]], texts: bool) -> str:
-    """Rows of text cells as CSV lines: joined as they are unless one may hold a cell that
-    needs quoting (``texts``: its schema has text fields) and does, then by the ``csv``
-    writer. The same lines either way (the writer quotes only such cells); rows of many
-    cells joined 4 times faster."""
-    if texts and any(_QUOTED.search(c) for row in rows for c in row):
+    """Rows of text cells as CSV lines, the last cell of each the text of its cells per
+    agent (:func:`ages_of`, :func:`heard_of`: joined already, numbers, never quoted).
+    Joined as they are unless one may hold a cell that needs quoting (``texts``: its schema
+    has text fields) and does, then by the ``csv`` writer. The same lines either way (the
+    writer quotes only such cells); rows of many cells joined 4 times faster."""
+    if texts and any(_QUOTED.search(c) for row in rows for c in row[:-1]):
         out = io.StringIO()
-        csv.writer(out, lineterminator="\n").writerows(rows)
+        writer = csv.writer(out, lineterminator="\n")
+        for row in rows:
+            writer.writerow(row[:-1])
+            out.seek(out.tell() - 1)  # over the line's end: its last cell follows
+            out.write(f",{row[-1]}\n")
         return out.getvalue()
     return "".join([",".join(row) + "\n" for row in rows])
 
@@ -200,12 +212,12 @@ class TraceWriter:
         csv.writer(self._fh, lineterminator="\n").writerow(header)
         self._waiting: list[_Waiting] = []  # in the order given, until the next flush
         self._flush_at = 0.0  # time.monotonic() of the next flush
-        self._blank_ages = [""] * n_agents
+        self._blank_ages = ",".join([""] * n_agents)
         # Whether a cell may need quoting: only a scenario's text fields can.
         self._texts = any(f.kind == "s" for fields in (schema.record, schema.action,
                                                        schema.report) for f in fields.values())
         self._blank_tail = [""] * (len(schema.action) + len(schema.report)) + [
-            "0", *self._blank_ages]
+            "0", self._blank_ages]
         self._links_fh: IO[str] | None = None
         self._links: Any = None
         self._decisions_fh: IO[str] | None = None
@@ -240,7 +252,7 @@ class TraceWriter:
         if (action.tick, action.agent) in decided:
             return None
         decided.add((action.tick, action.agent))
-        return decision_row(action, on_time, cells, self.n_agents)
+        return decision_row(action, on_time, cells, heard_of(action, self.n_agents))
 
     def write_tick(self, episode: int, tick: int, record: dict[str, NDArray[np.generic]],
                    actions: Sequence[Action | None], late: Sequence[bool]) -> None:
@@ -298,7 +310,7 @@ class TraceWriter:
             cells = output_cells(self.schema, act)
             row += cells
             row.append(str(act.stale_peers))
-            row += ages_of(act, self.n_agents) if self.ages else self._blank_ages
+            row.append(ages_of(act, self.n_agents) if self.ages else self._blank_ages)
             rows.append(row)
             decided = self._decision(act, True, cells)
             if decided is not None:

@@ -61,3 +61,23 @@ def test_text_that_needs_quoting_is_quoted(tmp_path: Path) -> None:
     rows = list(csv.DictReader(io.StringIO(trace)))
     assert [(r["name"], r["note"]) for r in rows] == [("p,q", note), ("r", "plain")]
     assert [r["note"] for r in csv.DictReader(io.StringIO(decisions))] == [note, "plain"]
+
+
+def test_the_cells_per_agent_are_the_csv_module_s(tmp_path: Path) -> None:
+    """64 agents, an action that heard 2 of them: its ages, ticks heard and forecasts (a
+    row's last cell, joined) as the csv module writes them, each in its column."""
+    writer = TraceWriter(tmp_path / "trace.csv", NUMBERS, 64, 0.1)
+    writer.log_decisions(tmp_path / "decisions.csv")
+    action = Action(schema_name="numbers", schema_version=1, episode=0, tick=3, agent=5,
+                    data={"a": 1}, report={"r": 0.5}, heard=((9, 2, True), (2, 3, False)))
+    writer.write_tick(0, 3, {"x": np.zeros(64)}, [action] + [None] * 63, [False] + [True] * 63)
+    writer.close()
+    trace = (tmp_path / "trace.csv").read_text()
+    decisions = (tmp_path / "decisions.csv").read_text()
+    assert trace == _as_csv_writes(trace) and decisions == _as_csv_writes(decisions)
+    row = next(csv.DictReader(io.StringIO(trace)))
+    ages = [row[f"age_{j}"] for j in range(64)]
+    assert ages == ["-1", "-1", "0", "-1", "-1", "0", "-1", "-1", "-1", "1"] + ["-1"] * 54
+    decided = next(csv.DictReader(io.StringIO(decisions)))
+    assert [decided[f"heard_{j}"] for j in (2, 5, 9, 10)] == ["3", "", "2", "-1"]
+    assert [decided[f"forecast_{j}"] for j in (2, 5, 9, 10)] == ["0", "", "1", "0"]
