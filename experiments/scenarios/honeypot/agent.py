@@ -196,15 +196,39 @@ class _Known(NamedTuple):
     los: np.ndarray
 
 
+def _known_rows(init: Sequence[np.ndarray], read: Sequence[np.ndarray], calls: Sequence[Call],
+          common: list[int]) -> list[np.ndarray]:
+    """Each field of the team, a row per call: each peer of ``common`` as ``read`` where the
+    call heard it, else as at ``init``. The larger part is copied whole and the rest cut
+    in, all in one go: a sparse topology's row is mostly at the initial state (6 of 256
+    peers heard), a dense one's mostly as read."""
+    rows, heard = len(calls), [len(call.peers) for call in calls]
+    if 2 * sum(heard) <= rows * len(common):
+        ks = np.repeat(np.arange(rows), heard)
+        js = np.fromiter((j for call in calls for j in call.peers), dtype=np.intp,
+                         count=ks.size)
+        whole, cut_in = init, read
+    else:
+        unheard = np.zeros((rows, init[0].shape[0]), dtype=bool)
+        unheard[:, common] = True
+        for k, call in enumerate(calls):
+            unheard[k, list(call.peers)] = False
+        ks, js = np.nonzero(unheard)
+        whole, cut_in = read, init
+    team = [np.repeat(field[None], rows, axis=0) for field in whole]
+    for field, value in zip(team, cut_in, strict=True):
+        field[ks, js] = value[js]
+    return team
+
+
 def _team_states(decoys: Sequence[HoneypotDecoy], calls: Sequence[Call]) -> dyn.WorldState:
     """The team as each decoy knows it, decoy k's in row k of one batch (the rows the
     compiled learner takes at once): itself as sensed, each peer as last heard (or
     dead-reckoned), a peer never heard at its initial state. The decoys of one process
     mostly hold the same shares (one message handed to each): a share is read once for
-    all that hold it, and only what a decoy knows otherwise is written in its own row
-    (the peers that others here heard and it did not: at their initial state, all in one
-    go)."""
-    first, rows = decoys[0], len(decoys)
+    all that hold it (:func:`_known_rows`), and only what a decoy knows otherwise is written in
+    its own row element by element."""
+    first = decoys[0]
     init = first._initial
     common: dict[int, Heard] = {}
     for call in calls:
@@ -215,20 +239,13 @@ def _team_states(decoys: Sequence[HoneypotDecoy], calls: Sequence[Call]) -> dyn.
         heard_rows = [first._heard_row(j, heard) for j, heard in common.items()]
         for field, values in zip(base, zip(*heard_rows, strict=True), strict=True):
             field[list(common)] = values
-    team = [field[None] if rows == 1 else np.repeat(field[None], rows, axis=0)
-            for field in base]
-    unheard = np.zeros((rows, first.world.n_agents), dtype=bool)
-    unheard[:, list(common)] = True
+    team = _known_rows(init, base, calls, list(common))
     for k, (d, call) in enumerate(zip(decoys, calls, strict=True)):
-        unheard[k, list(call.peers)] = False
         for j, mine in call.peers.items():
             heard = common[j]
             if mine.data is not heard.data or mine.age != heard.age:
                 for field, value in zip(team, d._heard_row(j, mine), strict=True):
                     field[k, j] = value
-    ks, js = np.nonzero(unheard)
-    for field, initial in zip(team, init, strict=True):
-        field[ks, js] = initial[js]
     for k, (d, call) in enumerate(zip(decoys, calls, strict=True)):
         i, obs = int(d._me[0]), call.obs
         for field, name in zip(team, _SENSED, strict=True):

@@ -69,10 +69,12 @@ def _known_alone(d: HoneypotDecoy, call: Call) -> list[np.ndarray]:
 
 def test_team_states_are_each_decoys_own_view() -> None:
     """The batch of several decoys' views equals each built alone, bit for bit: peers
-    heard by some and not others, other shares, old shares dead-reckoned or not."""
+    heard by some and not others, other shares, old shares dead-reckoned or not, each
+    decoy hearing most peers (a dense topology) or a few (a sparse one)."""
     rng = random.Random(0)
-    for trial in range(60):
-        n, estimate = rng.choice([2, 4, 7, 16]), rng.choice(["last", "dead_reckoning"])
+    for trial in range(80):
+        n, estimate = rng.choice([2, 4, 7, 16, 40]), rng.choice(["last", "dead_reckoning"])
+        heard_p = rng.choice([0.8, 0.15])
         params, learner = WorldParams(n_agents=n), LearnerParams(peer_estimate=estimate)
         world = HoneypotWorld(params)
         world.reset(trial)
@@ -85,7 +87,7 @@ def test_team_states_are_each_decoys_own_view() -> None:
         others = shares[1:] + shares[:1]
         calls = [Call(5, obs[i], {
             j: Heard(shares[j] if rng.random() < 0.8 else others[j], 0, rng.choice([0, 0, 2]))
-            for j in range(n) if j != i and rng.random() < 0.8}) for i in hosted]
+            for j in range(n) if j != i and rng.random() < heard_p}) for i in hosted]
         team = _team_states(decoys, calls)
         for k, (d, call) in enumerate(zip(decoys, calls, strict=True)):
             alone = _known_alone(d, call)
