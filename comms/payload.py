@@ -194,10 +194,10 @@ _SCALAR_TYPES: dict[str, type] = {kind: t for t, kind in _SCALAR_KINDS.items()}
 
 def _compiled(fields: Fields) -> _Compiled:
     """``fields`` as plain tuples, kept by Fields object (checked on every message)."""
-    specs = {k: (_SCALAR_TYPES.get(f.kind) if f.shape == () else None,
-                 "" if f.shape == () else "".join(a for a, k in _ARRAY_KINDS.items()
-                                                   if k == f.kind),
-                 f.kind, f.shape, f.low, f.high) for k, f in fields.items()}
+    specs = {name: (_SCALAR_TYPES.get(f.kind) if f.shape == () else None,
+                    "" if f.shape == () else "".join(dtype_kind for dtype_kind, kind
+                                                     in _ARRAY_KINDS.items() if kind == f.kind),
+                    f.kind, f.shape, f.low, f.high) for name, f in fields.items()}
     made = (frozenset(fields), specs)
     if len(_COMPILED) < 1024:
         _COMPILED[id(fields)] = (fields, made)
