@@ -197,12 +197,17 @@ class _Known(NamedTuple):
 
 
 def _known_rows(init: Sequence[np.ndarray], read: Sequence[np.ndarray], calls: Sequence[Call],
-          common: list[int]) -> list[np.ndarray]:
-    """Each field of the team, a row per call: each peer of ``common`` as ``read`` where the
-    call heard it, else as at ``init``. The larger part is copied whole and the rest cut
-    in, all in one go: a sparse topology's row is mostly at the initial state (6 of 256
-    peers heard), a dense one's mostly as read."""
-    rows, heard = len(calls), [len(call.peers) for call in calls]
+                common: list[int], own: list[int]) -> list[np.ndarray]:
+    """Each field of the team, a row per call (of agent ``own[k]``): each peer of
+    ``common`` as ``read`` where the call heard it, else as at ``init`` (its own agent's
+    cells are the caller's). Where every call heard every peer read but itself (the
+    complete graph, a decoy alone) the rows are ``read``; else the larger part is copied
+    whole and the rest cut in, all in one go: a sparse topology's row is mostly at the
+    initial state (6 of 256 peers heard), a dense one's mostly as read."""
+    rows, heard, known = len(calls), [len(call.peers) for call in calls], set(common)
+    if all(len(common) == n + (i in known) for n, i in zip(heard, own, strict=True)):
+        return [field[None] if rows == 1 else np.repeat(field[None], rows, axis=0)
+                for field in read]
     if 2 * sum(heard) <= rows * len(common):
         ks = np.repeat(np.arange(rows), heard)
         js = np.fromiter((j for call in calls for j in call.peers), dtype=np.intp,
@@ -239,17 +244,17 @@ def _team_states(decoys: Sequence[HoneypotDecoy], calls: Sequence[Call]) -> dyn.
         heard_rows = [first._heard_row(j, heard) for j, heard in common.items()]
         for field, values in zip(base, zip(*heard_rows, strict=True), strict=True):
             field[list(common)] = values
-    team = _known_rows(init, base, calls, list(common))
+    own = [int(d._me[0]) for d in decoys]
+    team = _known_rows(init, base, calls, list(common), own)
     for k, (d, call) in enumerate(zip(decoys, calls, strict=True)):
         for j, mine in call.peers.items():
             heard = common[j]
             if mine.data is not heard.data or mine.age != heard.age:
                 for field, value in zip(team, d._heard_row(j, mine), strict=True):
                     field[k, j] = value
-    for k, (d, call) in enumerate(zip(decoys, calls, strict=True)):
-        i, obs = int(d._me[0]), call.obs
+    for k, (i, call) in enumerate(zip(own, calls, strict=True)):
         for field, name in zip(team, _SENSED, strict=True):
-            field[k, i] = obs[name]
+            field[k, i] = call.obs[name]
     ft, attacker, heading, gamma, los = team
     return dyn.WorldState(
         tick=calls[0].tick, ship=np.array([call.obs["ship"] for call in calls]),
