@@ -240,10 +240,9 @@ def _team_states(decoys: Sequence[HoneypotDecoy], calls: Sequence[Call]) -> dyn.
         for j, heard in call.peers.items():
             common.setdefault(j, heard)
     base = [field.copy() for field in init]
-    if common:
-        heard_rows = [first._heard_row(j, heard) for j, heard in common.items()]
-        for field, values in zip(base, zip(*heard_rows, strict=True), strict=True):
-            field[list(common)] = values
+    for j, heard in common.items():
+        for field, value in zip(base, first._heard_row(j, heard), strict=True):
+            field[j] = value
     own = [int(d._me[0]) for d in decoys]
     team = _known_rows(init, base, calls, list(common), own)
     for k, (d, call) in enumerate(zip(decoys, calls, strict=True)):
