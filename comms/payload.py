@@ -118,13 +118,11 @@ def _check_name(name: Any) -> None:
         _KNOWN_NAMES.add(name)
 
 
-def from_wire(value: Any, in_place: bool = False) -> Payload:
-    """A payload decoded from its msgpack map, validated; raises ValueError. With
-    ``in_place``, the map itself becomes the payload (for a map just decoded, that nothing
-    else holds: the codec's)."""
+def from_wire(value: Any) -> Payload:
+    """A payload decoded from its msgpack map, validated; raises ValueError."""
     if type(value) is not dict:
         raise ValueError(f"a payload is a map, got {type(value).__name__}")
-    out: Payload = value if in_place else {}
+    out: Payload = {}
     for name, v in value.items():
         if name not in _KNOWN_NAMES:
             _check_name(name)
@@ -139,8 +137,7 @@ def from_wire(value: Any, in_place: bool = False) -> Payload:
                 raise ValueError(f"{name}: {exc}") from exc
         elif not (t is int or t is bool or t is str or t is np.ndarray):
             raise ValueError(f"{name}: {t.__name__} is not an array or a scalar")
-        if not in_place or t is dict:  # an ndarray: built in this process, not the wire's
-            out[name] = v
+        out[name] = v
     return out
 
 
