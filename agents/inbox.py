@@ -235,7 +235,7 @@ class Inbox:
     def expected(self, tick: int, present: set[int]) -> Expected:
         """The messages the links deliver at ``tick`` from the agents ``present``
         (lock-step): the senders of each message tick (seq)."""
-        if self.impairment is None:
+        if self.impairment is None or self.impairment.perfect:  # every link delivers as sent
             return {tick: present.intersection(self.senders)}
         out: Expected = {}
         horizon = self.impairment.max_delay_ticks()

@@ -314,6 +314,12 @@ class UnreliableLinks:
         """The longest delay any link can give, in ticks (a bound for waiting)."""
         return self._max_delay
 
+    @property
+    def perfect(self) -> bool:
+        """No fault anywhere, ever: every message on a link is delivered as sent (only the
+        topology decides who hears whom)."""
+        return self._perfect
+
 
 def _jitter(j: float, dist: str, u1: float, u2: float, integer: bool) -> float:
     if j <= 0.0:

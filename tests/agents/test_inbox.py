@@ -101,3 +101,25 @@ def test_in_real_time_a_latency_runs_from_the_receipt() -> None:
     assert held == [(18.0, 3)]
     assert box.arrive(_state(1, 2), waited_ms=31.0)  # its latency is over: delivered now
     assert held == [(18.0, 3)] and box.latest(1, 3) is not None
+
+
+def _ring(n: int) -> np.ndarray:
+    """A ring of ``n``: each agent linked both ways with its two neighbours."""
+    adj = np.zeros((n, n), dtype=bool)
+    for i in range(n):
+        adj[i, (i + 1) % n] = adj[(i + 1) % n, i] = True
+    return adj
+
+
+@pytest.mark.parametrize("faults", [{}, {"default": {"latency_ticks": 1}}])
+def test_the_shares_expected_at_a_tick_are_those_the_links_deliver_then(
+        faults: dict[str, object]) -> None:
+    """On a topology of perfect links, a tick's expected shares are its linked peers' of that
+    tick (the links asked nothing); with a latency, the shares sent a tick before."""
+    params = FaultParams.model_validate(faults)
+    links = UnreliableLinks(params, _ring(6), None, seed=7, dt_s=0.1)
+    box = Inbox(me=0, n=6, network=NetworkParams(), impairment=links)
+    assert links.perfect == (not faults)
+    want = {5: {1, 5}} if not faults else {4: {1, 5}}
+    assert box.expected(5, present={1, 2, 3, 4, 5}) == want
+    assert box.expected(5, present={2, 5}) == {next(iter(want)): {5}}
