@@ -9,6 +9,7 @@ from agents.inbox import Inbox
 from comms.links import FaultParams, UnreliableLinks
 from comms.messages import Share
 from comms.params import NetworkParams
+from comms.topology import TopologyParams, builtin
 
 
 def _state(agent: int, tick: int) -> Share:
@@ -103,21 +104,14 @@ def test_in_real_time_a_latency_runs_from_the_receipt() -> None:
     assert held == [(18.0, 3)] and box.latest(1, 3) is not None
 
 
-def _ring(n: int) -> np.ndarray:
-    """A ring of ``n``: each agent linked both ways with its two neighbours."""
-    adj = np.zeros((n, n), dtype=bool)
-    for i in range(n):
-        adj[i, (i + 1) % n] = adj[(i + 1) % n, i] = True
-    return adj
-
-
 @pytest.mark.parametrize("faults", [{}, {"default": {"latency_ticks": 1}}])
 def test_the_shares_expected_at_a_tick_are_those_the_links_deliver_then(
         faults: dict[str, object]) -> None:
     """On a topology of perfect links, a tick's expected shares are its linked peers' of that
-    tick (the links asked nothing); with a latency, the shares sent a tick before."""
+    tick; with a latency, the shares sent a tick before."""
     params = FaultParams.model_validate(faults)
-    links = UnreliableLinks(params, _ring(6), None, seed=7, dt_s=0.1)
+    ring = builtin(TopologyParams(name="ring"), 6, seed=0)
+    links = UnreliableLinks(params, ring, None, seed=7, dt_s=0.1)
     box = Inbox(me=0, n=6, network=NetworkParams(), impairment=links)
     assert links.perfect == (not faults)
     want = {5: {1, 5}} if not faults else {4: {1, 5}}
