@@ -854,8 +854,8 @@ class AgentProcess:
             saved = self.checkpoints.read(i)
         except (OSError, ValueError) as exc:
             self.stats.rejected["damaged_checkpoint"] += 1
-            log.warning("agent %d rejoins fresh: its checkpoint %s cannot be read (%s)", i,
-                        self.checkpoints.path(i), exc)
+            log.warning("agent %d rejoins fresh: its checkpoint (%s) cannot be read (%s)", i,
+                        " or ".join(map(str, self.checkpoints.paths(i))), exc)
             return None
         if saved is None:
             return None

@@ -358,15 +358,16 @@ async def test_a_damaged_checkpoint_is_reported_and_its_agent_rejoins_fresh(
     third.cancel()
     with contextlib.suppress(asyncio.CancelledError):
         await third  # its tokens withdrawn
-    (saved / "agent-3.ckpt").write_bytes(b"\x93 not a checkpoint")
+    for slot in ("a", "b"):  # both files of its checkpoint broken
+        (saved / f"agent-3.{slot}.ckpt").write_bytes(b"\x93 not a checkpoint")
     again = agents([3])
     report = await serving
     await asyncio.gather(others, again)
     assert world.trace is not None
     world.trace.close()
     assert report.complete and report.rejected_by_agents["damaged_checkpoint"] == 1
-    assert f"its checkpoint {saved / 'agent-3.ckpt'} cannot be read" in caplog.text
-    assert not (saved / "agent-3.tmp").exists()  # every checkpoint renamed into place
+    assert (f"its checkpoint ({saved / 'agent-3.a.ckpt'} or {saved / 'agent-3.b.ckpt'}) "
+            f"cannot be read") in caplog.text
 
 
 def test_an_episode_is_reported_once_per_agent(run_id: str) -> None:
