@@ -92,8 +92,10 @@ def _unframed(path: Path) -> tuple[int, bytes] | None:
 
 def _overwrite_durably(path: Path, data: bytes) -> None:
     """``data`` at the start of ``path``, synced (a new file's folder synced too)."""
-    new = not path.exists()
-    fd = os.open(path, os.O_WRONLY | os.O_CREAT, 0o644)
+    try:
+        fd, new = os.open(path, os.O_WRONLY), False
+    except FileNotFoundError:
+        fd, new = os.open(path, os.O_WRONLY | os.O_CREAT, 0o644), True
     try:
         os.pwrite(fd, data, 0)
         os.fsync(fd)
@@ -107,14 +109,19 @@ def _overwrite_durably(path: Path, data: bytes) -> None:
             os.close(folder)
 
 
+def _whole(paths: tuple[Path, Path]) -> list[tuple[int, int, bytes]]:
+    """The whole checkpoints in an agent's two files: sequence number, which file, bytes."""
+    return [(f[0], k, f[1]) for k, p in enumerate(paths)
+            if p.exists() and (f := _unframed(p)) is not None]
+
+
 def _after(paths: tuple[Path, Path]) -> tuple[int, int]:
     """Which of two checkpoint files to write next, and the sequence number: the one
     without the newest whole checkpoint, after its number."""
-    whole = [(f[0], k) for k, p in enumerate(paths)
-             if p.exists() and (f := _unframed(p)) is not None]
+    whole = _whole(paths)
     if not whole:
         return 0, 1
-    seq, newest = max(whole)
+    seq, newest, _ = max(whole)
     return 1 - newest, seq + 1
 
 
@@ -146,14 +153,14 @@ class Checkpoints:
         where it has none. Raises as :func:`read_checkpoint`, and ValueError where neither
         of its files holds a whole one."""
         self._settle(agent)
-        present = [p for p in self.paths(agent) if p.exists()]
-        if not present:
-            return None
-        frames = [f for f in map(_unframed, present) if f is not None]
-        if not frames:
-            raise ValueError(f"not a checkpoint: no whole one in "
-                             f"{' or '.join(p.name for p in present)}")
-        return _parsed(max(frames)[1])
+        paths = self.paths(agent)
+        whole = _whole(paths)
+        if whole:
+            return _parsed(max(whole)[2])
+        present = [p.name for p in paths if p.exists()]
+        if present:
+            raise ValueError(f"not a checkpoint: no whole one in {' or '.join(present)}")
+        return None
 
     def _write(self, agent: int, data: bytes) -> None:
         """Write ``data`` over agent ``agent``'s older checkpoint file (on the writer's
