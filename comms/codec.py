@@ -9,7 +9,7 @@ import msgpack
 import msgspec
 
 from comms.errors import MalformedMessage
-from comms.messages import KINDS, SCHEMA_VERSION, Action, Message, Share, Tagged
+from comms.messages import KINDS, SCHEMA_NAME, SCHEMA_VERSION, Action, Message, Share, Tagged
 from comms.payload import arrays_from_wire, from_wire, numpy_to_wire
 
 #: Payloads larger than this are refused before decoding.
@@ -23,6 +23,8 @@ _decoded: dict[bytes, Message] = {}
 _ENCODER = msgspec.msgpack.Encoder(enc_hook=numpy_to_wire)
 _DECODER = msgspec.msgpack.Decoder(Message)
 _AT = re.compile(r"^(.*?)(?: - at `\$\.?(.*)`)?$", re.DOTALL)
+_SCHEMA_NAME = re.compile(SCHEMA_NAME)
+_KNOWN_SCHEMAS: set[str] = set()  # schema names already checked (a run uses one)
 
 
 def encode(message: Message) -> bytes:
@@ -52,6 +54,8 @@ def decode(payload: bytes, key: str = "") -> Message:
     except msgspec.DecodeError as exc:
         raise _refused(payload, key, exc) from exc
     if isinstance(message, Tagged):
+        if message.schema_name not in _KNOWN_SCHEMAS:
+            _check_schema_name(message.schema_name, key)
         try:
             _payloads_from_wire(message)
         except ValueError as exc:
@@ -60,6 +64,16 @@ def decode(payload: bytes, key: str = "") -> Message:
         _decoded.clear()
     _decoded[payload] = message
     return message
+
+
+def _check_schema_name(name: str, key: str) -> None:
+    """Raise :class:`MalformedMessage` (``schema``) for a schema name that breaks
+    :data:`~comms.messages.SCHEMA_NAME`; remember one that does not."""
+    if not _SCHEMA_NAME.match(name):
+        raise MalformedMessage(key, "schema",
+                               f"schema_name: Expected `str` matching regex {SCHEMA_NAME!r}")
+    if len(_KNOWN_SCHEMAS) < 1024:
+        _KNOWN_SCHEMAS.add(name)
 
 
 def _payloads_from_wire(message: Tagged) -> None:

@@ -37,7 +37,13 @@ AgentId = Annotated[int, Meta(ge=0, lt=MAX_AGENTS)]
 Tick = Annotated[int, Meta(ge=0, le=10_000_000)]
 Natural = Annotated[int, Meta(ge=0)]
 Count = Natural
-SchemaName = Annotated[str, Meta(pattern=r"^[A-Za-z0-9_.:-]{1,128}$")]
+#: What a schema's name may be.
+SCHEMA_NAME = r"^[A-Za-z0-9_.:-]{1,128}$"
+SchemaName = Annotated[str, Meta(pattern=SCHEMA_NAME)]
+#: The schema name of a message that carries scenario data: its length checked in C, its
+#: characters (:data:`SCHEMA_NAME`) by :func:`comms.codec.decode` against the few names it
+#: has seen (a regular expression matched in every message cost a third of its decoding).
+TaggedSchemaName = Annotated[str, Meta(min_length=1, max_length=128)]
 #: A float field of a message: finite (neither NaN nor an infinity), and at least 0.
 Amount = Annotated[float, Meta(ge=0.0, le=_FLOAT_MAX)]
 Positive = Annotated[float, Meta(gt=0.0, le=_FLOAT_MAX)]
@@ -61,7 +67,7 @@ class _Message(Struct, frozen=True, kw_only=True, forbid_unknown_fields=True,
 class Tagged(_Message, frozen=True, kw_only=True):
     """A message that carries scenario data, tagged with the scenario's schema."""
 
-    schema_name: SchemaName
+    schema_name: TaggedSchemaName
     schema_version: Natural
     episode: Natural
     tick: Tick
