@@ -77,8 +77,12 @@ def ages_of(action: Action, n_agents: int) -> str:
     agent, -1: never heard), as trace text: the cells joined (a row's last cell)."""
     out = ["-1"] * n_agents
     out[action.agent] = "0"
-    for peer, tick, _ in action.heard:
-        out[peer] = str(action.tick - tick)
+    now, age, text = action.tick, -1, ""
+    for peer, tick, _ in action.heard:  # most shares of a tick are as old: said once each
+        if now - tick != age:
+            age = now - tick
+            text = str(age)
+        out[peer] = text
     return ",".join(out)
 
 
@@ -89,9 +93,14 @@ def heard_of(action: Action, n_agents: int) -> str:
     heard = ["-1"] * n_agents
     forecast = ["0"] * n_agents
     heard[action.agent] = forecast[action.agent] = ""
-    for peer, tick, said_ahead in action.heard:
-        heard[peer], forecast[peer] = str(tick), "1" if said_ahead else "0"
-    return ",".join(heard) + "," + ",".join(forecast)
+    last, text = -1, ""
+    for peer, tick, said_ahead in action.heard:  # most of the same tick: said once each
+        if tick != last:
+            last, text = tick, str(tick)
+        heard[peer] = text
+        if said_ahead:
+            forecast[peer] = "1"
+    return f"{','.join(heard)},{','.join(forecast)}"
 
 
 def decision_row(action: Action, on_time: bool, cells: list[str], heard: str) -> list[str]:
@@ -213,6 +222,7 @@ class TraceWriter:
         self._waiting: list[_Waiting] = []  # in the order given, until the next flush
         self._flush_at = 0.0  # time.monotonic() of the next flush
         self._blank_ages = ",".join([""] * n_agents)
+        self._ids = [str(i) for i in range(n_agents)]
         # Whether a cell may need quoting: only a scenario's text fields can.
         self._texts = any(f.kind == "s" for fields in (schema.record, schema.action,
                                                        schema.report) for f in fields.values())
@@ -301,16 +311,19 @@ class TraceWriter:
         if tick == 0:  # an action is never more than an episode late
             self._decided = {e: d for e, d in self._decided.items() if e >= episode - 1}
         columns = [_texts(record[k]) for k in self.schema.record]
-        head = [str(episode), str(tick), repr(round(tick * self.dt_s, 10))]  # as series.csv
+        recorded = list(zip(*columns, strict=True)) if columns else [()] * len(actions)
+        head = (str(episode), str(tick), repr(round(tick * self.dt_s, 10)))  # as series.csv
+        ids, ages, n = self._ids, self.ages, self.n_agents
         for i, act in enumerate(actions):
-            row = [*head, str(i), *[column[i] for column in columns], "1" if late[i] else "0"]
+            row = [*head, ids[i], *recorded[i], "1" if late[i] else "0"]
             if act is None:
-                rows.append(row + self._blank_tail)
+                row += self._blank_tail
+                rows.append(row)
                 continue
             cells = output_cells(self.schema, act)
             row += cells
             row.append(str(act.stale_peers))
-            row.append(ages_of(act, self.n_agents) if self.ages else self._blank_ages)
+            row.append(ages_of(act, n) if ages else self._blank_ages)
             rows.append(row)
             decided = self._decision(act, True, cells)
             if decided is not None:
