@@ -213,18 +213,22 @@ class Inbox:
     def advance(self, tick: int) -> None:
         """Move to ``tick``: deliver what the links held back until now."""
         self.tick = tick
-        for reached in [t for t in self.untallied if t <= tick]:
-            for src, verdict in self.untallied.pop(reached):
-                if verdict is None:  # the ideal network (as _tally counts it)
-                    self._count(src).as_sent()
-                else:
-                    self._tally(reached, src, verdict)
+        for reached in list(self.untallied):  # a tick or two: no comprehension's frame
+            if reached <= tick:
+                for src, verdict in self.untallied.pop(reached):
+                    if verdict is None:  # the ideal network (as _tally counts it)
+                        self._count(src).as_sent()
+                    else:
+                        self._tally(reached, src, verdict)
         if self.ahead:  # the shares said ahead for the ticks reached
-            now = [k for k in self.ahead if k.tick <= tick]
-            if now:
-                self.ahead = [k for k in self.ahead if k.tick > tick]
-                for k in now:  # the freshest wins whatever the order; of a tick, the last
+            later: list[Kept] = []
+            for k in self.ahead:  # the freshest wins whatever the order; of a tick, the last
+                if k.tick <= tick:
                     freshen(self.fresh, k)
+                else:
+                    later.append(k)
+            if len(later) < len(self.ahead):
+                self.ahead = later
                 self._version += 1
         if self.pending:
             due = [m for at, m in self.pending if at <= tick]
@@ -259,12 +263,14 @@ class Inbox:
 
     def heard(self, tick: int) -> dict[int, Heard]:
         """Each peer's freshest share for a tick no later than ``tick``, with its age."""
-        return {j: Heard(k.data, k.tick, tick - k.tick) for j, k in self.heard_latest(tick)}
+        made = tuple.__new__  # half the cost of Heard(...), whose __new__ is Python's
+        return {j: made(Heard, (k.data, k.tick, tick - k.tick))
+                for j, k in self.heard_latest(tick)}
 
     def used(self, tick: int) -> tuple[tuple[int, int, bool], ...]:
         """What :meth:`heard` gives at ``tick``, as a replay needs it: per peer heard from,
         ``(peer, tick of its share, whether that share was its forecast)``."""
-        return tuple((j, k.tick, k.said_ahead) for j, k in self.heard_latest(tick))
+        return tuple([(j, k.tick, k.said_ahead) for j, k in self.heard_latest(tick)])
 
     def relayable(self, tick: int) -> tuple[Relayed, ...]:
         """The freshest shares of the others, to forward when the run relays."""

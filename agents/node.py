@@ -715,8 +715,9 @@ class AgentProcess:
         if obs.episode != me.episode:
             self._begin_episode(me, obs)
         me.last_tick = obs.tick
-        for old in [t for t in me.said if t < obs.tick]:
-            del me.said[old]
+        for old in list(me.said):  # a tick or two
+            if old < obs.tick:
+                del me.said[old]
         box = self._inbox(me.id, obs.episode)
         box.advance(obs.tick)
         self._share_sensed(me, obs, box)

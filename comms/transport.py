@@ -148,9 +148,11 @@ class Subscription:
 
     def take(self) -> list[Delivery]:
         """Every delivery waiting, in order of arrival."""
-        out = []
-        while self._items:
-            out.append(self._take_one())
+        out = list(self._items)
+        self._items.clear()
+        wakes = out.count(WAKE) if self._wakes else 0  # by identity: WAKE is one object
+        self._wakes -= wakes
+        self._taken += len(out) - wakes
         return out
 
     def _take_one(self) -> Delivery:

@@ -211,6 +211,7 @@ class WorldNode:
         self.n_agents = world.n_agents
         self.runtime = runtime
         self.trace = trace
+        self._obs_keys = [self.keys.obs(i) for i in range(self.n_agents)]
         self.seed = info.seed
         self.n_episodes = info.episodes
         self.report = WorldReport()
@@ -505,8 +506,8 @@ class WorldNode:
         self._obs = [encode(Observation(schema_name=name, schema_version=version,
                                        episode=episode, tick=w.tick, agent=i, data=data))
                      for i, data in enumerate(sensed)]
-        for i, payload in enumerate(self._obs):
-            self.t.publish(self.keys.obs(i), payload)
+        for key, payload in zip(self._obs_keys, self._obs, strict=True):
+            self.t.publish(key, payload)
 
     def _ask_again(self, episode: int, tick: int, missing: list[int]) -> None:
         """Lock-step: the actions of ``missing`` are overdue; send their observations again
