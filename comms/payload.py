@@ -91,7 +91,7 @@ def _array(name: Any, shape: Any, data: Any) -> np.ndarray:
         raise ValueError(f"array of {items} items is over the limit of {MAX_ARRAY_ITEMS}")
     if type(data) is not bytes or len(data) != items * itemsize:
         raise ValueError(f"array data must be {items * itemsize} raw bytes")
-    arr = np.frombuffer(data, dtype=dt)
+    arr = np.frombuffer(data, dt)  # dtype not as a keyword: NumPy parses those slowly
     if floats and not (all(map(math.isfinite, arr.tolist())) if items <= 16
                                else bool(np.isfinite(arr).all())):
         raise ValueError("array holds NaN or infinity")
