@@ -584,18 +584,20 @@ def scaling(ns: tuple[int, ...] = (4, 8, 16, 32, 64), max_time_s: float = 5.0,
     """Tick time, traffic and memory against N: in process, one process per decoy (up to
     ``processes_up_to``), and decoys as asyncio tasks in four processes; the largest N in
     two processes too (one per core here: each process decodes every other process's
-    actions, so fewer processes decode fewer)."""
+    actions, so fewer processes decode fewer), and for three times as long (its target's
+    figure: 50 ticks of it varied by a third from run to run)."""
     rows: list[dict[str, Any]] = []
     for n in ns:
         rows.append(scaling_inprocess(n))
         if n <= processes_up_to:
             r = event_loop.run(lockstep(n, 1, max_time_s=max_time_s), loop=LAUNCHER_LOOP)
             rows.append({**r, "mode": "processes"})
-        r = event_loop.run(lockstep(n, max(1, n // 4), max_time_s=max_time_s), loop=LAUNCHER_LOOP)
+        largest = n == max(ns)
+        span_s = 3 * max_time_s if largest else max_time_s
+        r = event_loop.run(lockstep(n, max(1, n // 4), max_time_s=span_s), loop=LAUNCHER_LOOP)
         rows.append({**r, "mode": "tasks"})
-        if n == max(ns):
-            r = event_loop.run(lockstep(n, max(1, n // 2), max_time_s=max_time_s),
-                               loop=LAUNCHER_LOOP)
+        if largest:
+            r = event_loop.run(lockstep(n, max(1, n // 2), max_time_s=span_s), loop=LAUNCHER_LOOP)
             rows.append({**r, "mode": "tasks_2"})
     return rows
 
@@ -947,8 +949,8 @@ def format_bench(result: dict[str, Any]) -> str:
           if (d := result.get("dask_sweep")) and d.get("dask_s") else []),
         "targets",
         *targets(result),
-        *(["scaling (5 s of simulated time; tasks: N/4 decoys in each of 4 processes, "
-           "tasks_2: N/2 in each of 2)",
+        *(["scaling (5 s of simulated time, 15 s for the largest N; tasks: N/4 decoys in "
+           "each of 4 processes, tasks_2: N/2 in each of 2)",
            f"  {'N':>3} {'mode':<10} {'tick ms':>9} {'msgs/tick':>10} {'bytes/tick':>11} "
            f"{'peak MiB':>9}"]
           + [f"  {r['n_agents']:>3} {r['mode']:<10} {r['tick_ms']:>9.2f} "
