@@ -77,7 +77,7 @@ def ages_of(action: Action, n_agents: int) -> str:
     agent, -1: never heard), as trace text: the cells joined (a row's last cell)."""
     out = ["-1"] * n_agents
     out[action.agent] = "0"
-    now, age, text = action.tick, -1, ""
+    now, age, text = action.tick, None, ""
     for peer, tick, _ in action.heard:  # most shares of a tick are as old: said once each
         if now - tick != age:
             age = now - tick
@@ -93,7 +93,7 @@ def heard_of(action: Action, n_agents: int) -> str:
     heard = ["-1"] * n_agents
     forecast = ["0"] * n_agents
     heard[action.agent] = forecast[action.agent] = ""
-    last, text = -1, ""
+    last, text = None, ""
     for peer, tick, said_ahead in action.heard:  # most of the same tick: said once each
         if tick != last:
             last, text = tick, str(tick)
