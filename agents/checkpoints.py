@@ -139,8 +139,8 @@ class Checkpoints:
 
     def paths(self, agent: int) -> tuple[Path, Path]:
         """Agent ``agent``'s two checkpoint files."""
-        return (self.folder / f"agent-{agent}.{_SLOTS[0]}.ckpt",
-                self.folder / f"agent-{agent}.{_SLOTS[1]}.ckpt")
+        a, b = (self.folder / f"agent-{agent}.{slot}.ckpt" for slot in _SLOTS)
+        return a, b
 
     def save(self, agent: int, state: Payload, episode: int, tick: int) -> None:
         """Save ``state`` (encoded now: the agent may change it after this returns)."""
