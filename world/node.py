@@ -546,7 +546,9 @@ class WorldNode:
                     rep.max_tick_jitter_ms = max(rep.max_tick_jitter_ms, jitter)
                 self._observe(episode)
                 self._write(recorded)
-                recorded = None
+                # The tick's record is taken while the agents work on its observations:
+                # nothing changes the world between its observations and its step.
+                record, recorded = self._snapshot(), None
                 if clock() >= said_at + (REFUSAL_NEWS_S if self._refusal_news
                                          else PROGRESS_EVERY_S):
                     said_at = clock()
@@ -556,7 +558,8 @@ class WorldNode:
                 for i in range(n):
                     rep.late_by_agent[i] += late[i]
                 rep.late_actions += sum(late)
-                recorded = self._record(episode, tick, got, late)
+                if record is not None:
+                    recorded = episode, tick, record, [got.get(i) for i in range(n)], late
                 rep.ticks = tick + 1  # ticks played, the first being tick 0
                 self.warm.set()
                 with self._in["done"]:
@@ -580,18 +583,16 @@ class WorldNode:
         log.info("episode %d ended after %d ticks (%d late actions)", episode, rep.ticks,
                  rep.late_actions)
 
-    def _record(self, episode: int, tick: int, got: dict[int, Action], late: list[bool]
-                ) -> _Recorded | None:
-        """What the trace keeps of this tick, taken before the world steps (its columns
-        copied: a world may step its arrays in place); None when nothing is traced."""
+    def _snapshot(self) -> dict[str, Any] | None:
+        """What the trace keeps of the world at this tick (its columns copied: a world may
+        step its arrays in place); None when nothing is traced."""
         if self.trace is None:
             return None
         with self._in["record"]:
-            record = snapshot(self.world.record())
-        return episode, tick, record, [got.get(i) for i in range(self.n_agents)], late
+            return snapshot(self.world.record())
 
     def _write(self, recorded: _Recorded | None) -> None:
-        """Write a tick's trace (:meth:`_record`), if there is one."""
+        """Write a tick's trace (its record, :meth:`_snapshot`, and actions), if there is one."""
         if recorded is not None and self.trace is not None:
             self.trace.write_tick(*recorded)
 
