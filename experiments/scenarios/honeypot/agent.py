@@ -244,6 +244,10 @@ def _team_states(decoys: Sequence[HoneypotDecoy], calls: Sequence[Call]) -> dyn.
         for field, value in zip(base, first._heard_row(j, heard), strict=True):
             field[j] = value
     own = [int(d._me[0]) for d in decoys]
+    if len(calls) == 1:  # a decoy alone: its row is what it heard, and itself as sensed
+        for field, name in zip(base, _SENSED, strict=True):
+            field[own[0]] = calls[0].obs[name]
+        return _state(calls, [field[None] for field in base])
     team = _known_rows(init, base, calls, list(common), own)
     for k, (d, call) in enumerate(zip(decoys, calls, strict=True)):
         for j, mine in call.peers.items():
@@ -254,6 +258,12 @@ def _team_states(decoys: Sequence[HoneypotDecoy], calls: Sequence[Call]) -> dyn.
     for k, (i, call) in enumerate(zip(own, calls, strict=True)):
         for field, name in zip(team, _SENSED, strict=True):
             field[k, i] = call.obs[name]
+    return _state(calls, team)
+
+
+def _state(calls: Sequence[Call], team: Sequence[np.ndarray]) -> dyn.WorldState:
+    """The batch of the team states ``team`` (:data:`_SENSED`'s fields, a row per call),
+    each with its call's HVA and honeypot."""
     ft, attacker, heading, gamma, los = team
     return dyn.WorldState(
         tick=calls[0].tick, ship=np.array([call.obs["ship"] for call in calls]),

@@ -28,11 +28,11 @@ import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
-from typing import Any, get_args
+from typing import Any, NamedTuple, get_args
 
 import numpy as np
 
-from agents.regret import F64
+from agents.regret import F64, Mask
 from experiments.scenarios.honeypot import dynamics as dyn
 from experiments.scenarios.honeypot import world_kernels
 from experiments.scenarios.honeypot.decoy import I64, DecoyMemory, StepReport
@@ -613,7 +613,7 @@ def _contiguous(state: dyn.WorldState) -> dyn.WorldState:
 
 def _flat(a: np.ndarray) -> np.ndarray:
     """``(B, M, ...)`` as rows ``(B·M, ...)``, C-contiguous (see :func:`_contiguous`)."""
-    return np.ascontiguousarray(a.reshape(-1, *a.shape[2:]))
+    return np.ascontiguousarray(a[0] if a.shape[0] == 1 else a.reshape(-1, *a.shape[2:]))
 
 
 def _stacked(arrays: Sequence[np.ndarray]) -> np.ndarray:
@@ -621,97 +621,104 @@ def _stacked(arrays: Sequence[np.ndarray]) -> np.ndarray:
     return np.concatenate([_flat(a) for a in arrays]) if len(arrays) > 1 else _flat(arrays[0])
 
 
+class _Step(NamedTuple):
+    """What a learning step gives for each of its rows ``(R, ...)``: the look-ahead, the
+    range gate, the action set, the policy's weights, the regrets and their counts, the
+    adaptive ρ's signals (:func:`_learn_rows`; zeros where :func:`_policy_rows` alone made
+    it), then the report's ``reward``, ``max_avg_regret`` and ``fallback``."""
+
+    ft: F64
+    attacker: F64
+    gamma: F64
+    los: F64
+    gate: F64
+    action_set: Mask
+    weights: F64
+    regret: F64
+    counts: F64  # (``count`` is a tuple's method)
+    track: F64
+    spread: F64
+    reward: F64
+    max_avg_regret: F64
+    fallback: Mask
+
+
 def _policy_rows(s: _Settings, state: dyn.WorldState, rows: _Rows, regret: F64, count: F64,
-                 instant: F64 | None, ahead: tuple[np.ndarray, ...] | None = None
-                 ) -> dict[str, np.ndarray]:
-    """The next policy of each row (Algorithm 1 steps 6–7; ``state`` C-contiguous): the
-    look-ahead (``ft``, ``attacker``, ``gamma``, ``los``), ``gate``, ``action_set``,
-    ``weights``, ``regret``, ``count``, ``fallback`` and ``max_avg_regret``. ``ahead`` is
-    what :func:`_ahead` and :func:`_fov_terms` give, when a kernel has computed it."""
+                 instant: F64 | None, ahead: tuple[np.ndarray, ...] | None = None,
+                 learnt: tuple[F64, F64, F64] | None = None) -> _Step:
+    """The next policy of each row (Algorithm 1 steps 6–7; ``state`` C-contiguous).
+    ``ahead`` is what :func:`_ahead` and :func:`_fov_terms` give, when a kernel has
+    computed it; ``learnt`` the ``track``, ``spread`` and ``reward`` of the learning step
+    before, if any."""
     ft_new, rel, cross, dot = ahead or (
         *_ahead(state.ft, state.attacker, rows.b, rows.i, s.steps),
         *_fov_terms(state.ship, state.attacker, state.gamma, state.ft, s.velocity_boresight))
     los_new = np.arctan2(rel[..., 1], rel[..., 0])
-    out = _policy(state.ship, s.ship_step, state.attacker, state.gamma, state.los, rows.b,
-                  rows.i, ft_new, los_new, np.arctan2(cross, dot), s.half_angle, regret,
-                  count, instant if instant is not None else regret, instant is not None,
-                  s.nav, s.reach, s.windows, state.ft_heading, s.one_sided, s.gate_m,
-                  s.on_aset, s.instant_test)
-    return {"ft": ft_new, "los": los_new, **dict(zip(_POLICY, out, strict=True))}
-
-
-#: What :func:`_policy` gives, in its order.
-_POLICY = ("attacker", "gamma", "gate", "action_set", "weights", "regret", "count",
-           "fallback", "max_avg_regret")
+    att, gamma, gate, aset, weights, regret, count, fallback, max_regret = _policy(
+        state.ship, s.ship_step, state.attacker, state.gamma, state.los, rows.b, rows.i,
+        ft_new, los_new, np.arctan2(cross, dot), s.half_angle, regret, count,
+        instant if instant is not None else regret, instant is not None, s.nav, s.reach,
+        s.windows, state.ft_heading, s.one_sided, s.gate_m, s.on_aset, s.instant_test)
+    if learnt is None:
+        zeros = np.zeros(regret.shape)
+        learnt = zeros, zeros, np.zeros(rows.b.size)
+    return _Step(ft_new, att, gamma, los_new, gate, aset, weights, regret, count, *learnt,
+                 max_regret, fallback)
 
 
 def _learn_rows(s: _Settings, state: dyn.WorldState, rows: _Rows, played: I64, t: I64,
-                *memory: np.ndarray) -> dict[str, np.ndarray]:
+                *memory: np.ndarray) -> _Step:
     """A learning step (steps 4–7) of each row: ``memory`` holds the rows ``(R, K, ...)`` of
-    the look-ahead's FT, attacker and heading, then of :data:`_LEARNT`; ``t`` each row's
-    update count. What :func:`_policy_rows` gives, with the new ``track``, ``spread`` and
-    the ``reward``."""
+    :data:`_READ`; ``t`` each row's update count."""
     ft, attacker, gamma, regret, count, aset, track, spread = memory
     r, count, regret, track, spread, reward, *ahead = _learn_ahead(
         s.model, s.coop, s.w1, s.w2, s.speed, s.ship_speed, state.ship, state.honeypot,
         state.ft, state.attacker, state.gamma, rows.b, rows.i, ft, attacker, gamma, played,
         regret, count, aset, track, spread, s.on_aset, t, s.rho_kind, s.rho, s.adaptive,
         s.phi, s.decay_others, s.plus, s.steps, s.velocity_boresight)
-    out = _policy_rows(s, state, rows, regret, count, r, tuple(ahead))
-    out["track"], out["spread"], out["reward"] = track, spread, reward
-    return out
+    return _policy_rows(s, state, rows, regret, count, r, tuple(ahead), (track, spread, reward))
 
 
-#: What a learning step reads of a memory besides its look-ahead, in :func:`_learn_rows`'s
-#: order.
-_LEARNT = ("regret", "count", "action_set", "track", "spread")
+#: What a learning step reads of a memory, in :func:`_learn_rows`'s order.
+_READ = ("ft", "attacker", "gamma", "regret", "counts", "action_set", "track", "spread")
 
 
 def _read(memory: DecoyMemory) -> list[np.ndarray]:
-    """The arrays of ``memory`` a learning step reads, in :func:`_learn_rows`'s order."""
+    """The arrays of ``memory`` a learning step reads, in :data:`_READ`'s order."""
     look = memory.lookahead
-    return [look.ft, look.attacker, look.gamma, *(getattr(memory, f) for f in _LEARNT)]
+    return [look.ft, look.attacker, look.gamma, memory.regret, memory.count,
+            memory.action_set, memory.track, memory.spread]
 
 
-def _shaped(out: dict[str, np.ndarray], shape: tuple[int, int]) -> dict[str, np.ndarray]:
-    """Each of ``out``'s rows ``(R, ...)`` as ``(B, M, ...)``, ``shape`` being ``(B, M)``."""
-    if shape[0] == 1:  # one episode: a new leading axis, cheaper than a reshape
-        return {f: a[None] for f, a in out.items()}
-    return {f: a.reshape(shape + a.shape[1:]) for f, a in out.items()}
-
-
-def _memory(parts: dict[str, np.ndarray], agents: I64, t: int, rows: slice | None = None
-            ) -> DecoyMemory:
-    """A memory from ``parts`` (:func:`_shaped`), or from its ``rows`` of their agents."""
-    def part(f: str) -> np.ndarray:
-        return parts[f] if rows is None else parts[f][:, rows]
-
-    regret = part("regret")
-    zeros = np.zeros(regret.shape)
-    look = dyn.Propagation(ft=part("ft"), attacker=part("attacker"), gamma=part("gamma"),
-                           los=part("los"))
-    return DecoyMemory(
-        agents=agents, regret=regret, count=part("count"), t=t,
-        action_set=part("action_set"), weights=part("weights"), gate=part("gate"),
-        lookahead=look, track=part("track") if "track" in parts else zeros,
-        spread=part("spread") if "spread" in parts else zeros)
-
-
-def _report(parts: dict[str, np.ndarray], rows: slice | None = None) -> StepReport:
-    return StepReport(*(parts[f] if rows is None else parts[f][:, rows]
-                        for f in ("reward", "max_avg_regret", "fallback")))
+def _learned(step: _Step, agents: I64, t: int, shape: tuple[int, int],
+             mine: slice | None = None) -> tuple[DecoyMemory, StepReport]:
+    """The memory and report of ``step``'s rows as ``(B, M, ...)``, ``shape`` being
+    ``(B, M)``; or of its rows ``mine`` of one episode, as ``(1, M, ...)``."""
+    parts: list[Any]
+    if mine is not None:
+        parts = [a[None, mine] for a in step]
+    elif shape[0] == 1:  # one episode: a new leading axis, cheaper than a reshape
+        parts = [a[None] for a in step]
+    else:
+        parts = [a.reshape(shape + a.shape[1:]) for a in step]
+    (ft, attacker, gamma, los, gate, aset, weights, regret, count, track, spread, reward,
+     max_regret, fallback) = parts
+    memory = DecoyMemory(
+        agents=agents, regret=regret, count=count, t=t, action_set=aset, weights=weights,
+        gate=gate, lookahead=dyn.Propagation(ft=ft, attacker=attacker, gamma=gamma, los=los),
+        track=track, spread=spread)
+    return memory, StepReport(reward, max_regret, fallback)
 
 
 def resume(learner: LearnerParams, params: WorldParams, state: dyn.WorldState, agents: I64,
            regret: F64, count: F64, t: int) -> DecoyMemory:
     """The memory of learners that rejoin at ``state`` with regrets saved earlier."""
     agents = np.asarray(agents, dtype=np.int64)
-    shape = (state.batch, agents.size, params.n_headings)
-    out = _policy_rows(_settings(learner, params), _contiguous(state),
-                       _Rows.grid(state.batch, agents),
-                       _flat(np.array(regret, dtype=float)),  # a copy: a checkpoint's
-                       _flat(np.array(count, dtype=float)), None)  # arrays may be read-only
-    return _memory(_shaped(out, shape[:2]), agents, t)
+    step = _policy_rows(_settings(learner, params), _contiguous(state),
+                        _Rows.grid(state.batch, agents),
+                        _flat(np.array(regret, dtype=float)),  # a copy: a checkpoint's
+                        _flat(np.array(count, dtype=float)), None)  # arrays may be read-only
+    return _learned(step, agents, t, (state.batch, agents.size))[0]
 
 
 def start(learner: LearnerParams, params: WorldParams, state: dyn.WorldState, agents: I64,
@@ -735,23 +742,16 @@ def initial_policy(learner: LearnerParams, memory: DecoyMemory,
     return replace(memory, weights=weights)
 
 
-
-
 def learn(learner: LearnerParams, params: WorldParams, memory: DecoyMemory, played: I64,
           state_next: dyn.WorldState) -> tuple[DecoyMemory, StepReport]:
     """Algorithm 1 steps 4–7 after the world stepped with the joint action: ``played``
-    ``(B, M)``, ``state_next`` the team as the agents know it. The memory of one episode it
-    returns is kept as its rows: learning on it next reads them as they are."""
-    shape = memory.regret.shape
-    t = np.full(shape[0] * shape[1], memory.t + 1)
-    out = _learn_rows(_settings(learner, params), _contiguous(state_next),
-                      _Rows.grid(state_next.batch, memory.agents),
-                      _flat(np.asarray(played, dtype=np.int64)), t, *_block_rows([memory]))
-    parts = _shaped(out, shape[:2])
-    learned = _memory(parts, memory.agents, memory.t + 1)
-    if state_next.batch == 1:  # a decoy's (a batch of episodes pays its calls once)
-        _keep_block((learned,), out)
-    return learned, _report(parts)
+    ``(B, M)``, ``state_next`` the team as the agents know it."""
+    shape = memory.regret.shape[:2]
+    rows = _Rows.grid(state_next.batch, memory.agents)
+    step = _learn_rows(_settings(learner, params), _contiguous(state_next), rows,
+                       _flat(np.asarray(played, dtype=np.int64)),
+                       np.full(rows.b.size, memory.t + 1), *map(_flat, _read(memory)))
+    return _learned(step, memory.agents, memory.t + 1, shape)
 
 
 def realised_rewards(learner: LearnerParams, params: WorldParams, before: dyn.WorldState,
@@ -775,15 +775,14 @@ def learn_each(learner: LearnerParams, params: WorldParams, memories: Sequence[D
         return [learn(learner, params, memories[0], played[None, :], states)]
     rows = _Rows.each(memories)
     t = np.array([m.t + 1 for m in memories])[rows.b]
-    out = _learn_rows(_settings(learner, params), _contiguous(states), rows,
-                      np.asarray(played, dtype=np.int64), t, *_block_rows(memories))
-    parts = _shaped(out, (1, rows.b.size))
+    step = _learn_rows(_settings(learner, params), _contiguous(states), rows,
+                       np.asarray(played, dtype=np.int64), t, *_block_rows(memories))
     results, first = [], 0
     for m in memories:
         mine = slice(first, first + m.agents.size)
         first = mine.stop
-        results.append((_memory(parts, m.agents, m.t + 1, mine), _report(parts, mine)))
-    _keep_block(tuple(memory for memory, _ in results), out)
+        results.append(_learned(step, m.agents, m.t + 1, (1, rows.b.size), mine))
+    _keep_block(tuple(memory for memory, _ in results), step)
     return results
 
 
@@ -792,18 +791,16 @@ class _Block:
     """The rows a :func:`learn_each` call made, with the memories it cut them into."""
 
     memories: tuple[DecoyMemory, ...]
-    rows: tuple[np.ndarray, ...]  # what a learning step reads, in _read's order
-    weights: F64
+    step: _Step
 
 
 _BLOCKS: dict[int, _Block] = {}  # by the id of the first memory (kept alive here)
 
 
-def _keep_block(memories: tuple[DecoyMemory, ...], out: dict[str, np.ndarray]) -> None:
+def _keep_block(memories: tuple[DecoyMemory, ...], step: _Step) -> None:
     if len(_BLOCKS) >= 64:  # blocks nobody learned on again (a decoy that started anew)
         _BLOCKS.clear()
-    rows = tuple(out[f] for f in ("ft", "attacker", "gamma", *_LEARNT))
-    _BLOCKS[id(memories[0])] = _Block(memories, rows, out["weights"])
+    _BLOCKS[id(memories[0])] = _Block(memories, step)
 
 
 def _block(memories: Sequence[DecoyMemory]) -> _Block | None:
@@ -820,7 +817,7 @@ def _block_rows(memories: Sequence[DecoyMemory]) -> tuple[np.ndarray, ...]:
     block = _block(memories)
     if block is not None:
         del _BLOCKS[id(memories[0])]
-        return block.rows
+        return tuple(getattr(block.step, f) for f in _READ)
     return tuple(_stacked(arrays) for arrays in zip(*map(_read, memories), strict=True))
 
 
@@ -830,8 +827,8 @@ def choose_each(memories: Sequence[DecoyMemory], u: Sequence[F64]) -> list[I64]:
     block = _block(memories) if len(memories) > 1 else None
     if block is None:
         return [choose(m, x) for m, x in zip(memories, u, strict=True)]
-    rows = _sample(block.weights, np.concatenate([_flat(np.asarray(x, dtype=float))
-                                                  for x in u]))
+    rows = _sample(block.step.weights, np.concatenate([_flat(np.asarray(x, dtype=float))
+                                                       for x in u]))
     out, first = [], 0
     for m in memories:
         shape = m.weights.shape[:2]
