@@ -103,10 +103,10 @@ class HoneypotDecoy:
                 reports[k] = {"reward": info.reward.item(),
                               "max_avg_regret": info.max_avg_regret.item(),
                               "fallback": info.fallback.item()}
-        uniforms = [d._uniforms[min(call.tick, d._uniforms.size - 1)]
-                    for d, call in zip(decoys, calls, strict=True)]
-        headings = compiled.choose_each(memories, [np.array([[u]]) for u in uniforms])
-        return [d._decide(memory, int(heading[0, 0]), report)
+        uniforms = np.array([d._uniforms[min(call.tick, d._uniforms.size - 1)]
+                             for d, call in zip(decoys, calls, strict=True)])
+        headings = compiled.choose_each(memories, uniforms).tolist()
+        return [d._decide(memory, heading, report)
                 for d, memory, heading, report in zip(decoys, memories, headings, reports,
                                                       strict=True)]
 

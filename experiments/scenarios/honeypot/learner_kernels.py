@@ -821,21 +821,14 @@ def _block_rows(memories: Sequence[DecoyMemory]) -> tuple[np.ndarray, ...]:
     return tuple(_stacked(arrays) for arrays in zip(*map(_read, memories), strict=True))
 
 
-def choose_each(memories: Sequence[DecoyMemory], u: Sequence[F64]) -> list[I64]:
-    """:func:`choose` for each memory with its uniforms ``(B, M)``, in one call when the
-    memories are the rows of one block."""
+def choose_each(memories: Sequence[DecoyMemory], u: F64) -> I64:
+    """:func:`choose` for memories of one episode each, ``u`` ``(R,)`` the uniforms of
+    their agents in their order: the headings ``(R,)``, in that order (from their block's
+    rows when they are the rows of one)."""
     block = _block(memories) if len(memories) > 1 else None
-    if block is None:
-        return [choose(m, x) for m, x in zip(memories, u, strict=True)]
-    rows = _sample(block.step.weights, np.concatenate([_flat(np.asarray(x, dtype=float))
-                                                       for x in u]))
-    out, first = [], 0
-    for m in memories:
-        shape = m.weights.shape[:2]
-        size = shape[0] * shape[1]
-        out.append(rows[first:first + size].reshape(shape))
-        first += size
-    return out
+    weights = _stacked([m.weights for m in memories]) if block is None else block.step.weights
+    headings: I64 = _sample(weights, u)
+    return headings
 
 
 def choose(memory: DecoyMemory, u: F64) -> I64:
