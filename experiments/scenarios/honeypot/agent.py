@@ -251,8 +251,8 @@ def _team_states(decoys: Sequence[HoneypotDecoy], calls: Sequence[Call]) -> dyn.
     team = _known_rows(init, base, calls, list(common), own)
     for k, (d, call) in enumerate(zip(decoys, calls, strict=True)):
         for j, mine in call.peers.items():
-            heard = common[j]
-            if mine.data is not heard.data or mine.age != heard.age:
+            heard = common[j]  # mostly the very same (one board's, see agents.board)
+            if mine is not heard and (mine.data is not heard.data or mine.age != heard.age):
                 for field, value in zip(team, d._heard_row(j, mine), strict=True):
                     field[k, j] = value
     for k, (i, call) in enumerate(zip(own, calls, strict=True)):
