@@ -612,8 +612,10 @@ def _contiguous(state: dyn.WorldState) -> dyn.WorldState:
 
 
 def _flat(a: np.ndarray) -> np.ndarray:
-    """``(B, M, ...)`` as rows ``(B·M, ...)``, C-contiguous (see :func:`_contiguous`)."""
-    return np.ascontiguousarray(a[0] if a.shape[0] == 1 else a.reshape(-1, *a.shape[2:]))
+    """``(B, M, ...)`` as rows ``(B·M, ...)``, C-contiguous (see :func:`_contiguous`); one
+    episode's by indexing, cheaper than a reshape."""
+    one = a.shape[0] == 1 and a.ndim > 1
+    return np.ascontiguousarray(a[0] if one else a.reshape(-1, *a.shape[2:]))
 
 
 def _stacked(arrays: Sequence[np.ndarray]) -> np.ndarray:
