@@ -82,11 +82,11 @@ class Inbox:
     senders: list[int] = field(init=False)  # the other ends of the incoming links
     ranged: bool = field(init=False)  # the topology is range-limited
     relay: bool = field(init=False)  # the run relays the shares heard
-    _latest: tuple[int, int, list[tuple[int, Kept]]] = field(  # tick, version, out
-        init=False, default=(-1, -1, []))
-    _version: int = field(init=False, default=0)  # changes with every share kept
+    _latest: tuple[int, int, list[tuple[int, Kept]]] = field(init=False)  # tick, version, out
+    _version: int = field(init=False)  # changes with every share kept
 
     def __post_init__(self) -> None:
+        self._latest, self._version = (-1, -1, []), 0
         self.ranged = self.network.topology.name == "range"
         self.relay = self.network.relay
         if self.impairment is None:

@@ -35,13 +35,13 @@ import numpy as np
 
 from agents.board import Board, BoardInbox
 from agents.checkpoints import Checkpoints
+from agents.errors import BadAssignment, WorldGone, WrongRun
 from agents.inbox import Expected, Inbox
 from agents.protocol import Agent, Call, Decision, act_together
 from agents.seeding import RunSeeds, run_seeds
 from comms.codec import decode, encode
 from comms.errors import (
     Blame,
-    DecoynetError,
     MalformedMessage,
     count_malformed,
     tell_again,
@@ -83,19 +83,6 @@ AgentMaker = Callable[[Info, int], Agent]
 #: What a hosted agent hears through: an inbox of its own, or its view of the board its
 #: process keeps for all of them (the ideal network, see :mod:`agents.board`).
 Hearing = Inbox | BoardInbox
-
-
-class WorldGone(DecoynetError, RuntimeError):
-    """The world process disappeared before the run ended."""
-
-
-class BadAssignment(DecoynetError, ValueError):
-    """This process was asked to host an agent the run does not have, or one that another
-    process already hosts."""
-
-
-class WrongRun(DecoynetError):
-    """The world this process reached serves another run."""
 
 
 #: How often an agent process that waits for its world or its peers says what it waits for.

@@ -208,7 +208,7 @@ def check(payload: Payload, fields: Fields, partial: bool = False) -> str | None
     names, specs = hit[1] if hit is not None and hit[0] is fields else _compiled(fields)
     keys = payload.keys()
     if not (keys <= names if partial else keys == names):
-        missing, extra = sorted(names - keys), sorted(keys - names)
+        missing, extra = sorted(names.difference(keys)), sorted(keys - names)
         return f"fields: missing {missing}, unexpected {extra}"
     for name, value in payload.items():
         spec = specs[name]

@@ -13,7 +13,7 @@ import contextlib
 import os
 import time
 from collections import deque
-from collections.abc import AsyncIterator, Callable
+from collections.abc import Callable
 from typing import Protocol
 
 DEFAULT_QUEUE = 4096
@@ -167,12 +167,12 @@ class Subscription:
         """Deliveries waiting."""
         return len(self._items)
 
-    def __aiter__(self) -> AsyncIterator[Delivery]:
-        return self._iterate()
+    def __aiter__(self) -> Subscription:
+        return self
 
-    async def _iterate(self) -> AsyncIterator[Delivery]:
-        while True:
-            yield await self.get()
+    async def __anext__(self) -> Delivery:
+        """The next delivery, for ``async for``: a subscription never ends."""
+        return await self.get()
 
 
 class Pulled(Subscription):

@@ -15,13 +15,12 @@ import logging
 import time
 from collections import Counter
 from collections.abc import Hashable
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from typing import Any
 
 from comms.codec import decode, encode
 from comms.errors import (
     Blame,
-    DecoynetError,
     MalformedMessage,
     ScenarioFailed,
     count_malformed,
@@ -53,6 +52,7 @@ from comms.transport import (
     process_cpu_s,
     rss_mib,
 )
+from world.errors import NotReady, TeamGone
 from world.protocol import World
 from world.recorder import TraceWriter, snapshot
 
@@ -74,14 +74,6 @@ REFUSAL_NEWS_S = 0.25
 
 #: How often a world that waits for its agents says which it waits for.
 READY_REMINDER_S = 5.0
-
-
-class NotReady(DecoynetError, TimeoutError):
-    """Not every agent became ready in time."""
-
-
-class TeamGone(DecoynetError, RuntimeError):
-    """Every agent left in the middle of the run and none came back in time."""
 
 
 @dataclass
@@ -137,7 +129,7 @@ class WorldReport:
         return {
             "complete": self.complete,
             "stopped": self.stopped,
-            "episodes": [vars(e) for e in self.episodes],
+            "episodes": [asdict(e) for e in self.episodes],
             "rejected": {k: v for k, v in refused.items() if k not in TIMING_REASONS},
             "late_or_early": {k: v for k, v in refused.items() if k in TIMING_REASONS},
             "rejected_by_world": dict(self.rejected),
@@ -251,33 +243,26 @@ class WorldNode:
         async with asyncio.TaskGroup() as tg:
             announcer = tg.create_task(self._announce(alive), name="world-announce")
             counter = tg.create_task(self._count_links(reports), name="world-links")
+            # No await in a finally: compiled (experiments.native), one would resurrect
+            # an exception long handled.
             try:
-                await self._wait_ready(ready, n)
-                self.set_up.set()
-                for e in range(self.n_episodes):
-                    await self._episode(e)
-                self.report.complete = True
-            except (TeamGone, ScenarioFailed) as exc:
-                self.report.stopped = str(exc)
-                raise
+                try:
+                    await self._wait_ready(ready, n)
+                    self.set_up.set()
+                    for e in range(self.n_episodes):
+                        await self._episode(e)
+                    self.report.complete = True
+                except (TeamGone, ScenarioFailed) as exc:
+                    self.report.stopped = str(exc)
+                    raise
+                finally:
+                    self.t.publish(self.keys.control, encode(Shutdown(
+                        complete=self.report.complete,
+                        reason=self.report.stopped or ("" if self.report.complete
+                                                       else "interrupted"),
+                    )))
+                await self._agents_leave()  # the run complete
             finally:
-                self.t.publish(self.keys.control, encode(Shutdown(
-                    complete=self.report.complete,
-                    reason=self.report.stopped or ("" if self.report.complete
-                                                   else "interrupted"),
-                )))
-                if self.report.complete:
-                    # Every agent still here reports its links for the last episode before
-                    # it leaves; its report and its leaving travel separately, so wait for
-                    # both.
-                    last = self.n_episodes - 1
-                    staying = set(self._present)
-                    with contextlib.suppress(TimeoutError):
-                        async with asyncio.timeout(self.runtime.leave_timeout_s):
-                            await self._all_left.wait()
-                            while not staying <= self._reported.get(last, set()):
-                                self._link_report.clear()
-                                await self._link_report.wait()
                 announcer.cancel()
                 counter.cancel()
                 while (d := reports.get_nowait()) is not None:  # what is queued still counts
@@ -287,6 +272,18 @@ class WorldNode:
                 self.report.world_published_bytes = self.t.published_bytes
                 self.report.world_peak_rss_mib = peak_rss_mib()
         return self.report
+
+    async def _agents_leave(self) -> None:
+        """Wait for the agents still here to leave, each once it has reported its links for
+        the last episode (its report and its leaving travel separately, so both)."""
+        last = self.n_episodes - 1
+        staying = set(self._present)
+        with contextlib.suppress(TimeoutError):
+            async with asyncio.timeout(self.runtime.leave_timeout_s):
+                await self._all_left.wait()
+                while not staying <= self._reported.get(last, set()):
+                    self._link_report.clear()
+                    await self._link_report.wait()
 
     async def _announce(self, alive: Subscription) -> None:
         async for d in alive:

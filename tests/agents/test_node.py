@@ -7,7 +7,8 @@ import asyncio
 
 import pytest
 
-from agents.node import AgentProcess, BadAssignment, WorldGone
+from agents.errors import BadAssignment, WorldGone
+from agents.node import AgentProcess
 from comms.codec import encode
 from comms.keys import Keys
 from comms.memory import MemoryHub, MemoryTransport

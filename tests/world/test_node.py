@@ -25,7 +25,8 @@ from experiments.config import ExperimentConfig
 from experiments.processes import make_agent, world_node
 from experiments.scenarios.honeypot.batch import run_inprocess
 from tests.nodes import honeypot_action, run_nodes, zenoh_team
-from world.node import NotReady, TeamGone, WorldNode
+from world.errors import NotReady, TeamGone
+from world.node import WorldNode
 
 SHORT = {"world": {"max_time_s": 3.0}}
 
