@@ -4,7 +4,7 @@ VENV    := .venv
 BIN     := $(VENV)/bin
 STAMP   := $(VENV)/.installed
 
-.PHONY: install run table test lint typecheck pytest bench figures clean
+.PHONY: install native run table test lint typecheck pytest bench figures clean
 
 install: $(STAMP)
 
@@ -16,20 +16,25 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m experiments.scenarios.honeypot.world_kernels  # and the world's step
 	touch $(STAMP)
 
+# The runtime's hot modules compiled by mypyc, again whenever a source changed (a no-op
+# otherwise): see experiments/native.py.
+native: $(STAMP)
+	$(BIN)/python -m experiments.native
+
 # The paper scenario as world + 4 decoy processes over Zenoh on loopback, then Table 1.
-run: $(STAMP)
+run: native
 	$(BIN)/decoynet run --seed 0 --out runs/paper --json runs/paper/result.json
 	$(BIN)/decoynet table --seeds 100 --json runs/table1.json
 
-table: $(STAMP)
+table: native
 	$(BIN)/decoynet table --seeds 100 --json runs/table1.json
 
-figures: $(STAMP)
+figures: native
 	$(BIN)/decoynet figures --set world.scenario=behind --animate --out docs/figures/behind
 	$(BIN)/decoynet figures --set world.scenario=front --out docs/figures/front
 	$(BIN)/decoynet figures --set world.scenario=curved --out docs/figures/curved
 
-bench: $(STAMP)
+bench: native
 	$(BIN)/decoynet bench --json runs/bench.json
 
 lint: $(STAMP)
@@ -38,10 +43,11 @@ lint: $(STAMP)
 typecheck: $(STAMP)
 	$(BIN)/mypy
 
-pytest: $(STAMP)
+pytest: native
 	$(BIN)/pytest
 
 test: lint typecheck pytest
 
 clean:
+	-$(BIN)/python -m experiments.native --clean
 	rm -rf $(VENV) .mypy_cache .ruff_cache .pytest_cache runs

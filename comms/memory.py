@@ -10,6 +10,8 @@ from __future__ import annotations
 import asyncio
 from dataclasses import dataclass, field
 
+from mypy_extensions import mypyc_attr
+
 from comms.keys import key_matches
 from comms.transport import DEFAULT_QUEUE, Delivery, Subscription
 
@@ -46,6 +48,7 @@ class _MemoryToken:
             self._hub._announce(self._key, False)
 
 
+@mypyc_attr(allow_interpreted_subclasses=True)  # a test's transport that loses messages
 class MemoryTransport:
     """One endpoint on a :class:`MemoryHub`."""
 

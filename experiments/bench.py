@@ -13,6 +13,7 @@ import numpy as np
 
 from comms import loop as event_loop
 from experiments.config import ExperimentConfig
+from experiments.native import compiled
 from experiments.processes import LAUNCHER_LOOP
 from experiments.scenarios.honeypot.batch import run_inprocess
 from experiments.scenarios.honeypot.schemes import SCHEMES
@@ -29,6 +30,7 @@ def machine() -> dict[str, Any]:
         "machine": platform.machine(),
         "processor": platform.processor() or platform.machine(),
         "cpus": os.cpu_count(),
+        "compiled": compiled(),  # the runtime's modules that ran compiled (mypyc)
     }
 
 
@@ -900,7 +902,8 @@ def format_bench(result: dict[str, Any]) -> str:
     rtt = result["zenoh_rtt_us"]
     return "\n".join([
         f"machine: {m['cpus']} CPUs, {m['processor']}, Python {m['python']}, "
-        f"NumPy {m['numpy']}",
+        f"NumPy {m['numpy']}; the runtime "
+        + (f"compiled ({len(m['compiled'])} modules)" if m.get("compiled") else "pure Python"),
         "in-process engine",
         f"  agent-steps per second      {ip['agent_steps_per_s']:>12,.0f}",
         f"  decoynet table ({ip['table_seeds']} seeds)   {ip['table_wall_s']:>10.2f} s",

@@ -24,6 +24,7 @@ from comms.topology import TopologyName  # noqa: E402
 from experiments.config import ExperimentConfig, load_config  # noqa: E402
 from experiments.errors import ExperimentError  # noqa: E402
 from experiments.executors import ExecutorName  # noqa: E402
+from experiments.native import stale  # noqa: E402
 from experiments.processes import SCENARIO_EXIT, ChildFailed, RestartPolicy  # noqa: E402
 
 log = logging.getLogger(__name__)
@@ -744,6 +745,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         level=logging.WARNING - 10 * args.verbose,
         format="%(asctime)s %(levelname)s %(name)s: %(message)s",
     )
+    if old := stale():
+        log.warning("%s compiled before %s source last changed: this runs the code as "
+                    "compiled; `make` (or python -m experiments.native) compiles it again",
+                    ", ".join(old), "its" if len(old) == 1 else "their")
     try:
         if args.event_loop is not None:
             event_loop.choose(args.event_loop)
