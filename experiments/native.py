@@ -92,18 +92,24 @@ def build() -> None:
     """Compile :data:`MODULES` into extensions beside their sources (a minute or two).
 
     Raises:
-        SystemExit: mypyc or the C compiler failed (what they said is printed above).
+        ImportError: no mypyc (decoynet installed without its dev extra).
+        SystemExit: mypyc refused a module (what it said is printed above).
+        Exception: the C compiler failed (a ``distutils`` error).
     """
     from mypyc.build import mypycify
-    from setuptools import setup
+    from setuptools import Distribution
 
     paths = [str(source(m).relative_to(ROOT)) for m in MODULES]
     with tempfile.TemporaryDirectory(prefix="decoynet-native-") as tmp, _in_root():
-        setup(name="decoynet-native", packages=[], py_modules=[],
-              ext_modules=mypycify(paths, opt_level="3", group_name=GROUP,
-                                   target_dir=str(Path(tmp) / "c")),
-              script_args=["--quiet", "build_ext", "--inplace",
-                           "--build-temp", str(Path(tmp) / "temp")])
+        # A distribution of the extensions alone (not decoynet's, from pyproject.toml).
+        dist = Distribution({
+            "name": "decoynet-native", "script_name": "native",
+            "ext_modules": mypycify(paths, opt_level="3", group_name=GROUP,
+                                    target_dir=str(Path(tmp) / "c")),
+            "script_args": ["--quiet", "build_ext", "--inplace",
+                            "--build-temp", str(Path(tmp) / "temp")]})
+        dist.parse_command_line()
+        dist.run_commands()
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -125,7 +131,7 @@ def main(argv: list[str] | None = None) -> int:
     clean()  # none half-built: every module of the group from the same sources
     try:
         build()
-    except (ImportError, SystemExit) as exc:  # no mypyc; setuptools exits on an error
+    except (Exception, SystemExit) as exc:  # no mypyc, a type error, a compiler's error
         clean()
         print(f"the runtime runs as pure Python: compiling it failed ({exc})",
               file=sys.stderr)

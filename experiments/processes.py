@@ -36,7 +36,7 @@ import signal
 import socket
 import sys
 import time
-from collections.abc import Awaitable, Callable, Sequence
+from collections.abc import Awaitable, Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal, TypeVar
@@ -205,6 +205,18 @@ def _params(info: Info) -> tuple[BaseModel, BaseModel]:
 #: their references free; those the collector looked at each time cost a process of 64
 #: decoys 3.5 ms a tick (11 full collections in 200 ticks, measured).
 GC_THRESHOLDS = (50_000, 20, 100)
+
+
+@contextlib.contextmanager
+def collected_rarely() -> Iterator[None]:
+    """Collect garbage at :data:`GC_THRESHOLDS` within the block (a run in this process,
+    which makes as many objects a tick as a run's processes do), as before it after."""
+    before = gc.get_threshold()
+    gc.set_threshold(*GC_THRESHOLDS)
+    try:
+        yield
+    finally:
+        gc.set_threshold(*before)
 
 
 async def frozen_once_warm(warm: asyncio.Event, serving: Awaitable[T]) -> T:
@@ -427,11 +439,12 @@ async def run_in_memory(cfg: ExperimentConfig, out: Path, run_id: str | None = N
     status, stopped = "failed", ""
     try:
         try:
-            async with asyncio.TaskGroup() as tg:
-                for proc in procs:
-                    tg.create_task(proc.serve(), name=f"agents-{proc.ids[0]}")
-                await asyncio.sleep(0)
-                report = await tg.create_task(node.serve(), name="world")
+            with collected_rarely():
+                async with asyncio.TaskGroup() as tg:
+                    for proc in procs:
+                        tg.create_task(proc.serve(), name=f"agents-{proc.ids[0]}")
+                    await asyncio.sleep(0)
+                    report = await tg.create_task(node.serve(), name="world")
         except* ScenarioFailed as failed:
             first: BaseException = failed
             while isinstance(first, BaseExceptionGroup):  # the groups keep their nesting
