@@ -19,7 +19,7 @@ $(STAMP): pyproject.toml
 # The runtime's hot modules compiled by mypyc, again whenever a source changed (a no-op
 # otherwise): see experiments/native.py.
 native: $(STAMP)
-	$(BIN)/python -m experiments.native
+	$(BIN)/python experiments/native.py
 
 # The paper scenario as world + 4 decoy processes over Zenoh on loopback, then Table 1.
 run: native
@@ -49,5 +49,5 @@ pytest: native
 test: lint typecheck pytest
 
 clean:
-	-$(BIN)/python -m experiments.native --clean
+	-$(BIN)/python experiments/native.py --clean
 	rm -rf $(VENV) .mypy_cache .ruff_cache .pytest_cache runs

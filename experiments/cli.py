@@ -747,7 +747,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     if old := stale():
         log.warning("%s compiled before %s source last changed: this runs the code as "
-                    "compiled; `make` (or python -m experiments.native) compiles it again",
+                    "compiled; `make` (or python experiments/native.py) compiles it again",
                     ", ".join(old), "its" if len(old) == 1 else "their")
     try:
         if args.event_loop is not None:

@@ -6,11 +6,15 @@ tick and its records) are compiled by mypyc, mypy's compiler, from the same type
 into C extensions beside their sources, which Python then imports in their place: the same
 code, its calls, attributes and loops in C (the null scenario in memory ticks about 1.5
 times as fast). ``make`` builds them once, and again whenever one of their sources
-changed (``python -m experiments.native``); ``python -m experiments.native --clean``
+changed (``python experiments/native.py``); ``python experiments/native.py --clean``
 removes them, and the runtime is pure Python again (what a profiler such as py-spy or
 cProfile can see into). Without a C compiler the build says so and the runtime runs as
 pure Python. An extension older than its source would run code that is no longer there:
 ``decoynet`` warns of it, and the tests refuse to run on it.
+
+Run as a script (``python experiments/native.py``, as ``make`` does), not as
+``python -m experiments.native``: the package imports the modules this replaces, and a
+compiled one that cannot load would stop it from removing them.
 """
 
 from __future__ import annotations
@@ -115,7 +119,7 @@ def build() -> None:
 def main(argv: list[str] | None = None) -> int:
     """``python -m experiments.native [--clean]``."""
     parser = argparse.ArgumentParser(
-        prog="python -m experiments.native",
+        prog="python experiments/native.py",
         description="Compile the runtime's hot modules with mypyc (only when a source "
                     "changed since, or none is compiled), or remove them.")
     parser.add_argument("--clean", action="store_true",

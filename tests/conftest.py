@@ -12,7 +12,7 @@ from experiments.native import stale
 
 if stale():  # the tests would run what the sources no longer say
     pytest.exit(f"compiled modules older than their sources: {', '.join(stale())}; run "
-                f"`make` (or python -m experiments.native) first", returncode=2)
+                f"`make` (or python experiments/native.py) first", returncode=2)
 
 # The test process runs Zenoh as decoynet's own processes do (their entry point sets it).
 use_one_thread_runtime()
