@@ -39,6 +39,10 @@ def check_run_id(run: str) -> str:
     return run
 
 
+#: How many keys' agents a :class:`Keys` keeps.
+AGENTS_KEPT = 1 << 12
+
+
 @dataclass(frozen=True, slots=True)
 class Keys:
     """Every key expression of one run."""
@@ -46,10 +50,14 @@ class Keys:
     run: str
     #: ``decoynet/v1/<run>``.
     root: str = field(init=False, repr=False, compare=False)
+    #: :meth:`agent_of` of the keys asked (a run's processes ask it of a few keys many
+    #: times), up to :data:`AGENTS_KEPT` of them.
+    _agents: dict[str, int | None] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         check_run_id(self.run)
         object.__setattr__(self, "root", f"{PREFIX}/{self.run}")
+        object.__setattr__(self, "_agents", {})
 
     @property
     def everything(self) -> str:
@@ -125,12 +133,17 @@ class Keys:
 
     def agent_of(self, key: str) -> int | None:
         """The agent index in an ``agent/<i>/…``, ``obs/<i>`` or token key, else None."""
-        return _agent_of(self.root, key)
+        known = self._agents.get(key, -1)
+        if known != -1:
+            return known
+        if len(self._agents) >= AGENTS_KEPT:  # keys of every kind, from anyone
+            self._agents.clear()
+        idx = self._agents[key] = _agent_of(self.root, key)
+        return idx
 
 
-@functools.lru_cache(maxsize=1 << 12)
 def _agent_of(root: str, key: str) -> int | None:
-    """:meth:`Keys.agent_of`, cached: a run's processes ask it of a few keys many times."""
+    """:meth:`Keys.agent_of`, worked out."""
     tail = key[len(root) + 1 :] if key.startswith(root + "/") else ""
     parts = tail.split("/")
     for i, part in enumerate(parts[:-1]):
