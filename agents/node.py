@@ -39,9 +39,9 @@ from agents.errors import BadAssignment, WorldGone, WrongRun
 from agents.inbox import Expected, Inbox
 from agents.protocol import Agent, Call, Decision, act_together
 from agents.seeding import RunSeeds, run_seeds
+from comms.blame import Blame
 from comms.codec import decode, encode
 from comms.errors import (
-    Blame,
     MalformedMessage,
     count_malformed,
     tell_again,
@@ -83,6 +83,16 @@ AgentMaker = Callable[[Info, int], Agent]
 #: What a hosted agent hears through: an inbox of its own, or its view of the board its
 #: process keeps for all of them (the ideal network, see :mod:`agents.board`).
 Hearing = Inbox | BoardInbox
+
+
+def forecast_share(action: Action) -> Share | None:
+    """The share for ``tick + 1`` that ``action`` carries, if any (its forecast)."""
+    if action.forecast is None:
+        return None
+    return Share(
+        schema_name=action.schema_name, schema_version=action.schema_version,
+        episode=action.episode, agent=action.agent, tick=action.tick + 1,
+        data=action.forecast, relayed=action.relayed, said_ahead=True)
 
 
 #: How often an agent process that waits for its world or its peers says what it waits for.
@@ -498,7 +508,7 @@ class AgentProcess:
         inboxes, or counted and dropped."""
         msg = self._decode(d.payload, d.key)
         if isinstance(msg, Action):
-            msg = msg.forecast_share()
+            msg = forecast_share(msg)
             if msg is None:
                 return
         elif not isinstance(msg, Share):

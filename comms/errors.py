@@ -40,25 +40,6 @@ class ScenarioFailed(DecoynetError):
         self.scenario, self.function, self.error = scenario, function, error
 
 
-class Blame:
-    """A context that re-raises an exception of the code inside it as the scenario's
-    (:class:`ScenarioFailed`), naming ``function``: ``with blame_step: world.step(...)``.
-    Reusable, and nearly free on the hot path."""
-
-    __slots__ = ("function", "scenario")
-
-    def __init__(self, scenario: str, function: str) -> None:
-        self.scenario, self.function = scenario, function
-
-    def __enter__(self) -> None:
-        return None
-
-    def __exit__(self, kind: type[BaseException] | None, error: BaseException | None,
-                 tb: object) -> None:
-        if isinstance(error, Exception) and not isinstance(error, DecoynetError):
-            raise ScenarioFailed(self.scenario, self.function, error) from error
-
-
 class UsageError(DecoynetError, ValueError):
     """A setting that decoynet refuses; the message names it and what is allowed."""
 

@@ -161,15 +161,6 @@ class Action(Tagged, frozen=True, kw_only=True, tag="action"):
     forecast: Data | None = None
     relayed: tuple[Relayed, ...] = ()
 
-    def forecast_share(self) -> Share | None:
-        """The share for ``tick + 1`` this action carries, if any."""
-        if self.forecast is None:
-            return None
-        return Share(
-            schema_name=self.schema_name, schema_version=self.schema_version,
-            episode=self.episode, agent=self.agent, tick=self.tick + 1, data=self.forecast,
-            relayed=self.relayed, said_ahead=True)
-
 
 class LinkReport(_Message, frozen=True, kw_only=True, tag="links"):
     """Agent ``agent``'s counts of its incoming links for one episode.

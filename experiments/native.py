@@ -1,16 +1,17 @@
 """The runtime's hot modules compiled: every message of a run passes through them.
 
 The modules of :data:`MODULES` (the transports' queue and the in-memory transport, the
-codec, the payload checks, the keys, an agent process's inbox, board and tick, the world's
-tick and its records) are compiled by mypyc, mypy's compiler, from the same typed source
-into C extensions beside their sources, which Python then imports in their place: the same
-code, its calls, attributes and loops in C (the null scenario in memory ticks about 1.5
-times as fast). ``make`` builds them once, and again whenever one of their sources
-changed (``python experiments/native.py``); ``python experiments/native.py --clean``
-removes them, and the runtime is pure Python again (what a profiler such as py-spy or
-cProfile can see into). Without a C compiler the build says so and the runtime runs as
-pure Python. An extension older than its source would run code that is no longer there:
-``decoynet`` warns of it, and the tests refuse to run on it.
+blame around the scenario's calls, the codec, the payload checks, the keys, an agent
+process's inbox, board and tick, the world's tick and its records) are compiled by mypyc,
+mypy's compiler, from the same typed source into C extensions beside their sources, which
+Python then imports in their place: the same code, its calls, attributes and loops in C
+(the null scenario in memory ticks 1.8 times as fast; over Zenoh the runtime costs a fifth
+less CPU). ``make`` builds them once, and again whenever one of their sources changed
+(``python experiments/native.py``); ``python experiments/native.py --clean`` removes them,
+and the runtime is pure Python again (what a profiler such as py-spy or cProfile can see
+into). Without a C compiler the build says so and the runtime runs as pure Python. An
+extension older than its source would run code that is no longer there: ``decoynet`` warns
+of it, and the tests refuse to run on it.
 
 Run as a script (``python experiments/native.py``, as ``make`` does), not as
 ``python -m experiments.native``: the package imports the modules this replaces, and a
@@ -30,7 +31,8 @@ from pathlib import Path
 
 #: The modules compiled, by their dotted names.
 MODULES: tuple[str, ...] = (
-    "comms.codec", "comms.keys", "comms.memory", "comms.payload", "comms.transport",
+    "comms.blame", "comms.codec", "comms.keys", "comms.memory", "comms.payload",
+    "comms.transport",
     "agents.board", "agents.inbox", "agents.node", "world.node", "world.recorder",
 )
 

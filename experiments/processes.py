@@ -45,8 +45,9 @@ from pydantic import BaseModel
 
 from agents.node import AgentProcess
 from agents.protocol import Agent
+from comms.blame import Blame
 from comms.codec import decode
-from comms.errors import Blame, MalformedMessage, ScenarioFailed, TransportError
+from comms.errors import MalformedMessage, ScenarioFailed, TransportError
 from comms.keys import Keys
 from comms.loop import EventLoop
 from comms.loop import chosen as chosen_loop

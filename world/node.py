@@ -18,9 +18,9 @@ from collections.abc import Hashable
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
+from comms.blame import Blame
 from comms.codec import decode, encode
 from comms.errors import (
-    Blame,
     MalformedMessage,
     ScenarioFailed,
     count_malformed,
