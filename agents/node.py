@@ -784,8 +784,10 @@ class AgentProcess:
 
     def _begin_episode(self, me: _Hosted, obs: Observation) -> None:
         """A new episode for ``me``: its randomness, and its checkpoint when it joins the
-        episode late."""
-        for key in [k for k in self._inboxes if k[0] == me.id and k[1] < obs.episode]:
+        episode late. Its inbox of the episode before stays until its links are reported:
+        the world's end of that episode may be read after the next one's first
+        observation (another subscription, another task)."""
+        for key in [k for k in self._inboxes if k[0] == me.id and k[1] < obs.episode - 1]:
             del self._inboxes[key]
         self._receiving = {k: v for k, v in self._receiving.items() if k[1] >= obs.episode}
         me.episode, me.forecast, me.acted = obs.episode, None, None

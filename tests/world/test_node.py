@@ -252,6 +252,46 @@ class _Losing(MemoryTransport):
         super().publish(key, payload, remote_only)
 
 
+class _LateEnds(MemoryTransport):
+    """A world's transport that publishes each episode's end only once every agent has
+    begun the next (with the observations of its second tick; as a process may read its
+    world's subscriptions in any order)."""
+
+    def __init__(self, hub: MemoryHub) -> None:
+        super().__init__(hub)
+        self.held: list[tuple[str, bytes]] = []
+        self.late = 0  # ends published late
+
+    def publish(self, key: str, payload: bytes, remote_only: bool = False) -> None:
+        msg = msgpack.unpackb(payload) if payload else {}
+        if msg.get("kind") == "end" and msg.get("episode", 0) < 1:
+            self.held.append((key, payload))
+            return
+        super().publish(key, payload, remote_only)
+        if self.held and (msg.get("kind") == "shutdown" or msg.get("tick") == 1):
+            for held in self.held:
+                super().publish(*held, remote_only)
+            self.late += len(self.held)
+            self.held.clear()
+
+
+async def test_links_of_an_episode_are_counted_when_its_end_comes_after_the_next(
+        tmp_path: Path, run_id: str) -> None:
+    """Every link's messages of every episode are counted, however late a process reads
+    the end of an episode (its agents have begun the next)."""
+    cfg = ExperimentConfig.model_validate({
+        "seed": 1, "episodes": 2, "world": {"max_time_s": 1.5},
+        "network": {"topology": {"name": "ring"}}})
+    hub = MemoryHub()
+    world_t = _LateEnds(hub)
+    report, _ = await run_nodes(cfg, run_id, world_t,
+                                [MemoryTransport(hub), MemoryTransport(hub)],
+                                [[0, 1], [2, 3]], tmp_path)
+    ticks = sum(e.ticks for e in report.episodes)
+    assert world_t.late == 1 and report.complete and len(report.by_pair) == 8
+    assert all(row["sent"] == ticks for row in report.by_pair.values()), report.by_pair
+
+
 async def test_lockstep_recovers_lost_messages_by_asking_again(tmp_path: Path,
                                                                run_id: str) -> None:
     """A lost observation, a lost action (which carried the share its peers wait for) and
