@@ -119,7 +119,7 @@ def build() -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m experiments.native [--clean]``."""
+    """``python experiments/native.py [--clean]``."""
     parser = argparse.ArgumentParser(
         prog="python experiments/native.py",
         description="Compile the runtime's hot modules with mypyc (only when a source "
