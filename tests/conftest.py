@@ -10,8 +10,8 @@ import pytest
 from comms.session import use_one_thread_runtime
 from experiments.native import stale
 
-if stale():  # the tests would run what the sources no longer say
-    pytest.exit(f"compiled modules older than their sources: {', '.join(stale())}; run "
+if old := stale():  # the tests would run what the sources no longer say
+    pytest.exit(f"compiled modules older than their sources: {', '.join(old)}; run "
                 f"`make` (or python experiments/native.py) first", returncode=2)
 
 # The test process runs Zenoh as decoynet's own processes do (their entry point sets it).
