@@ -67,10 +67,10 @@ class Board:
         """Take in a share (of a peer, or of an agent hosted here for the others); False
         for one sent again (the same data for the same tick: the network saw it once)."""
         src, tick = msg.agent, msg.tick
-        if not seen_first(self.seen, msg):
+        if not seen_first(self.seen, src, tick, msg.data):
             return False
         self.total[src] = self.total.get(src, 0) + 1
-        note_arrival(self.arrived_at, msg)
+        note_arrival(self.arrived_at, src, tick)
         if tick > self.settled:
             later = self.later.get(tick)
             if later is None:

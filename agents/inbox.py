@@ -111,7 +111,7 @@ class Inbox:
         real time a latency runs from the message's receipt, however late it is taken in.
         """
         src, tick = msg.agent, msg.tick
-        if not seen_first(self.seen, msg):
+        if not seen_first(self.seen, src, tick, msg.data):
             return False  # sent again on request: the links saw it once
         if self.impairment is None:  # delivered as sent, counted once its tick is reached
             if tick > self.tick:
@@ -176,9 +176,10 @@ class Inbox:
         return False
 
     def _deliver(self, msg: Share, count: bool = True) -> bool:
+        src = msg.agent
         if count:
-            self._count(msg.agent).delivered += 1
-        note_arrival(self.arrived_at, msg)
+            self._count(src).delivered += 1
+        note_arrival(self.arrived_at, src, msg.tick)
         self._keep(msg)
         if self.relay:
             for peer in msg.relayed:
@@ -283,7 +284,7 @@ class Inbox:
         """``(j, share)`` for every other agent heard from by ``tick``, in the order of j
         (made once per tick and set of shares kept: an agent asks it thrice a tick)."""
         at, version, out = self._latest
-        if (at, version) != (tick, self._version):
+        if at != tick or version != self._version:
             if tick == self.tick:
                 out = sorted(self.fresh.items())
             else:
@@ -316,25 +317,27 @@ def _tick_of(kept: Kept) -> int:
     return kept.tick
 
 
-def seen_first(seen: dict[int, dict[int, Payload]], msg: Share) -> bool:
-    """Keep ``msg``'s data as its sender's last for its tick in ``seen``; False for a
-    message sent again (the same data as that sender's last for that tick)."""
-    by_src = seen.get(msg.tick)
+def seen_first(seen: dict[int, dict[int, Payload]], src: int, tick: int, data: Payload
+               ) -> bool:
+    """Keep ``data``, what ``src`` shared for ``tick``, as its last for that tick in
+    ``seen``; False for a message sent again (the same data as its last for that tick)."""
+    by_src = seen.get(tick)
     if by_src is None:
-        by_src = seen[msg.tick] = {}
-    before = by_src.get(msg.agent)
-    if before is not None and same(before, msg.data):
+        by_src = seen[tick] = {}
+    before = by_src.get(src)
+    if before is not None and same(before, data):
         return False
-    by_src[msg.agent] = msg.data
+    by_src[src] = data
     return True
 
 
-def note_arrival(arrived_at: dict[int, set[int]], msg: Share) -> None:
-    """Note in ``arrived_at`` (senders by tick) that ``msg`` arrived."""
-    arrived = arrived_at.get(msg.tick)
+def note_arrival(arrived_at: dict[int, set[int]], src: int, tick: int) -> None:
+    """Note in ``arrived_at`` (senders by tick) that ``src``'s message of ``tick``
+    arrived."""
+    arrived = arrived_at.get(tick)
     if arrived is None:
-        arrived = arrived_at[msg.tick] = set()
-    arrived.add(msg.agent)
+        arrived = arrived_at[tick] = set()
+    arrived.add(src)
 
 
 _NONE = frozenset[int]()  # no message of a tick arrived

@@ -275,13 +275,13 @@ class AgentProcess:
 
     def _refusal(self, msg: Observation | Share, key: str) -> str | None:
         """Why an observation or a share is refused, or None."""
-        observation = type(msg) is Observation
-        if self.keys.agent_of(key) != msg.agent or (observation and msg.agent not in self._obs):
+        observation, src = type(msg) is Observation, msg.agent
+        if self.keys.agent_of(key) != src or (observation and src not in self._obs):
             return "wrong_key"
         schema, info = self.schema, self.info
         if schema is None or info is None:
             return "early"
-        if msg.agent >= info.n_agents:
+        if src >= info.n_agents:
             return "wrong_key"
         if msg.schema_name != schema.name or msg.schema_version != schema.version:
             return "wrong_schema"
@@ -695,11 +695,12 @@ class AgentProcess:
         old one, or a forgery). A later tick than the next is taken too, in lock-step as
         well: the world went on without this agent (the observation of a tick lost, and
         every copy of it), and an agent that waited for it would never act again."""
-        if (obs.episode, obs.tick) == (me.episode, me.last_tick):
+        episode, tick = obs.episode, obs.tick
+        if episode == me.episode and tick == me.last_tick:
             return None  # sent again by a world that waits for us: answered by _answer
         fresh = me.episode == -1  # an agent (re)joining takes the run where it is
-        later = obs.episode == me.episode and obs.tick > me.last_tick
-        if not (fresh or later or obs.episode > me.episode):
+        later = episode == me.episode and tick > me.last_tick
+        if not (fresh or later or episode > me.episode):
             self.stats.rejected["unexpected_tick"] += 1
             return None
         return obs

@@ -206,9 +206,8 @@ def check(payload: Payload, fields: Fields, partial: bool = False) -> str | None
     ``partial``, some of them), or None."""
     hit = _COMPILED.get(id(fields))
     names, specs = hit[1] if hit is not None and hit[0] is fields else _compiled(fields)
-    keys = payload.keys()
-    if not (keys <= names if partial else keys == names):
-        missing, extra = sorted(names.difference(keys)), sorted(keys - names)
+    if not _names_fit(payload, specs, partial):
+        missing, extra = sorted(names.difference(payload)), sorted(payload.keys() - names)
         return f"fields: missing {missing}, unexpected {extra}"
     for name, value in payload.items():
         spec = specs[name]
@@ -224,6 +223,18 @@ def check(payload: Payload, fields: Fields, partial: bool = False) -> str | None
         if why is not None:
             return why
     return None
+
+
+def _names_fit(payload: Payload, specs: dict[str, _Spec], partial: bool) -> bool:
+    """Whether every name of ``payload`` is a field's, and (but ``partial``) every field's
+    is in it (as many names, each a field's: lookups, cheaper than comparing the keys as
+    sets)."""
+    if not partial and len(payload) != len(specs):
+        return False
+    for name in payload:  # noqa: SIM110 (compiled, a loop: all() of a generator is slower)
+        if name not in specs:
+            return False
+    return True
 
 
 def _refusal(name: str, value: Any, spec: _Spec) -> str | None:

@@ -376,7 +376,7 @@ class WorldNode:
             self.report.rejected["wrong_kind"] += 1
             return None
         refused = self._refusal(msg, key)
-        if refused is None and (msg.episode, msg.tick) != (episode, tick):
+        if refused is None and (msg.episode != episode or msg.tick != tick):
             if self.trace is not None:
                 self.trace.write_late(msg)  # what the agent did all the same, for a replay
             if (msg.episode, msg.tick) in self._asked:
@@ -391,11 +391,12 @@ class WorldNode:
     def _refusal(self, msg: Action, key: str) -> tuple[str, str] | None:
         """Why an action is refused, whatever its tick (a countable reason, and what was
         wrong), or None."""
-        if self.keys.agent_of(key) != msg.agent:
-            return "wrong_key", f"agent {msg.agent}'s action on {key}"
-        if msg.agent >= self.n_agents:
-            return "out_of_range", f"agent {msg.agent}, of a run of {self.n_agents}"
-        if (msg.schema_name, msg.schema_version) != (self.schema.name, self.schema.version):
+        src = msg.agent
+        if self.keys.agent_of(key) != src:
+            return "wrong_key", f"agent {src}'s action on {key}"
+        if src >= self.n_agents:
+            return "out_of_range", f"agent {src}, of a run of {self.n_agents}"
+        if msg.schema_name != self.schema.name or msg.schema_version != self.schema.version:
             return "wrong_schema", (f"schema {msg.schema_name} {msg.schema_version}, the "
                                     f"run's is {self.schema.name} {self.schema.version}")
         why = check(msg.data, self.schema.action)
@@ -404,7 +405,7 @@ class WorldNode:
         why = check(msg.report, self.schema.report, partial=True)
         if why is not None:
             return "bad_payload", f"report {why}"
-        n, me, now = self.n_agents, msg.agent, msg.tick
+        n, me, now = self.n_agents, src, msg.tick
         for peer, tick, _ in msg.heard:  # a loop: 8 times faster than zip(*heard) for 4
             if peer >= n or peer == me or tick > now:
                 # a peer the run lacks, itself, or a share from its future

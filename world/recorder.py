@@ -92,7 +92,8 @@ def heard_of(action: Action, n_agents: int) -> str:
     ``decisions.csv``: the cells joined (a row's last cell)."""
     heard = ["-1"] * n_agents
     forecast = ["0"] * n_agents
-    heard[action.agent] = forecast[action.agent] = ""
+    me = action.agent
+    heard[me] = forecast[me] = ""
     last, text = None, ""
     for peer, tick, said_ahead in action.heard:  # most of the same tick: said once each
         if tick != last:
@@ -231,7 +232,8 @@ class TraceWriter:
         self._links_fh: IO[str] | None = None
         self._links: Any = None
         self._decisions_fh: IO[str] | None = None
-        self._decided: dict[int, set[tuple[int, int]]] = {}  # episode → (tick, agent)
+        # episode → the actions recorded, each as tick * n_agents + agent
+        self._decided: dict[int, set[int]] = {}
 
     def log_links(self, path: Path) -> None:
         """Also log every dropped, delayed or duplicated message to ``path``."""
@@ -259,9 +261,10 @@ class TraceWriter:
         decided = self._decided.get(action.episode)
         if decided is None:
             decided = self._decided[action.episode] = set()
-        if (action.tick, action.agent) in decided:
+        which = action.tick * self.n_agents + action.agent
+        if which in decided:
             return None
-        decided.add((action.tick, action.agent))
+        decided.add(which)
         return decision_row(action, on_time, cells, heard_of(action, self.n_agents))
 
     def write_tick(self, episode: int, tick: int, record: dict[str, NDArray[np.generic]],
