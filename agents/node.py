@@ -709,34 +709,34 @@ class AgentProcess:
         """One tick of one agent: share, wait for the peers, act, send."""
         info = self._run_info()
         self._take_peers()  # lock-step: the shares that came since this agent's last tick
-        fresh = me.episode == -1
+        fresh, tick = me.episode == -1, obs.tick
         if obs.episode != me.episode:
             self._begin_episode(me, obs)
-        me.last_tick = obs.tick
+        me.last_tick = tick
         for old in list(me.said):  # a tick or two
-            if old < obs.tick:
+            if old < tick:
                 del me.said[old]
         box = self._inbox(me.id, obs.episode)
-        box.advance(obs.tick)
+        box.advance(tick)
         self._share_sensed(me, obs, box)
         # Just (re)joined mid-episode: what the others sent before now never reached this
         # agent. At an episode's first tick they all share after this agent subscribed.
-        waits = info.n_agents > 1 and (not fresh or obs.tick == 0)
-        missing, expected = self._missing(box, obs.tick) if waits else (0, {})
+        waits = info.n_agents > 1 and (not fresh or tick == 0)
+        missing, expected = self._missing(box, tick) if waits else (0, {})
         if missing:
-            missing = await self._wait_peers(box, obs.tick, expected)
+            missing = await self._wait_peers(box, tick, expected)
         self.stats.stale_peer_ticks += missing > 0
-        call = Call(obs.tick, obs.data, box.heard(obs.tick))
+        call = Call(tick, obs.data, box.heard(tick))
         decision = (self._act(me, call) if len(self._hosted) == 1
                     else await self._act_together(me, call))
         self._send(me, obs, decision, box, missing)
         # Saved after the action is sent: a checkpoint never holds an act the world's
         # record lacks. Each agent every checkpoint_every ticks, those hosted here in turn
         # (64 checkpoints synced to disk at one tick took 50-80 ms).
-        if self.checkpoints is not None and (obs.tick + me.id) % info.checkpoint_every == 0:
+        if self.checkpoints is not None and (tick + me.id) % info.checkpoint_every == 0:
             self._save(me, obs)
-        if (obs.tick + me.id) % 64 == 0:  # the agents hosted here in turn
-            box.forget(obs.tick - 64)
+        if (tick + me.id) % 64 == 0:  # the agents hosted here in turn
+            box.forget(tick - 64)
 
     def _act(self, me: _Hosted, call: Call) -> Decision:
         """``me``'s act, hosted alone here."""
@@ -818,24 +818,24 @@ class AgentProcess:
               missing: int) -> None:
         """The action to the world, with the forecast for the peers (they have it while the
         world steps); the agents hosted here get the forecast directly."""
-        relayed = box.relayable(obs.tick) if decision.forecast is not None else ()
+        tick, forecast = obs.tick, decision.forecast
+        relayed = box.relayable(tick) if forecast is not None else ()
         action = encode(Action(
-            **me.tag, tick=obs.tick, data=decision.action,
+            **me.tag, tick=tick, data=decision.action,
             report=decision.report, stale_peers=missing,
-            heard=box.used(obs.tick), joined=me.joined, checkpoint_tick=me.checkpoint_tick,
-            link_events=box.take_events(obs.tick), forecast=decision.forecast, relayed=relayed))
+            heard=box.used(tick), joined=me.joined, checkpoint_tick=me.checkpoint_tick,
+            link_events=box.take_events(tick), forecast=forecast, relayed=relayed))
         self.t.publish(me.action_key, action, remote_only=True)
-        me.acted, me.forecast = (obs.tick, action), None
+        me.acted, me.forecast = (tick, action), None
         if not self.warm.is_set():
             self._acted.add(me.id)
             if len(self._acted) == len(self.ids):
                 self.warm.set()
         me.joined, me.checkpoint_tick = False, -1
-        if decision.forecast is not None:
-            me.forecast = (obs.tick + 1, decision.forecast)
-            me.said[obs.tick + 1] = (decision.forecast, relayed, True)
-            self._share_here(me, obs.tick + 1, decision.forecast, relayed,
-                             forecast=True)
+        if forecast is not None:
+            me.forecast = (tick + 1, forecast)
+            me.said[tick + 1] = (forecast, relayed, True)
+            self._share_here(me, tick + 1, forecast, relayed, forecast=True)
 
     def _save(self, me: _Hosted, obs: Observation) -> None:
         """Save ``me``'s learning state of this tick (:class:`~agents.checkpoints.
