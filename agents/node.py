@@ -807,12 +807,13 @@ class AgentProcess:
 
     def _share_sensed(self, me: _Hosted, obs: Observation, box: Hearing) -> None:
         """Share what ``me`` senses at this tick, unless its forecast already said it."""
+        tick = obs.tick
         with self._in["share"]:
-            data = me.agent.share(obs.tick, obs.data)
+            data = me.agent.share(tick, obs.data)
         box.own_position = data.get(box.position_field)
         told = me.forecast
-        if told is None or told[0] != obs.tick or not same(told[1], data):
-            self._share(me, obs.tick, data, box.relayable(obs.tick))
+        if told is None or told[0] != tick or not same(told[1], data):
+            self._share(me, tick, data, box.relayable(tick))
 
     def _send(self, me: _Hosted, obs: Observation, decision: Decision, box: Hearing,
               missing: int) -> None:
