@@ -555,6 +555,17 @@ async def null_from_scratch(ticks: int = 20_000) -> dict[str, Any]:
             "us_per_node_tick": 1e6 * cpu / ticks / (n + 1)}
 
 
+def null_in_memory_runs(repeats: int = 3, ticks: int = 20_000) -> dict[str, Any]:
+    """The null scenario in memory and its tick from scratch, ``ticks`` each, run
+    ``repeats`` times in turn: the median run of each (a run of a few seconds in one
+    process moves with the machine by a tenth), the from-scratch one beside the runtime's."""
+    memory, scratch = [], []
+    for _ in range(repeats):
+        memory.append(event_loop.run(null_in_memory(ticks)))
+        scratch.append(event_loop.run(null_from_scratch(ticks)))
+    return {**_median_run(memory), "from_scratch": _median_run(scratch)}
+
+
 def runtime_null(runs: list[dict[str, Any]], floor: dict[str, Any],
                  memory: dict[str, Any]) -> dict[str, Any]:
     """The null scenario's lock-step runs over Zenoh (the median beside every run) against
@@ -714,9 +725,7 @@ def run_bench(seeds: int = 100, scale: bool = True,
     result["floor"] = floors[-1]
     result["floor_by_n"] = floors
     result["bare"] = bare
-    result["runtime_null"] = runtime_null(nulls, floors[-1],
-                                          event_loop.run(null_in_memory()))
-    result["runtime_null"]["memory"]["from_scratch"] = event_loop.run(null_from_scratch())
+    result["runtime_null"] = runtime_null(nulls, floors[-1], null_in_memory_runs())
     on_progress("the work of a tick; the links; deliveries per topology; a soak")
     result["work"] = _median_work([work_per_tick() for _ in range(3)])
     result["work_in_memory"] = event_loop.run(work_in_memory(4))

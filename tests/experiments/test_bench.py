@@ -125,6 +125,17 @@ async def test_the_null_tick_from_scratch_runs_every_tick() -> None:
     assert scratch["ticks_per_s"] > 0 and scratch["us_per_node_tick"] > 0
 
 
+def test_the_null_scenario_in_memory_is_the_median_of_its_runs() -> None:
+    """Run in turn with the tick from scratch: each figure the median run's, every run's
+    ticks a second beside it."""
+    memory = bench.null_in_memory_runs(repeats=3, ticks=200)
+    for figures in (memory, memory["from_scratch"]):
+        runs = figures["runs_ticks_per_s"]
+        assert len(runs) == 3 and figures["ticks_per_s"] == sorted(runs)[1]
+    assert memory["mode"] == "memory" and memory["ticks"] == 200
+    assert memory["from_scratch"]["mode"] == "memory, from scratch"
+
+
 async def test_a_swarm_is_timed_in_real_time_on_its_topology() -> None:
     """The swarm's measurement on a small swarm: its late fraction, jitter and CPU per
     decoy-tick come from a real-time run of the whole team."""
