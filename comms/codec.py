@@ -15,9 +15,10 @@ from comms.payload import arrays_from_wire, from_wire, numpy_to_wire
 #: Payloads larger than this are refused before decoding.
 MAX_PAYLOAD_BYTES = 1 << 20
 
-#: How many decoded messages :func:`decode` keeps by their bytes.
+#: How many decoded messages :func:`decode` keeps, by their bytes object.
 DECODED_KEPT = 256
-_decoded: dict[bytes, Message] = {}
+#: id(bytes) → the bytes (so that the id is not another's while kept), and their message.
+_decoded: dict[int, tuple[bytes, Message]] = {}
 
 
 _ENCODER = msgspec.msgpack.Encoder(enc_hook=numpy_to_wire)
@@ -36,17 +37,19 @@ def encode(message: Message) -> bytes:
 def decode(payload: bytes, key: str = "") -> Message:
     """Decode and validate one message.
 
-    The same bytes decode to the same (immutable) message, once: in one process every
-    receiver of a publication (the world and the peers over the in-memory transport) gets
-    the same bytes, and so the message decoded by the first.
+    The same bytes object decodes to the same (immutable) message, once: in one process
+    every receiver of a publication (the world and the peers over the in-memory transport)
+    gets the same bytes, and so the message decoded by the first. Known by identity, not
+    by value: bytes from a network are new each time, and hashing them would cost a
+    message's every byte for nothing.
 
     Raises:
         MalformedMessage: with ``reason`` one of ``oversized``, ``msgpack``, ``not_a_map``,
             ``kind``, ``version``, ``schema``.
     """
-    known = _decoded.get(payload)
-    if known is not None:
-        return known
+    known = _decoded.get(id(payload))
+    if known is not None and known[0] is payload:
+        return known[1]
     if len(payload) > MAX_PAYLOAD_BYTES:
         raise MalformedMessage(key, "oversized", f"{len(payload)} bytes")
     try:
@@ -62,7 +65,7 @@ def decode(payload: bytes, key: str = "") -> Message:
             raise MalformedMessage(key, "schema", f"data: {exc}") from exc
     if len(_decoded) >= DECODED_KEPT:
         _decoded.clear()
-    _decoded[payload] = message
+    _decoded[id(payload)] = (payload, message)
     return message
 
 

@@ -149,7 +149,9 @@ def test_the_same_bytes_decode_to_the_same_message_once() -> None:
     wire = encode(Share(schema_name="s", schema_version=1, episode=0, tick=3, agent=1,
                         data={"x": 1.0}))
     first = decode(wire)
-    assert decode(bytes(wire)) is first  # equal bytes of another object too
+    assert decode(wire) is first
+    copy = bytes(bytearray(wire))  # equal bytes, another object: decoded again
+    assert copy is not wire and decode(copy) is not first and decode(copy) == first
     with pytest.raises(MalformedMessage):  # a failure is never kept
         decode(wire[:-1])
     with pytest.raises(MalformedMessage):
