@@ -184,31 +184,31 @@ _ARRAY_KINDS = {"f": "f", "i": "i", "u": "i", "b": "b"}
 #: field), the dtype kinds of its arrays (none for a scalar field), its kind, shape and
 #: range.
 _Spec = tuple[Any, str, str, tuple[int, ...] | None, int | None, int | None]
-_Compiled = tuple[frozenset[str], dict[str, _Spec]]
+_Compiled = dict[str, _Spec]
 _COMPILED: dict[int, tuple[Fields, _Compiled]] = {}
 _SCALAR_TYPES: dict[str, type] = {kind: t for t, kind in _SCALAR_KINDS.items()}
 
 
 def _compiled(fields: Fields) -> _Compiled:
-    """``fields`` as plain tuples, kept by Fields object (checked on every message)."""
+    """``fields`` as plain tuples by name, kept by Fields object (checked on every
+    message)."""
     specs = {name: (_SCALAR_TYPES.get(f.kind) if f.shape == () else None,
                     "" if f.shape == () else "".join(dtype_kind for dtype_kind, kind
                                                      in _ARRAY_KINDS.items() if kind == f.kind),
                     f.kind, f.shape, f.low, f.high) for name, f in fields.items()}
-    made = (frozenset(fields), specs)
     if len(_COMPILED) < 1024:
-        _COMPILED[id(fields)] = (fields, made)
-    return made
+        _COMPILED[id(fields)] = (fields, specs)
+    return specs
 
 
 def check(payload: Payload, fields: Fields, partial: bool = False) -> str | None:
     """Why ``payload`` does not fit ``fields`` (every field, nothing else; with
     ``partial``, some of them), or None."""
     hit = _COMPILED.get(id(fields))
-    names, specs = hit[1] if hit is not None and hit[0] is fields else _compiled(fields)
+    specs = hit[1] if hit is not None and hit[0] is fields else _compiled(fields)
     if not _names_fit(payload, specs, partial):
-        missing, extra = sorted(names.difference(payload)), sorted(payload.keys() - names)
-        return f"fields: missing {missing}, unexpected {extra}"
+        names, given = specs.keys(), payload.keys()
+        return f"fields: missing {sorted(names - given)}, unexpected {sorted(given - names)}"
     for name, value in payload.items():
         spec = specs[name]
         t = type(value)
