@@ -156,17 +156,20 @@ async def tick_floor(n_agents: int = 4, ticks: int = 2000, warmup: int = 200,
                 while len(up) < n_agents:
                     up.add((await ready.get()).key)
                 await asyncio.sleep(0.2)  # the decoys' subscriptions reach each other
+                turns = 0.0  # the decoys' turns: from the observations out to their messages in
                 for k in range(warmup + ticks):
                     if k == warmup:
-                        t0, cpu0 = time.perf_counter(), process_cpu_s()
+                        t0, cpu0, turns = time.perf_counter(), process_cpu_s(), 0.0
                     if k >= warmup and period_s > 0.0:
                         await asyncio.sleep(t0 + (k - warmup) * period_s - time.perf_counter())
                     if world is not None:
                         obs = world.observations()
                     for i in range(n_agents):
                         t.publish(f"{prefix}/obs/{i}", obs[i])
+                    turn = time.perf_counter()
                     await actions.wait(n_agents)  # woken once, as the world is
                     taken = actions.take()
+                    turns += time.perf_counter() - turn
                     if world is not None:
                         world.step([d.payload for d in taken])
                 wall, cpu = time.perf_counter() - t0, process_cpu_s() - cpu0
@@ -179,7 +182,8 @@ async def tick_floor(n_agents: int = 4, ticks: int = 2000, warmup: int = 200,
     agents_cpu = sum(r["cpu_s"] for r in reports) * ticks / (warmup + ticks)
     heard = sum(r["heard"] for r in reports)
     return {"n_agents": n_agents, "ticks": ticks, "ticks_per_s": ticks / wall,
-            "tick_ms": 1e3 * wall / ticks, "world_cpu_ms_per_tick": 1e3 * cpu / ticks,
+            "tick_ms": 1e3 * wall / ticks, "agents_turn_ms_per_tick": 1e3 * turns / ticks,
+            "world_cpu_ms_per_tick": 1e3 * cpu / ticks,
             "agent_cpu_ms_per_tick": 1e3 * agents_cpu / ticks / n_agents,
             "cpu_ms_per_tick": 1e3 * (cpu + agents_cpu) / ticks,
             "msgs_per_tick": 2 * n_agents, "deliveries_per_tick": n_agents * (n_agents + 1),
@@ -448,6 +452,7 @@ async def launched(cfg: ExperimentConfig, agents_per_process: int = 1) -> dict[s
     out = {"n_agents": n_agents, "agents_per_process": agents_per_process, "ticks": ticks,
            "wall_s": ep["wall_s"], "ticks_per_s": ticks / ep["wall_s"],
            "tick_ms": 1e3 * ep["wall_s"] / ticks, "late_actions": ep["late_actions"],
+           "agents_turn_ms_per_tick": 1e3 * ep["agents_turn_s"] / ticks,
            "msgs_per_tick": msgs / ticks, "bytes_per_tick": size / ticks,
            "peak_rss_mib": max(traffic.get("world_peak_rss_mib", 0.0),
                                traffic.get("agent_peak_rss_mib", 0.0)),
@@ -904,6 +909,20 @@ def _format_new(result: dict[str, Any]) -> list[str]:
     return lines
 
 
+def _format_turns(result: dict[str, Any]) -> list[str]:
+    """How much of a lock-step tick is the decoys' turn, from the observations out to their
+    messages in (absent from older reports): the rest is the world's."""
+    runs = [(label, d) for label, d in (("paper episode", result["lockstep"]),
+                                        ("messages only", result.get("floor")),
+                                        ("bare", result.get("bare")))
+            if d is not None and "agents_turn_ms_per_tick" in d]
+    if not runs:
+        return []
+    return ["  the decoys' turn, ms of a tick: " + "; ".join(
+        f"{label} {d['agents_turn_ms_per_tick']:.2f} of {d['tick_ms']:.2f}"
+        for label, d in runs)]
+
+
 def format_bench(result: dict[str, Any]) -> str:
     """A readable table of the benchmark's figures."""
     ip = result["inprocess"]
@@ -931,6 +950,7 @@ def format_bench(result: dict[str, Any]) -> str:
            f"ticks/s   {result['bare']['ratio_to_floor']:.2f} of the no-work tick; a run "
            f"keeps {result['lockstep']['ratio_to_bare']:.2f} of it"]
           if "bare" in result else []),
+        *_format_turns(result),
         "CPU per lock-step tick (all threads; ms)        world   per decoy   total   cores",
         *(f"  {label:<44} {d['world_cpu_ms_per_tick']:>5.2f}   {d['agent_cpu_ms_per_tick']:>9.2f}"
           f"   {d['cpu_ms_per_tick']:>5.2f}   {d['cpu_ms_per_tick'] / d['tick_ms']:>5.2f}"

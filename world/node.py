@@ -91,6 +91,10 @@ class EpisodeReport:
     rss_mib: float = 0.0  # the world process's resident memory at the episode's end
     complete: bool = False  # played to its end (not cut short by a stopped run)
     paused_s: float = 0.0  # how long it waited with every agent gone
+    # Of wall_s, the agents' turns: each tick from its observations out to its actions
+    # taken in and checked (or their deadline; paused_s among it), the world recording the
+    # tick before meanwhile. The rest is the world's own turn: stepping and observing.
+    agents_turn_s: float = 0.0
 
     @property
     def ticks_per_s(self) -> float:
@@ -543,6 +547,7 @@ class WorldNode:
                     self.report.tick_jitter_ms.append(jitter)
                     rep.max_tick_jitter_ms = max(rep.max_tick_jitter_ms, jitter)
                 self._observe(episode)
+                turn = clock()
                 self._write(recorded)
                 # The tick's record is taken while the agents work on its observations:
                 # nothing changes the world between its observations and its step.
@@ -552,6 +557,7 @@ class WorldNode:
                     said_at = clock()
                     self._say_progress(episode, tick)
                 got = await self._actions_for(episode, tick, period)
+                rep.agents_turn_s += clock() - turn
                 late = [i not in got for i in range(n)]
                 for i in range(n):
                     rep.late_by_agent[i] += late[i]

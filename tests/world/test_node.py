@@ -121,6 +121,9 @@ async def test_missed_deadline_keeps_heading_and_is_counted(tmp_path: Path, run_
     # The others act in time (50 ms) in most ticks, a loaded machine missing some.
     assert max(ep.late_by_agent[:3]) < ep.ticks / 2
     assert np.all(trace.heading[:, 0, 3] == 9)  # FT 3 keeps its initial heading North
+    # Each tick the agents' turn lasted the deadline, waited out for the silent one
+    # (timers may ring a little early): most of the episode.
+    assert 0.9 * ep.ticks * 0.05 <= ep.agents_turn_s <= ep.wall_s
     assert not np.all(trace.heading[:, 0, 0] == 9)
 
 
