@@ -190,7 +190,8 @@ def _team(shape: str, many: int, rng: np.random.Generator) -> np.ndarray:
         return ft
     if shape == "ring":  # every FT on the rim: none can be left out
         angle = np.linspace(0.0, 2 * np.pi, n, endpoint=False)
-        return 1000.0 * np.stack([np.cos(angle), np.sin(angle)], axis=1)
+        rim: np.ndarray = 1000.0 * np.stack([np.cos(angle), np.sin(angle)], axis=1)
+        return rim
     if shape == "line":
         return np.stack([np.linspace(-5.0, 5.0, n), np.zeros(n)], axis=1)
     return np.full((n, 2), 3.5)
