@@ -673,7 +673,7 @@ def dask_sweep(cells: int = 40, seeds: int = 10, workers: int = 2) -> dict[str, 
     import tempfile
     from pathlib import Path
 
-    from experiments.executors import DaskExecutor, LocalExecutor
+    from experiments.executors import DaskExecutor, LocalExecutor, quiet_dask
     from experiments.sweep import SweepSpec, run_sweep
 
     bearings = [float(b) for b in np.linspace(0.0, 360.0, cells, endpoint=False)]
@@ -688,6 +688,7 @@ def dask_sweep(cells: int = 40, seeds: int = 10, workers: int = 2) -> dict[str, 
             import distributed
         except ImportError:
             return {**out, "dask_s": None, "speedup": None}
+        quiet_dask()
         t0 = time.perf_counter()
         with distributed.LocalCluster(n_workers=workers, threads_per_worker=1,  # type: ignore[no-untyped-call]
                                       processes=True, dashboard_address=None) as cluster:

@@ -93,6 +93,13 @@ def _suspicious(dask_scheduler: Any, keys: list[str]) -> dict[str, int]:
     return {k: tasks[k].suspicious for k in keys if k in tasks}
 
 
+def quiet_dask() -> None:
+    """Dask logs every worker's comings and goings: only warnings, unless decoynet itself
+    was asked to say more (``-v``)."""
+    if not log.isEnabledFor(logging.INFO):
+        logging.getLogger("distributed").setLevel(logging.WARNING)
+
+
 class DaskExecutor:
     """Every job as one task on a Dask cluster.
 
@@ -116,8 +123,7 @@ class DaskExecutor:
             raise ExperimentError(
                 "--executor dask needs Dask's distributed scheduler: pip install "
                 "'decoynet[dask]' (or pip install 'dask[distributed]')") from exc
-        if not log.isEnabledFor(logging.INFO):  # Dask logs every worker's comings and goings
-            logging.getLogger("distributed").setLevel(logging.WARNING)
+        quiet_dask()
         try:
             if self.scheduler is None:
                 cluster = self._stack.enter_context(distributed.LocalCluster(
