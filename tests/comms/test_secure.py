@@ -139,7 +139,10 @@ def test_a_secured_run_is_watched_with_the_watchers_credentials(tmp_path: Path,
     secure.init(creds, run_id, 4)
     endpoint = f"tls/127.0.0.1:{free_port()}"
     cli = [sys.executable, "-m", "experiments.cli"]
+    # One episode that lasts until the run is stopped: the watcher sees it go on, however
+    # fast this machine ticks.
     run = subprocess.Popen([*cli, "run", "--run-id", run_id, "--secure", str(creds),
+                            "--scenario", "null", "--set", "world.ticks=10000000",
                             "--listen", endpoint, "--out", str(tmp_path / "run")],
                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
