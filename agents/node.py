@@ -191,9 +191,9 @@ class AgentProcess:
         self._told: Counter[Hashable] = Counter()  # payloads refused and logged, by sender
         self._in: dict[str, Blame] = {}  # the agents' calls, blamed on the scenario
 
-    def _decode(self, payload: bytes, key: str) -> Message | None:
+    def _decode(self, d: Delivery) -> Message | None:
         try:
-            return decode(payload, key)
+            return decode(d.payload, d.key, d.shared)
         except MalformedMessage as exc:
             count_malformed(self.stats.rejected, exc, log)
             return None
@@ -237,7 +237,7 @@ class AgentProcess:
 
     async def _read_world(self, sub: Subscription) -> None:
         async for d in sub:
-            msg = self._decode(d.payload, d.key)
+            msg = self._decode(d)
             if isinstance(msg, Info):
                 self._set_info(msg)
             elif isinstance(msg, Observation):
@@ -506,7 +506,7 @@ class AgentProcess:
     def _from_peer(self, d: Delivery) -> None:
         """One message of a peer: its share (an action carries its forecast) to the
         inboxes, or counted and dropped."""
-        msg = self._decode(d.payload, d.key)
+        msg = self._decode(d)
         if isinstance(msg, Action):
             msg = forecast_share(msg)
             if msg is None:
@@ -679,7 +679,7 @@ class AgentProcess:
         """The observation ``d`` carries, or None (counted) for anything else."""
         if d is WAKE:
             return None
-        msg = self._decode(d.payload, d.key)
+        msg = self._decode(d)
         if not isinstance(msg, Observation):
             if msg is not None:
                 self.stats.rejected["wrong_kind"] += 1

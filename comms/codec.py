@@ -15,7 +15,7 @@ from comms.payload import arrays_from_wire, from_wire, numpy_to_wire
 #: Payloads larger than this are refused before decoding.
 MAX_PAYLOAD_BYTES = 1 << 20
 
-#: How many decoded messages :func:`decode` keeps, by their bytes object.
+#: How many decoded messages :func:`decode` keeps at most, by their bytes object.
 DECODED_KEPT = 256
 #: id(bytes) → the bytes (so that the id is not another's while kept), and their message.
 _decoded: dict[int, tuple[bytes, Message]] = {}
@@ -34,22 +34,25 @@ def encode(message: Message) -> bytes:
     return _ENCODER.encode(message)
 
 
-def decode(payload: bytes, key: str = "") -> Message:
+def decode(payload: bytes, key: str = "", keep: bool = False) -> Message:
     """Decode and validate one message.
 
-    The same bytes object decodes to the same (immutable) message, once: in one process
-    every receiver of a publication (the world and the peers over the in-memory transport)
-    gets the same bytes, and so the message decoded by the first. Known by identity, not
-    by value: bytes from a network are new each time, and hashing them would cost a
-    message's every byte for nothing.
+    With ``keep`` (bytes that other receivers in this process are handed too: every
+    receiver of a publication over the in-memory transport, :attr:`~comms.transport.
+    Delivery.shared`), the same bytes object decodes to the same (immutable) message,
+    once: the first decodes it, the others get its message. Known by identity, not by
+    value: hashing bytes would cost their every byte. Bytes from a network are new each
+    time and never kept: keeping the last messages of a network for nothing held memory
+    that each tick's other work needed (a run over Zenoh took 5-9 % more CPU a tick).
 
     Raises:
         MalformedMessage: with ``reason`` one of ``oversized``, ``msgpack``, ``not_a_map``,
             ``kind``, ``version``, ``schema``.
     """
-    known = _decoded.get(id(payload))
-    if known is not None and known[0] is payload:
-        return known[1]
+    if keep:
+        known = _decoded.get(id(payload))
+        if known is not None and known[0] is payload:
+            return known[1]
     if len(payload) > MAX_PAYLOAD_BYTES:
         raise MalformedMessage(key, "oversized", f"{len(payload)} bytes")
     try:
@@ -63,9 +66,10 @@ def decode(payload: bytes, key: str = "") -> Message:
             _payloads_from_wire(message)
         except ValueError as exc:
             raise MalformedMessage(key, "schema", f"data: {exc}") from exc
-    if len(_decoded) >= DECODED_KEPT:
-        _decoded.clear()
-    _decoded[id(payload)] = (payload, message)
+    if keep:
+        if len(_decoded) >= DECODED_KEPT:
+            _decoded.clear()
+        _decoded[id(payload)] = (payload, message)
     return message
 
 

@@ -64,7 +64,7 @@ class MemoryTransport:
     def publish(self, key: str, payload: bytes, remote_only: bool = False) -> None:
         self.published += 1
         self.published_bytes += len(payload)
-        delivery = Delivery(key, payload)  # frozen: one for every subscription
+        delivery = Delivery(key, payload, shared=True)  # frozen: one for every subscription
         for sub in self._route(key, remote_only):
             sub.push(delivery)
 

@@ -27,12 +27,17 @@ class Delivery:
     """One received sample: its key, its payload, for token watches whether alive, and
     when it was received (``time.monotonic()``, the event loop's clock). Made on a
     transport's receiving thread for every sample, and never changed after (a plain class
-    with slots: a third of a frozen dataclass's cost to make)."""
+    with slots: a third of a frozen dataclass's cost to make).
 
-    __slots__ = ("alive", "at", "key", "payload")
+    ``shared``: the same payload object is delivered to other receivers in this process
+    too (the in-memory transport's publications), so that the message decoded by the
+    first serves them all (:func:`comms.codec.decode`'s ``keep``)."""
 
-    def __init__(self, key: str, payload: bytes = b"", alive: bool = True) -> None:
-        self.key, self.payload, self.alive = key, payload, alive
+    __slots__ = ("alive", "at", "key", "payload", "shared")
+
+    def __init__(self, key: str, payload: bytes = b"", alive: bool = True,
+                 shared: bool = False) -> None:
+        self.key, self.payload, self.alive, self.shared = key, payload, alive, shared
         self.at = time.monotonic()
 
     def __repr__(self) -> str:

@@ -522,7 +522,7 @@ async def null_from_scratch(ticks: int = 20_000) -> dict[str, Any]:
             obs = decode(payload)
             assert isinstance(obs, Observation) and check(obs.data, SCHEMA.obs) is None
             for p in peers[i]:
-                a = decode(p)
+                a = decode(p, keep=True)  # the same bytes for the world and every peer
                 if isinstance(a, Action) and a.forecast is not None and check(
                         a.forecast, SCHEMA.share) is None:
                     heard[a.agent] = a.tick + 1
@@ -545,7 +545,7 @@ async def null_from_scratch(ticks: int = 20_000) -> dict[str, Any]:
                                                          data={"x": float(i)})))
             got: dict[int, Action] = {}
             while len(got) < n:
-                a = decode(await actions.get())
+                a = decode(await actions.get(), keep=True)
                 if isinstance(a, Action) and check(a.data, SCHEMA.action) is None:
                     got[a.agent] = a
             trace.write("".join(f"0,{tick},{i},{float(i)!r},{got[i].data['a']},"

@@ -370,9 +370,10 @@ class WorldNode:
                          f"every other agent)")
         return "; ".join(parts) or "every agent is ready"
 
-    def _accept(self, payload: bytes, key: str, episode: int, tick: int) -> Action | None:
+    def _accept(self, d: Delivery, episode: int, tick: int) -> Action | None:
+        key = d.key
         try:
-            msg = decode(payload, key)
+            msg = decode(d.payload, key, d.shared)
         except MalformedMessage as exc:
             count_malformed(self.report.rejected, exc, log)
             return None
@@ -486,7 +487,7 @@ class WorldNode:
         for d in self._actions.take():
             if d is WAKE:  # an agent left: the caller looks again at who is here
                 continue
-            msg = self._accept(d.payload, d.key, episode, tick)
+            msg = self._accept(d, episode, tick)
             if msg is not None:
                 got[msg.agent] = msg
                 if self.report.outages:

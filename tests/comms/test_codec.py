@@ -145,17 +145,27 @@ def test_random_bytes_never_escape_as_another_error(payload: bytes) -> None:
         decode(payload)
 
 
-def test_the_same_bytes_decode_to_the_same_message_once() -> None:
+def test_the_same_bytes_kept_decode_to_the_same_message_once() -> None:
     wire = encode(Share(schema_name="s", schema_version=1, episode=0, tick=3, agent=1,
                         data={"x": 1.0}))
-    first = decode(wire)
-    assert decode(wire) is first
+    first = decode(wire, keep=True)
+    assert decode(wire, keep=True) is first
     copy = bytes(bytearray(wire))  # equal bytes, another object: decoded again
-    assert copy is not wire and decode(copy) is not first and decode(copy) == first
+    assert (copy is not wire and decode(copy, keep=True) is not first
+            and decode(copy, keep=True) == first)
     with pytest.raises(MalformedMessage):  # a failure is never kept
-        decode(wire[:-1])
+        decode(wire[:-1], keep=True)
     with pytest.raises(MalformedMessage):
-        decode(wire[:-1])
+        decode(wire[:-1], keep=True)
+
+
+def test_bytes_not_kept_decode_anew_each_time() -> None:
+    """A network's bytes reach one receiver: what they decode to is not kept for others."""
+    wire = encode(Share(schema_name="s", schema_version=1, episode=0, tick=4, agent=1,
+                        data={"x": 2.0}))
+    first = decode(wire)
+    assert decode(wire) is not first and decode(wire) == first
+    assert decode(wire, keep=True) is not first  # nor found later by a receiver that keeps
 
 
 def test_no_field_of_a_message_takes_an_infinity() -> None:

@@ -75,6 +75,23 @@ async def test_publish_subscribe_in_order(kind: str, free_endpoint: str, run_id:
 
 
 @pytest.mark.parametrize("kind", sorted(PAIRS))
+async def test_a_delivery_says_whether_other_receivers_share_its_bytes(
+        kind: str, free_endpoint: str, run_id: str) -> None:
+    """In memory, every subscription of a publication is handed the same bytes object (and
+    says so); over a network each receiver's bytes are its own."""
+    async with PAIRS[kind](free_endpoint) as (a, b):
+        first, second = b.subscribe(f"{run_id}/x"), b.subscribe(f"{run_id}/*")
+        await _settle(a, f"{run_id}/x", first)
+        while second.get_nowait() is not None:
+            pass
+        a.publish(f"{run_id}/x", b"payload")
+        one, two = await _next(first), await _next(second)
+        assert one.payload == two.payload == b"payload"
+        assert one.shared is two.shared is (kind == "memory")
+        assert (one.payload is two.payload) is (kind == "memory")
+
+
+@pytest.mark.parametrize("kind", sorted(PAIRS))
 async def test_advertised_keys_publish_as_any(kind: str, free_endpoint: str, run_id: str
                                               ) -> None:
     """A key made ready ahead (twice, both ways) publishes as one that is not."""
