@@ -43,7 +43,7 @@ def decode(payload: bytes, key: str = "", keep: bool = False) -> Message:
     once: the first decodes it, the others get its message. Known by identity, not by
     value: hashing bytes would cost their every byte. Bytes from a network are new each
     time and never kept: keeping the last messages of a network for nothing held memory
-    that each tick's other work needed (a run over Zenoh took 5-9 % more CPU a tick).
+    that each tick's other work needed (a run over Zenoh took 3-6 % more CPU a tick).
 
     Raises:
         MalformedMessage: with ``reason`` one of ``oversized``, ``msgpack``, ``not_a_map``,
