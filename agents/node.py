@@ -40,7 +40,7 @@ from agents.inbox import Expected, Inbox
 from agents.protocol import Agent, Call, Decision, act_together
 from agents.seeding import RunSeeds, run_seeds
 from comms.blame import Blame
-from comms.codec import decode, encode
+from comms.codec import decode_delivery, encode
 from comms.errors import (
     MalformedMessage,
     count_malformed,
@@ -193,7 +193,7 @@ class AgentProcess:
 
     def _decode(self, d: Delivery) -> Message | None:
         try:
-            return decode(d.payload, d.key, d.shared)
+            return decode_delivery(d)
         except MalformedMessage as exc:
             count_malformed(self.stats.rejected, exc, log)
             return None

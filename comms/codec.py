@@ -11,6 +11,7 @@ import msgspec
 from comms.errors import MalformedMessage
 from comms.messages import KINDS, SCHEMA_NAME, SCHEMA_VERSION, Action, Message, Share, Tagged
 from comms.payload import arrays_from_wire, from_wire, numpy_to_wire
+from comms.transport import Delivery
 
 #: Payloads larger than this are refused before decoding.
 MAX_PAYLOAD_BYTES = 1 << 20
@@ -71,6 +72,12 @@ def decode(payload: bytes, key: str = "", keep: bool = False) -> Message:
             _decoded.clear()
         _decoded[id(payload)] = (payload, message)
     return message
+
+
+def decode_delivery(d: Delivery) -> Message:
+    """The message a transport delivered (:func:`decode` of its payload, kept for the other
+    receivers where they share its bytes); raises as :func:`decode`."""
+    return decode(d.payload, d.key, d.shared)
 
 
 def _check_schema_name(name: str, key: str) -> None:

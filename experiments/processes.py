@@ -46,7 +46,7 @@ from pydantic import BaseModel
 from agents.node import AgentProcess
 from agents.protocol import Agent
 from comms.blame import Blame
-from comms.codec import decode
+from comms.codec import decode_delivery
 from comms.errors import MalformedMessage, ScenarioFailed, TransportError
 from comms.keys import Keys
 from comms.loop import EventLoop
@@ -570,7 +570,7 @@ async def _print_progress(control: Subscription, episodes: int,
     t0 = time.monotonic()
     async for d in control:
         try:
-            msg = decode(d.payload, d.key)
+            msg = decode_delivery(d)
         except MalformedMessage:
             continue
         if isinstance(msg, Progress):

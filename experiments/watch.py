@@ -20,7 +20,7 @@ from collections import Counter
 from dataclasses import dataclass, field
 from typing import Any
 
-from comms.codec import decode
+from comms.codec import decode_delivery
 from comms.errors import MalformedMessage
 from comms.keys import PREFIX
 from comms.messages import (
@@ -235,7 +235,7 @@ def drain(subs: tuple[Any, ...], views: dict[str, RunView]) -> list[tuple[str, S
     for sub in subs:
         while (d := sub.get_nowait()) is not None:
             try:
-                msg = decode(d.payload, d.key)
+                msg = decode_delivery(d)
             except MalformedMessage:
                 continue
             run_id = d.key.split("/")[2]

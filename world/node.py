@@ -19,7 +19,7 @@ from dataclasses import asdict, dataclass, field
 from typing import Any
 
 from comms.blame import Blame
-from comms.codec import decode, encode
+from comms.codec import decode_delivery, encode
 from comms.errors import (
     MalformedMessage,
     ScenarioFailed,
@@ -323,7 +323,7 @@ class WorldNode:
 
     def _on_links(self, d: Delivery) -> None:
         try:
-            msg = decode(d.payload, d.key)
+            msg = decode_delivery(d)
         except MalformedMessage as exc:
             count_malformed(self.report.rejected, exc, log)
             return
@@ -373,7 +373,7 @@ class WorldNode:
     def _accept(self, d: Delivery, episode: int, tick: int) -> Action | None:
         key = d.key
         try:
-            msg = decode(d.payload, key, d.shared)
+            msg = decode_delivery(d)
         except MalformedMessage as exc:
             count_malformed(self.report.rejected, exc, log)
             return None
