@@ -432,7 +432,9 @@ async def test_a_refusal_is_said_while_the_run_goes_on(tmp_path: Path, run_id: s
     from comms.messages import Action, Progress
     from experiments.watch import RunView
 
-    ticks = 3000
+    # Long enough that the news (REFUSAL_NEWS_S after the refusal) comes within the episode
+    # on a fast machine too: 3000 ticks took 0.2 s on one.
+    ticks = 30_000
     cfg = ExperimentConfig.model_validate({"scenario": "null", "world": {"ticks": ticks}})
     hub, keys = MemoryHub(), Keys(run_id)
     rogue, listener = MemoryTransport(hub), MemoryTransport(hub)
